@@ -1,0 +1,258 @@
+//! # actor
+//!
+//! The acting half of DQN: [`Actor`] owns one CartPole environment, its frame
+//! stack, a copy of the policy network and an ε schedule, and turns each call to
+//! [`Actor::step`] into one [`Transition`]. It knows nothing of transport: whoever
+//! drives it (the learner's inline loop, or the actor process) decides where
+//! transitions go and when new weights are loaded with [`Actor::load_policy`].
+//!
+//! [`evaluate`] runs greedy episodes with a network, for periodic and final
+//! evaluation.
+
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use shared::cartpole::{CartPole, StepError};
+use shared::frames::FrameStack;
+use shared::mlp::{Mlp, MlpError, Workspace};
+use shared::schedule::EpsilonSchedule;
+use shared::transition::Transition;
+
+/// Summary of an episode that just ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeEnd {
+    /// Actor-local episode number.
+    pub episode: u64,
+    /// Sum of rewards.
+    pub ret: f32,
+    /// Steps taken.
+    pub length: u32,
+    /// ε used for the episode's last step.
+    pub epsilon: f64,
+    /// Policy version that chose the last action.
+    pub policy_version: u64,
+}
+
+/// Derives a per-component seed from the run seed (SplitMix64 of `seed ⊕ stream`),
+/// so actors, learner and evaluator draw from independent streams.
+pub fn derive_seed(seed: u64, stream: u64) -> u64 {
+    let mut z = seed ^ stream.wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// One ε-greedy CartPole actor.
+#[derive(Debug)]
+pub struct Actor {
+    index: u32,
+    env: CartPole,
+    frames: FrameStack,
+    policy: Mlp,
+    policy_version: u64,
+    ws: Workspace,
+    rng: StdRng,
+    schedule: EpsilonSchedule,
+    steps: u64,
+    episode: u64,
+    step_in_episode: u32,
+    ret: f32,
+    state: [f32; 4],
+}
+
+impl Actor {
+    /// An actor with its own RNG stream (`seed`, `index`), acting with `policy`
+    /// (version 0) until new weights arrive. Starts its first episode at once.
+    pub fn new(index: u32, seed: u64, frames: usize, policy: Mlp, schedule: EpsilonSchedule) -> Self {
+        let mut rng = StdRng::seed_from_u64(derive_seed(seed, 1 + u64::from(index)));
+        let mut env = CartPole::new();
+        let state = env.reset(&mut rng);
+        let mut stack = FrameStack::new(frames);
+        stack.reset(&state);
+        Self {
+            index,
+            env,
+            frames: stack,
+            policy,
+            policy_version: 0,
+            ws: Workspace::default(),
+            rng,
+            schedule,
+            steps: 0,
+            episode: 0,
+            step_in_episode: 0,
+            ret: 0.0,
+            state,
+        }
+    }
+
+    /// Loads new policy weights (one copy) and records their version.
+    pub fn load_policy(&mut self, version: u64, params: &[f32]) -> Result<(), MlpError> {
+        self.policy.load(params)?;
+        self.policy_version = version;
+        Ok(())
+    }
+
+    /// Version of the weights in use.
+    pub fn policy_version(&self) -> u64 {
+        self.policy_version
+    }
+
+    /// Env steps taken by this actor.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// ε for the next step.
+    pub fn epsilon(&self) -> f64 {
+        self.schedule.value(self.steps)
+    }
+
+    /// Picks an action ε-greedily, steps the environment, and returns the
+    /// transition; at an episode's end also its summary (the next episode starts).
+    pub fn step(&mut self) -> Result<(Transition, Option<EpisodeEnd>), StepError> {
+        let epsilon = self.epsilon();
+        let action = if self.rng.random::<f64>() < epsilon {
+            self.rng.random_range(0..2u32)
+        } else {
+            self.policy.argmax(self.frames.as_slice(), &mut self.ws) as u32
+        };
+        let out = self.env.step(action)?;
+        let t = Transition {
+            policy_version: self.policy_version,
+            episode: self.episode,
+            actor: self.index,
+            step: self.step_in_episode,
+            state: self.state,
+            next_state: out.obs,
+            reward: out.reward,
+            action: action as u8,
+            terminated: u8::from(out.terminated),
+            truncated: u8::from(out.truncated),
+            _pad: [0],
+        };
+        self.steps += 1;
+        self.ret += out.reward;
+        self.step_in_episode += 1;
+        let end = if t.is_last() {
+            let end = EpisodeEnd {
+                episode: self.episode,
+                ret: self.ret,
+                length: self.step_in_episode,
+                epsilon,
+                policy_version: self.policy_version,
+            };
+            self.episode += 1;
+            self.step_in_episode = 0;
+            self.ret = 0.0;
+            self.state = self.env.reset(&mut self.rng);
+            self.frames.reset(&self.state);
+            Some(end)
+        } else {
+            self.state = out.obs;
+            self.frames.push(&out.obs);
+            None
+        };
+        Ok((t, end))
+    }
+}
+
+/// Returns of greedy episodes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Evaluation {
+    /// One return per episode.
+    pub returns: Vec<f32>,
+}
+
+impl Evaluation {
+    /// Mean return.
+    pub fn mean(&self) -> f64 {
+        self.returns.iter().map(|&r| f64::from(r)).sum::<f64>() / self.returns.len().max(1) as f64
+    }
+}
+
+/// Runs `episodes` greedy (ε = 0) episodes with `policy`, from resets drawn with `seed`.
+pub fn evaluate(policy: &Mlp, frames: usize, episodes: u32, seed: u64) -> Evaluation {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut ws = Workspace::default();
+    let mut env = CartPole::new();
+    let mut stack = FrameStack::new(frames);
+    let mut returns = Vec::with_capacity(episodes as usize);
+    for _ in 0..episodes {
+        stack.reset(&env.reset(&mut rng));
+        let mut ret = 0.0;
+        loop {
+            let a = policy.argmax(stack.as_slice(), &mut ws) as u32;
+            // The loop leaves at the episode's end, so step cannot fail here.
+            let Ok(s) = env.step(a) else { break };
+            ret += s.reward;
+            if s.terminated || s.truncated {
+                break;
+            }
+            stack.push(&s.obs);
+        }
+        returns.push(ret);
+    }
+    Evaluation { returns }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared::mlp::Layout;
+
+    fn actor(frames: usize, eps: f64) -> Actor {
+        let layout = Layout::new(4 * frames, &[8], 2).unwrap();
+        let net = Mlp::new(layout, &mut StdRng::seed_from_u64(0));
+        Actor::new(0, 7, frames, net, EpsilonSchedule::Constant { epsilon: eps })
+    }
+
+    #[test]
+    fn transitions_chain_within_and_across_episodes() {
+        let mut a = actor(2, 0.5);
+        let mut prev: Option<Transition> = None;
+        let mut episodes = 0;
+        for _ in 0..2000 {
+            let (t, end) = a.step().unwrap();
+            if let Some(p) = prev {
+                if p.is_last() {
+                    assert_eq!((t.step, t.episode), (0, p.episode + 1));
+                } else {
+                    assert_eq!(t.state, p.next_state);
+                    assert_eq!((t.step, t.episode), (p.step + 1, p.episode));
+                }
+            }
+            if let Some(e) = end {
+                assert_eq!(e.length, t.step + 1);
+                assert_eq!(e.ret, e.length as f32);
+                episodes += 1;
+            }
+            prev = Some(t);
+        }
+        assert!(episodes > 10);
+        assert_eq!(a.steps(), 2000);
+    }
+
+    #[test]
+    fn same_seed_same_actions() {
+        let mut a = actor(1, 0.3);
+        let mut b = actor(1, 0.3);
+        for _ in 0..500 {
+            assert_eq!(a.step().unwrap().0, b.step().unwrap().0);
+        }
+    }
+
+    #[test]
+    fn evaluation_is_greedy_and_seeded() {
+        let a = actor(1, 0.0);
+        let e1 = evaluate(&a.policy, 1, 5, 3);
+        let e2 = evaluate(&a.policy, 1, 5, 3);
+        assert_eq!(e1, e2);
+        assert!(e1.returns.iter().all(|&r| (1.0..=500.0).contains(&r)));
+    }
+
+    #[test]
+    fn seeds_differ_per_stream() {
+        assert_ne!(derive_seed(1, 0), derive_seed(1, 1));
+        assert_ne!(derive_seed(1, 0), derive_seed(2, 0));
+    }
+}

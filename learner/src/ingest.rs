@@ -1,0 +1,110 @@
+//! Rebuilds stacked observations from the single-state transitions actors send.
+//!
+//! Each actor's transitions arrive in order; the first step of an episode
+//! (`step == 0`) resets that actor's stack with the initial state repeated, and each
+//! step pushes the next state. If a step is missing (a gap in `step` or `episode`,
+//! e.g. data dropped on the way) that actor's stack cannot be rebuilt until its next
+//! episode starts, and the transitions in between are skipped and counted. With one
+//! frame there is no history, so nothing is ever skipped.
+
+use std::collections::HashMap;
+
+use shared::frames::FrameStack;
+use shared::transition::Transition;
+
+#[derive(Debug)]
+struct ActorStack {
+    stack: FrameStack,
+    next_step: u32,
+    episode: u64,
+    valid: bool,
+}
+
+/// Per-actor frame stacks.
+#[derive(Debug)]
+pub struct Ingest {
+    frames: usize,
+    actors: HashMap<u32, ActorStack>,
+    skipped: u64,
+}
+
+impl Ingest {
+    /// Stacks of `frames` states.
+    pub fn new(frames: usize) -> Self {
+        Self { frames, actors: HashMap::new(), skipped: 0 }
+    }
+
+    /// Transitions skipped because their actor's stack had a gap.
+    pub fn skipped(&self) -> u64 {
+        self.skipped
+    }
+
+    /// Writes the stacked `obs` and `next_obs` of `t` (each `4·frames` floats);
+    /// returns false if `t` cannot be stacked (gap) and was skipped.
+    pub fn stack(&mut self, t: &Transition, obs: &mut [f32], next_obs: &mut [f32]) -> bool {
+        let frames = self.frames;
+        let s = self.actors.entry(t.actor).or_insert_with(|| ActorStack {
+            stack: FrameStack::new(frames),
+            next_step: 0,
+            episode: 0,
+            valid: false,
+        });
+        if t.step == 0 {
+            s.stack.reset(&t.state);
+            s.valid = true;
+        } else if frames == 1 {
+            s.stack.reset(&t.state);
+        } else if !s.valid || t.step != s.next_step || t.episode != s.episode {
+            s.valid = false;
+            self.skipped += 1;
+            return false;
+        }
+        obs.copy_from_slice(s.stack.as_slice());
+        s.stack.push(&t.next_state);
+        next_obs.copy_from_slice(s.stack.as_slice());
+        s.next_step = t.step + 1;
+        s.episode = t.episode;
+        true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn t(actor: u32, episode: u64, step: u32, x: f32) -> Transition {
+        Transition { actor, episode, step, state: [x; 4], next_state: [x + 1.0; 4], ..Default::default() }
+    }
+
+    #[test]
+    fn rebuilds_stacks_per_actor() {
+        let mut ing = Ingest::new(2);
+        let (mut o, mut n) = ([0.0; 8], [0.0; 8]);
+        assert!(ing.stack(&t(0, 0, 0, 1.0), &mut o, &mut n));
+        assert_eq!((o, n), ([1.0; 8], [1., 1., 1., 1., 2., 2., 2., 2.]));
+        // Another actor interleaved does not disturb actor 0.
+        assert!(ing.stack(&t(1, 0, 0, 10.0), &mut o, &mut n));
+        assert!(ing.stack(&t(0, 0, 1, 2.0), &mut o, &mut n));
+        assert_eq!((o, n), ([1., 1., 1., 1., 2., 2., 2., 2.], [2., 2., 2., 2., 3., 3., 3., 3.]));
+    }
+
+    #[test]
+    fn gap_skips_until_next_episode() {
+        let mut ing = Ingest::new(3);
+        let (mut o, mut n) = ([0.0; 12], [0.0; 12]);
+        assert!(ing.stack(&t(0, 0, 0, 1.0), &mut o, &mut n));
+        assert!(!ing.stack(&t(0, 0, 2, 3.0), &mut o, &mut n));
+        assert!(!ing.stack(&t(0, 0, 3, 4.0), &mut o, &mut n));
+        assert_eq!(ing.skipped(), 2);
+        assert!(ing.stack(&t(0, 1, 0, 7.0), &mut o, &mut n));
+        assert_eq!(o, [7.0; 12]);
+    }
+
+    #[test]
+    fn single_frame_never_skips() {
+        let mut ing = Ingest::new(1);
+        let (mut o, mut n) = ([0.0; 4], [0.0; 4]);
+        assert!(ing.stack(&t(0, 0, 5, 3.0), &mut o, &mut n));
+        assert_eq!((o, n), ([3.0; 4], [4.0; 4]));
+    }
+}

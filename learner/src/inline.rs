@@ -1,0 +1,239 @@
+//! Inline training: one actor and the learner in one process, with the same
+//! [`actor::Actor`] and [`DqnLearner`] code the multi-process system runs.
+//!
+//! Each env step: the actor acts with its copy of the policy, the learner observes
+//! the transition and runs the updates the replay ratio has earned, and the actor
+//! loads the new weights after every update (inline, a copy costs microseconds, so
+//! the policy is never stale, as in the original single-process code). Greedy
+//! evaluations run every `--eval-every` env steps and at the end. With a fixed
+//! `--seed` two runs are identical episode by episode.
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use actor::{derive_seed, evaluate, Actor};
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use serde::Serialize;
+use shared::config::{Algo, TrainConfig};
+use shared::mlp::Mlp;
+
+use crate::dqn::DqnLearner;
+use crate::output::{write_json, CsvLog, EVALS_HEADER, METRICS_HEADER};
+use crate::progress::{Progress, Status};
+
+/// Seed stream of the learner's network initialisation and sampling.
+const LEARNER_STREAM: u64 = 0;
+/// Seed stream of evaluation episodes (actors use 1 + index).
+const EVAL_STREAM: u64 = 1 << 32;
+
+/// Errors of an inline run.
+#[derive(Debug, thiserror::Error)]
+pub enum InlineError {
+    /// The configuration is invalid.
+    #[error(transparent)]
+    Config(#[from] shared::config::ConfigError),
+    /// A file of the run directory could not be written.
+    #[error("cannot write {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The environment refused a step (a bug if it happens).
+    #[error("environment: {0}")]
+    Env(#[from] shared::cartpole::StepError),
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> InlineError + '_ {
+    move |source| InlineError::Io { path: path.to_owned(), source }
+}
+
+/// What `summary.json` holds.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// `inline` or `multiprocess`.
+    pub mode: &'static str,
+    /// `dqn` or `ddqn`.
+    pub algo: Algo,
+    /// Actor count (1 inline).
+    pub actors: u32,
+    /// Run seed.
+    pub seed: u64,
+    /// Episodes finished.
+    pub episodes: u64,
+    /// Env steps taken for training (evaluation steps not counted).
+    pub env_steps: u64,
+    /// Learner updates.
+    pub updates: u64,
+    /// Wall-clock seconds.
+    pub wall_s: f64,
+    /// Env steps per second.
+    pub env_steps_per_s: f64,
+    /// Updates per second.
+    pub updates_per_s: f64,
+    /// Transitions emitted by actors.
+    pub transitions_sent: u64,
+    /// Transitions taken in by the learner.
+    pub transitions_received: u64,
+    /// Transitions lost between them.
+    pub transitions_dropped: u64,
+    /// Mean learner updates between acting and training on a transition.
+    pub mean_policy_lag: f64,
+    /// Mean return of the last 20 episodes.
+    pub mean_return_last_20: f64,
+    /// Greedy mean return over `eval_episodes` at the end.
+    pub eval_mean_return: f64,
+    /// Best periodic greedy evaluation.
+    pub best_eval_mean_return: Option<f64>,
+    /// Seconds to the first evaluation reaching `solve_return`.
+    pub solved_at_s: Option<f64>,
+    /// Env steps at that evaluation.
+    pub solved_at_env_steps: Option<u64>,
+    /// Episodes at that evaluation.
+    pub solved_at_episode: Option<u64>,
+}
+
+/// The default run directory name: `runs/cartpole__<algo>__<seed>__<unix time>`.
+pub fn default_out_dir(cfg: &TrainConfig) -> PathBuf {
+    let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    let algo = match cfg.dqn.algo {
+        Algo::Dqn => "dqn",
+        Algo::Ddqn => "ddqn",
+    };
+    PathBuf::from("runs").join(format!("cartpole__{algo}__{}__{t}", cfg.run.seed))
+}
+
+/// Runs inline training into `out` (created if missing) and returns the summary.
+pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<Summary, InlineError> {
+    cfg.validate()?;
+    let layout = cfg.network.layout()?;
+    let schedule = cfg.exploration.schedule()?;
+    let frames = cfg.network.frames;
+    let seed = cfg.run.seed;
+    std::fs::create_dir_all(out).map_err(io_err(out))?;
+    let config_path = out.join("config.json");
+    write_json(
+        &config_path,
+        &serde_json::json!({ "train": cfg, "layout": layout.sizes(), "epsilon": schedule, "mode": "inline" }),
+    )
+    .map_err(io_err(&config_path))?;
+    let metrics_path = out.join("metrics.csv");
+    let mut metrics = CsvLog::create(&metrics_path, METRICS_HEADER).map_err(io_err(&metrics_path))?;
+    let evals_path = out.join("evals.csv");
+    let mut evals = CsvLog::create(&evals_path, EVALS_HEADER).map_err(io_err(&evals_path))?;
+
+    let mut init_rng = StdRng::seed_from_u64(derive_seed(seed, LEARNER_STREAM));
+    let online = Mlp::new(layout, &mut init_rng);
+    let mut actor = Actor::new(0, seed, frames, online.clone(), schedule);
+    let mut learner = DqnLearner::new(&cfg.dqn, frames, online, derive_seed(seed, LEARNER_STREAM + 7));
+
+    let step_limit = cfg.run.env_step_limit();
+    let mut progress = show_progress.then(|| Progress::new(step_limit));
+    let start = Instant::now();
+    let mut last20: VecDeque<f64> = VecDeque::with_capacity(20);
+    let mut status = Status::default();
+    let (mut best_eval, mut solved): (Option<f64>, Option<(f64, u64, u64)>) = (None, None);
+    let mut eval_index = 0u64;
+
+    loop {
+        let (t, end) = actor.step()?;
+        learner.observe(&t);
+        if learner.train_pending().0 > 0 {
+            // Same layout by construction: this cannot fail.
+            let _ = actor.load_policy(learner.updates(), learner.online().params());
+        }
+        let env_steps = actor.steps();
+        let wall = start.elapsed().as_secs_f64();
+        if let Some(e) = end {
+            if last20.len() == 20 {
+                last20.pop_front();
+            }
+            last20.push_back(f64::from(e.ret));
+            metrics
+                .row(&[
+                    &format!("{wall:.3}"),
+                    &0,
+                    &e.episode,
+                    &e.ret,
+                    &e.length,
+                    &format!("{:.5}", e.epsilon),
+                    &e.policy_version,
+                    &learner.updates(),
+                ])
+                .map_err(io_err(&metrics_path))?;
+            status = Status {
+                env_steps,
+                episodes: learner.episodes(),
+                mean_return_20: last20.iter().sum::<f64>() / last20.len() as f64,
+                updates: learner.updates(),
+                epsilon: actor.epsilon(),
+                last_eval: status.last_eval,
+            };
+            if let Some(p) = progress.as_mut() {
+                p.update(&status);
+            }
+        }
+        if cfg.run.eval_every > 0 && env_steps % cfg.run.eval_every == 0 {
+            let ev =
+                evaluate(learner.online(), frames, cfg.run.eval_episodes, derive_seed(seed, EVAL_STREAM + eval_index));
+            eval_index += 1;
+            let mean = ev.mean();
+            let (lo, hi) = ev.returns.iter().fold((f32::MAX, f32::MIN), |(a, b), &r| (a.min(r), b.max(r)));
+            evals
+                .row(&[&format!("{wall:.3}"), &env_steps, &learner.updates(), &format!("{mean:.2}"), &lo, &hi])
+                .map_err(io_err(&evals_path))?;
+            best_eval = Some(best_eval.map_or(mean, |b: f64| b.max(mean)));
+            status.last_eval = Some(mean);
+            if mean >= cfg.run.solve_return && solved.is_none() {
+                solved = Some((wall, env_steps, learner.episodes()));
+                if cfg.run.until_solved {
+                    break;
+                }
+            }
+        }
+        let done_episodes = cfg.run.episodes.is_some_and(|n| learner.episodes() >= n);
+        let done_steps = step_limit.is_some_and(|n| env_steps >= n);
+        let done_time = cfg.run.max_seconds.is_some_and(|s| wall >= s);
+        if done_episodes || done_steps || done_time {
+            break;
+        }
+    }
+
+    let wall_s = start.elapsed().as_secs_f64();
+    let final_eval =
+        evaluate(learner.online(), frames, cfg.run.eval_episodes, derive_seed(seed, EVAL_STREAM + u64::from(u32::MAX)));
+    let env_steps = actor.steps();
+    let summary = Summary {
+        mode: "inline",
+        algo: cfg.dqn.algo,
+        actors: 1,
+        seed,
+        episodes: learner.episodes(),
+        env_steps,
+        updates: learner.updates(),
+        wall_s,
+        env_steps_per_s: env_steps as f64 / wall_s.max(1e-9),
+        updates_per_s: learner.updates() as f64 / wall_s.max(1e-9),
+        transitions_sent: env_steps,
+        transitions_received: learner.transitions(),
+        transitions_dropped: env_steps - learner.transitions(),
+        mean_policy_lag: learner.mean_policy_lag(),
+        mean_return_last_20: if last20.is_empty() { 0.0 } else { last20.iter().sum::<f64>() / last20.len() as f64 },
+        eval_mean_return: final_eval.mean(),
+        best_eval_mean_return: best_eval,
+        solved_at_s: solved.map(|s| s.0),
+        solved_at_env_steps: solved.map(|s| s.1),
+        solved_at_episode: solved.map(|s| s.2),
+    };
+    let summary_path = out.join("summary.json");
+    write_json(&summary_path, &summary).map_err(io_err(&summary_path))?;
+    if let Some(p) = progress.as_mut() {
+        status.env_steps = env_steps;
+        status.last_eval = Some(final_eval.mean());
+        p.finish(&status);
+    }
+    Ok(summary)
+}

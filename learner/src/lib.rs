@@ -1,0 +1,22 @@
+//! # learner
+//!
+//! The learning half of DQN, and the inline training mode.
+//!
+//! - [`replay`]: [`replay::ReplayBuffer`], a fixed-capacity ring with uniform sampling.
+//! - [`ingest`]: [`ingest::Ingest`], rebuilding frame stacks from actors' single states.
+//! - [`targets`]: TD target, double-Q target and losses as pure functions.
+//! - [`dqn`]: [`dqn::DqnLearner`], observe → train_pending → update.
+//! - [`inline`]: [`inline::run_inline`], one actor and the learner in one process.
+//! - [`output`]: run directory files (config, metrics, summary), written safely.
+//!
+//! Data flow: `Transition` → `Ingest` (stack) → `ReplayBuffer` → `DqnLearner::update`
+//! → online parameters → the actor's policy.
+
+pub mod dqn;
+pub mod ingest;
+pub mod inline;
+pub mod output;
+pub mod plot;
+pub mod progress;
+pub mod replay;
+pub mod targets;

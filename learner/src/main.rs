@@ -1,0 +1,108 @@
+//! `learner`: trains DQN / Double DQN on CartPole-v1.
+//!
+//! ```text
+//! learner train --inline [flags]   # one process: actor loop + learner
+//! ```
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{bail, Context, Result};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
+use learner::inline::{default_out_dir, run_inline};
+use learner::plot::learning_curve;
+use shared::config::TrainConfig;
+
+/// DQN and Double DQN on CartPole-v1: the learner process.
+#[derive(Debug, Parser)]
+#[command(version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Train an agent and write a run directory (config.json, metrics.csv, evals.csv, summary.json).
+    Train(Box<TrainArgs>),
+    /// Draw learning_curve.png (return per episode, running mean, mean ± std) from a run's metrics.csv.
+    Plot(PlotArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct PlotArgs {
+    /// The run directory (reads DIR/metrics.csv, writes DIR/learning_curve.png).
+    #[arg(long, value_name = "DIR")]
+    run: PathBuf,
+    /// Episodes in the running mean and std window.
+    #[arg(long, default_value_t = 20)]
+    window: usize,
+}
+
+#[derive(Debug, clap::Args)]
+struct TrainArgs {
+    /// Run the actor loop inside this process (no actor processes, no shared memory).
+    #[arg(long)]
+    inline: bool,
+    /// Hide the progress display.
+    #[arg(long)]
+    quiet: bool,
+    #[command(flatten)]
+    config: TrainConfig,
+}
+
+fn run() -> Result<ExitCode> {
+    let matches = Cli::command().get_matches();
+    let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
+    match cli.command {
+        Command::Train(mut args) => {
+            if let Some(("train", sub)) = matches.subcommand() {
+                args.config.apply_preset(sub);
+            }
+            if let Err(e) = args.config.validate() {
+                eprintln!("error: {e}");
+                return Ok(ExitCode::from(2));
+            }
+            if !args.inline {
+                bail!("only --inline training is available in this build: the multi-process actor-learner mode is not built yet");
+            }
+            let out = args.config.run.out.clone().unwrap_or_else(|| default_out_dir(&args.config));
+            let summary = run_inline(&args.config, &out, !args.quiet)
+                .with_context(|| format!("inline training into {}", out.display()))?;
+            plot_run(&out, 20)?;
+            println!(
+                "{}: {} episodes, {} env steps, {} updates in {:.1}s; greedy eval {:.1}; solved at {}",
+                out.display(),
+                summary.episodes,
+                summary.env_steps,
+                summary.updates,
+                summary.wall_s,
+                summary.eval_mean_return,
+                summary.solved_at_env_steps.map_or("never".to_string(), |s| format!("{s} env steps"))
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Plot(args) => {
+            let png = plot_run(&args.run, args.window)?;
+            println!("{}", png.display());
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}
+
+fn plot_run(dir: &Path, window: usize) -> Result<PathBuf> {
+    let png = dir.join("learning_curve.png");
+    let title = format!("CartPole-v1: {}", dir.file_name().map(|n| n.to_string_lossy()).unwrap_or_default());
+    learning_curve(&dir.join("metrics.csv"), &png, &title, window)?;
+    Ok(png)
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

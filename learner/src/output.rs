@@ -1,0 +1,93 @@
+//! Files of a run directory: `config.json`, `metrics.csv`, `evals.csv`, `summary.json`.
+//!
+//! Whole files are written atomically (temp file in the same directory, fsync,
+//! rename), so a crash never leaves a half-written `summary.json`. The CSV logs are
+//! appended and flushed row by row, so a crash loses at most the row being written.
+
+use std::fs::{self, File};
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+/// Writes `bytes` to `path` atomically: temp file, fsync, rename.
+pub fn atomic_write(path: &Path, bytes: &[u8]) -> io::Result<()> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = path.file_name().ok_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "path has no file name"))?;
+    let tmp = dir.join(format!(".{}.tmp-{}", name.to_string_lossy(), std::process::id()));
+    let result = (|| {
+        let mut f = File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = fs::remove_file(&tmp);
+    }
+    result
+}
+
+/// Serialises `value` as pretty JSON into `path`, atomically.
+pub fn write_json<T: Serialize>(path: &Path, value: &T) -> io::Result<()> {
+    let mut bytes = serde_json::to_vec_pretty(value).map_err(io::Error::other)?;
+    bytes.push(b'\n');
+    atomic_write(path, &bytes)
+}
+
+/// An append-only CSV log with a fixed header, flushed after every row.
+#[derive(Debug)]
+pub struct CsvLog {
+    path: PathBuf,
+    out: BufWriter<File>,
+}
+
+impl CsvLog {
+    /// Creates (truncates) `path` and writes `header`.
+    pub fn create(path: &Path, header: &str) -> io::Result<Self> {
+        let mut out = BufWriter::new(File::create(path)?);
+        writeln!(out, "{header}")?;
+        out.flush()?;
+        Ok(Self { path: path.to_owned(), out })
+    }
+
+    /// Appends one row (fields already formatted) and flushes it.
+    pub fn row(&mut self, fields: &[&dyn std::fmt::Display]) -> io::Result<()> {
+        for (i, f) in fields.iter().enumerate() {
+            if i > 0 {
+                self.out.write_all(b",")?;
+            }
+            write!(self.out, "{f}")?;
+        }
+        self.out.write_all(b"\n")?;
+        self.out.flush()
+    }
+
+    /// Where the log is.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+/// Header of `metrics.csv`: one row per finished episode.
+pub const METRICS_HEADER: &str = "wall_s,actor,episode,return,length,epsilon,policy_version,updates";
+/// Header of `evals.csv`: one row per greedy evaluation.
+pub const EVALS_HEADER: &str = "wall_s,env_steps,updates,mean_return,min_return,max_return";
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn atomic_write_replaces_and_leaves_no_temp() {
+        let dir = std::env::temp_dir().join(format!("zc-dqn-out-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("summary.json");
+        atomic_write(&p, b"one").unwrap();
+        atomic_write(&p, b"two").unwrap();
+        assert_eq!(fs::read(&p).unwrap(), b"two");
+        assert_eq!(fs::read_dir(&dir).unwrap().count(), 1);
+        // A write into a missing directory fails and leaves the old file alone.
+        assert!(atomic_write(&dir.join("missing/x.json"), b"z").is_err());
+        fs::remove_dir_all(&dir).unwrap();
+    }
+}

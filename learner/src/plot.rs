@@ -1,0 +1,168 @@
+//! `learning_curve.png` from a run's `metrics.csv`: return per episode, its running
+//! mean, and a running mean ± std band, as the original study's figures showed.
+//! Plotting reads only the files a run wrote; it never runs inside training.
+
+use std::path::{Path, PathBuf};
+
+use plotters::prelude::*;
+use plotters::style::{register_font, FontStyle};
+
+/// DejaVu Sans (free licence, see `assets/DejaVuSans-LICENSE.txt`), embedded so
+/// plots render on machines without system fonts.
+static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+
+/// Errors while plotting.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// The metrics file could not be read.
+    #[error("cannot read {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The metrics file is not what a run writes.
+    #[error("{path}: {problem}")]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        problem: String,
+    },
+    /// Drawing or encoding failed.
+    #[error("cannot draw {path}: {problem}")]
+    Draw {
+        /// The image.
+        path: PathBuf,
+        /// What went wrong.
+        problem: String,
+    },
+}
+
+/// Returns of every episode in `metrics.csv`, in file order (finish order).
+pub fn read_returns(path: &Path) -> Result<Vec<f64>, PlotError> {
+    let text = std::fs::read_to_string(path).map_err(|source| PlotError::Read { path: path.to_owned(), source })?;
+    let fmt = |problem: String| PlotError::Format { path: path.to_owned(), problem };
+    let mut lines = text.lines();
+    let header = lines.next().ok_or_else(|| fmt("empty file, expected a CSV header".into()))?;
+    let col = header
+        .split(',')
+        .position(|c| c == "return")
+        .ok_or_else(|| fmt(format!("no \"return\" column in header {header:?}")))?;
+    lines
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            l.split(',')
+                .nth(col)
+                .and_then(|v| v.parse::<f64>().ok())
+                .ok_or_else(|| fmt(format!("line {}: no numeric return in {l:?}", i + 2)))
+        })
+        .collect()
+}
+
+/// Mean and standard deviation of the last `window` values at every index
+/// (fewer at the start).
+pub fn running_stats(values: &[f64], window: usize) -> Vec<(f64, f64)> {
+    let window = window.max(1);
+    (0..values.len())
+        .map(|i| {
+            let w = &values[(i + 1).saturating_sub(window)..=i];
+            let mean = w.iter().sum::<f64>() / w.len() as f64;
+            let var = w.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / w.len() as f64;
+            (mean, var.sqrt())
+        })
+        .collect()
+}
+
+/// Draws `out` (PNG) from `metrics` with a running window of `window` episodes.
+pub fn learning_curve(metrics: &Path, out: &Path, title: &str, window: usize) -> Result<(), PlotError> {
+    let returns = read_returns(metrics)?;
+    let stats = running_stats(&returns, window);
+    let draw_err = |e: String| PlotError::Draw { path: out.to_owned(), problem: e };
+    // Registering twice is harmless; a failure only means text falls back to nothing.
+    let _ = register_font("sans-serif", FontStyle::Normal, FONT);
+    let root = BitMapBackend::new(out, (1000, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| draw_err(e.to_string()))?;
+    let n = returns.len().max(2);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(56)
+        .build_cartesian_2d(1f64..n as f64, 0f64..520f64)
+        .map_err(|e| draw_err(e.to_string()))?;
+    chart
+        .configure_mesh()
+        .x_desc("episode")
+        .y_desc("return")
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| draw_err(e.to_string()))?;
+    let band: Vec<(f64, f64)> = stats
+        .iter()
+        .enumerate()
+        .map(|(i, (m, s))| ((i + 1) as f64, (m + s).min(520.0)))
+        .chain(stats.iter().enumerate().rev().map(|(i, (m, s))| ((i + 1) as f64, (m - s).max(0.0))))
+        .collect();
+    chart
+        .draw_series(std::iter::once(Polygon::new(band, BLUE.mix(0.18).filled())))
+        .map_err(|e| draw_err(e.to_string()))?
+        .label(format!("running mean ± std ({window} episodes)"))
+        .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 18, y + 5)], BLUE.mix(0.18).filled()));
+    chart
+        .draw_series(LineSeries::new(
+            returns.iter().enumerate().map(|(i, r)| ((i + 1) as f64, *r)),
+            RGBColor(150, 150, 150),
+        ))
+        .map_err(|e| draw_err(e.to_string()))?
+        .label("return per episode")
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], RGBColor(150, 150, 150)));
+    chart
+        .draw_series(LineSeries::new(
+            stats.iter().enumerate().map(|(i, (m, _))| ((i + 1) as f64, *m)),
+            BLUE.stroke_width(2),
+        ))
+        .map_err(|e| draw_err(e.to_string()))?
+        .label(format!("running mean ({window} episodes)"))
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], BLUE.stroke_width(2)));
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(|e| draw_err(e.to_string()))?;
+    root.present().map_err(|e| draw_err(e.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn running_stats_hand_values() {
+        let s = running_stats(&[1.0, 3.0, 5.0, 7.0], 2);
+        assert_eq!(s, vec![(1.0, 0.0), (2.0, 1.0), (4.0, 1.0), (6.0, 1.0)]);
+    }
+
+    #[test]
+    fn reads_returns_by_column_name_and_reports_bad_rows() {
+        let dir = std::env::temp_dir().join(format!("zc-dqn-plot-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("metrics.csv");
+        std::fs::write(&p, "wall_s,actor,episode,return\n0.1,0,0,12\n0.2,0,1,30\n").unwrap();
+        assert_eq!(read_returns(&p).unwrap(), vec![12.0, 30.0]);
+        let png = dir.join("curve.png");
+        learning_curve(&p, &png, "test", 20).unwrap();
+        assert!(std::fs::metadata(&png).unwrap().len() > 1000);
+        std::fs::write(&p, "wall_s,actor,episode,return\n0.1,0,0,x\n").unwrap();
+        let e = read_returns(&p).unwrap_err().to_string();
+        assert!(e.contains("line 2"), "{e}");
+        std::fs::write(&p, "a,b\n").unwrap();
+        assert!(read_returns(&p).unwrap_err().to_string().contains("\"return\""));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,89 @@
+//! Live progress on stderr: a bar on a terminal, a plain line every few seconds
+//! otherwise (CI logs, pipes).
+
+use std::io::IsTerminal;
+use std::time::{Duration, Instant};
+
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// A snapshot of the run for display.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Status {
+    /// Env steps so far.
+    pub env_steps: u64,
+    /// Episodes so far.
+    pub episodes: u64,
+    /// Mean return of the last 20 episodes.
+    pub mean_return_20: f64,
+    /// Learner updates so far.
+    pub updates: u64,
+    /// Current ε.
+    pub epsilon: f64,
+    /// Last greedy evaluation's mean, if any.
+    pub last_eval: Option<f64>,
+}
+
+/// Progress display; `total` is in env steps when known.
+#[derive(Debug)]
+pub struct Progress {
+    bar: Option<ProgressBar>,
+    start: Instant,
+    last_line: Instant,
+    every: Duration,
+}
+
+impl Progress {
+    /// A bar if stderr is a terminal, else periodic lines.
+    pub fn new(total_env_steps: Option<u64>) -> Self {
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let bar = match total_env_steps {
+                Some(n) => ProgressBar::new(n),
+                None => ProgressBar::new_spinner(),
+            };
+            let template = "{elapsed_precise} [{bar:30}] {pos}/{len} steps {msg}";
+            if let Ok(style) = ProgressStyle::with_template(template) {
+                bar.set_style(style.progress_chars("=> "));
+            }
+            bar
+        });
+        let now = Instant::now();
+        Self { bar, start: now, last_line: now, every: Duration::from_secs(5) }
+    }
+
+    fn message(&self, s: &Status) -> String {
+        let secs = self.start.elapsed().as_secs_f64().max(1e-9);
+        let eval = s.last_eval.map(|e| format!(" eval {e:.1}")).unwrap_or_default();
+        format!(
+            "ep {} ret20 {:.1} eps {:.3} upd {} ({:.0} steps/s, {:.0} upd/s){eval}",
+            s.episodes,
+            s.mean_return_20,
+            s.epsilon,
+            s.updates,
+            s.env_steps as f64 / secs,
+            s.updates as f64 / secs
+        )
+    }
+
+    /// Shows `s` (cheap: call it every episode).
+    pub fn update(&mut self, s: &Status) {
+        match &self.bar {
+            Some(bar) => {
+                bar.set_position(s.env_steps);
+                bar.set_message(self.message(s));
+            }
+            None if self.last_line.elapsed() >= self.every => {
+                self.last_line = Instant::now();
+                eprintln!("[{:>6.1}s] steps {} {}", self.start.elapsed().as_secs_f64(), s.env_steps, self.message(s));
+            }
+            None => {}
+        }
+    }
+
+    /// Clears the bar and prints a last line.
+    pub fn finish(&mut self, s: &Status) {
+        if let Some(bar) = self.bar.take() {
+            bar.finish_and_clear();
+        }
+        eprintln!("[{:>6.1}s] done: steps {} {}", self.start.elapsed().as_secs_f64(), s.env_steps, self.message(s));
+    }
+}

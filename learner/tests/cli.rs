@@ -1,0 +1,145 @@
+//! The `learner` binary: flag validation, inline run outputs, determinism, plotting.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn learner(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_learner")).args(args).output().expect("spawn learner")
+}
+
+struct Dir(PathBuf);
+impl Dir {
+    fn new(tag: &str) -> Self {
+        let p = std::env::temp_dir().join(format!("zc-dqn-cli-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&p);
+        Self(p)
+    }
+    fn s(&self) -> &str {
+        self.0.to_str().unwrap()
+    }
+}
+impl Drop for Dir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn short_run(out: &str, seed: &str) -> Output {
+    learner(&[
+        "train",
+        "--inline",
+        "--quiet",
+        "--seed",
+        seed,
+        "--env-steps",
+        "2500",
+        "--learning-starts",
+        "300",
+        "--eval-every",
+        "1000",
+        "--eval-episodes",
+        "3",
+        "--out",
+        out,
+    ])
+}
+
+/// metrics.csv without the wall-clock column.
+fn episodes(dir: &Path) -> Vec<String> {
+    std::fs::read_to_string(dir.join("metrics.csv"))
+        .unwrap()
+        .lines()
+        .map(|l| l.split_once(',').unwrap().1.to_string())
+        .collect()
+}
+
+#[test]
+fn bad_flags_exit_2_naming_the_flag() {
+    for (args, needle) in [
+        (&["--batch", "512", "--buffer", "300"][..], "--batch"),
+        (&["--frames", "0"][..], "--frames"),
+        (&["--epsilon", "1.5"][..], "--epsilon"),
+        (&["--hidden", "64,0"][..], "--hidden"),
+        (&["--hidden", "64,x"][..], "--hidden"),
+        (&["--algo", "sarsa"][..], "--algo"),
+        (&["--epsilon-decay", "0.9,0.05"][..], "--epsilon-decay"),
+        (&["--updates-per-step", "0"][..], "--updates-per-step"),
+    ] {
+        let mut full = vec!["train", "--inline"];
+        full.extend_from_slice(args);
+        let out = learner(&full);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}
+
+#[test]
+fn inline_run_writes_its_run_directory() {
+    let dir = Dir::new("outputs");
+    let out = short_run(dir.s(), "3");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let metrics = std::fs::read_to_string(dir.0.join("metrics.csv")).unwrap();
+    let mut lines = metrics.lines();
+    assert_eq!(lines.next(), Some("wall_s,actor,episode,return,length,epsilon,policy_version,updates"));
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert!(rows.len() > 20);
+    // Episode numbers run 0, 1, 2, ... and lengths add up to the env steps of finished episodes.
+    for (i, r) in rows.iter().enumerate() {
+        assert_eq!(r[2], i.to_string());
+        assert_eq!(r[3].parse::<f64>().unwrap(), r[4].parse::<f64>().unwrap());
+    }
+    let steps_in_rows: u64 = rows.iter().map(|r| r[4].parse::<u64>().unwrap()).sum();
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.0.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["env_steps"], 2500);
+    assert!(steps_in_rows <= 2500 && steps_in_rows > 2000);
+    // 2500 steps, training from the 300th: 2201 updates at one update per step.
+    assert_eq!(summary["updates"], 2201);
+    assert_eq!(summary["transitions_dropped"], 0);
+    assert_eq!(summary["episodes"].as_u64().unwrap() as usize, rows.len());
+    assert!(summary["eval_mean_return"].as_f64().unwrap() >= 1.0);
+    let evals = std::fs::read_to_string(dir.0.join("evals.csv")).unwrap();
+    assert_eq!(evals.lines().count(), 1 + 2);
+    let config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.0.join("config.json")).unwrap()).unwrap();
+    assert_eq!(config["train"]["run"]["seed"], 3);
+    assert_eq!(config["layout"], serde_json::json!([4, 64, 64, 2]));
+    assert!(std::fs::metadata(dir.0.join("learning_curve.png")).unwrap().len() > 1000);
+}
+
+#[test]
+fn same_seed_same_episodes() {
+    let (a, b, c) = (Dir::new("det-a"), Dir::new("det-b"), Dir::new("det-c"));
+    for (d, seed) in [(&a, "11"), (&b, "11"), (&c, "12")] {
+        let out = short_run(d.s(), seed);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    }
+    assert_eq!(episodes(&a.0), episodes(&b.0));
+    assert_ne!(episodes(&a.0), episodes(&c.0));
+}
+
+#[test]
+fn original_preset_is_recorded() {
+    let dir = Dir::new("preset");
+    let out = learner(&["train", "--inline", "--quiet", "--preset", "original", "--episodes", "3", "--out", dir.s()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.0.join("config.json")).unwrap()).unwrap();
+    assert_eq!(config["layout"], serde_json::json!([16, 200, 200, 200, 200, 200, 2]));
+    assert_eq!(config["epsilon"], serde_json::json!({"kind": "constant", "epsilon": 0.09}));
+    assert_eq!(config["train"]["dqn"]["optimizer"], "rmsprop");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.0.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["episodes"], 3);
+    assert_eq!(summary["algo"], "dqn");
+}
+
+#[test]
+fn plot_reports_a_missing_run() {
+    let out = learner(&["plot", "--run", "/nonexistent/zc-dqn"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("metrics.csv") && !err.contains("panicked"), "{err}");
+}

@@ -1,0 +1,78 @@
+//! Frame stacking: the observation is the last `k` CartPole states concatenated,
+//! oldest first, as Gym's `FrameStack` did for the original study. At reset the
+//! stack is filled with the initial state repeated `k` times.
+
+use crate::cartpole::STATE_DIM;
+
+/// A ring of the last `k` states, read out oldest first.
+#[derive(Debug, Clone)]
+pub struct FrameStack {
+    k: usize,
+    /// `k` states laid out oldest first; `push` shifts by one state.
+    buf: Vec<f32>,
+}
+
+impl FrameStack {
+    /// A stack of `k ≥ 1` states, all zero until [`FrameStack::reset`].
+    ///
+    /// # Panics
+    /// If `k == 0` (configs are validated before this is reached).
+    pub fn new(k: usize) -> Self {
+        assert!(k >= 1, "frame stack needs k >= 1");
+        Self { k, buf: vec![0.0; k * STATE_DIM] }
+    }
+
+    /// Number of stacked states.
+    pub fn k(&self) -> usize {
+        self.k
+    }
+
+    /// Length of the stacked observation, `k · 4`.
+    pub fn dim(&self) -> usize {
+        self.buf.len()
+    }
+
+    /// Fills every slot with `state` (start of an episode).
+    pub fn reset(&mut self, state: &[f32; STATE_DIM]) {
+        for chunk in self.buf.chunks_exact_mut(STATE_DIM) {
+            chunk.copy_from_slice(state);
+        }
+    }
+
+    /// Drops the oldest state and appends `state` as the newest.
+    pub fn push(&mut self, state: &[f32; STATE_DIM]) {
+        self.buf.copy_within(STATE_DIM.., 0);
+        let n = self.buf.len();
+        self.buf[n - STATE_DIM..].copy_from_slice(state);
+    }
+
+    /// The stacked observation, oldest state first.
+    pub fn as_slice(&self) -> &[f32] {
+        &self.buf
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reset_repeats_and_push_shifts() {
+        let mut fs = FrameStack::new(3);
+        fs.reset(&[1.0, 2.0, 3.0, 4.0]);
+        assert_eq!(fs.as_slice(), &[1., 2., 3., 4., 1., 2., 3., 4., 1., 2., 3., 4.]);
+        fs.push(&[5.0, 6.0, 7.0, 8.0]);
+        assert_eq!(fs.as_slice(), &[1., 2., 3., 4., 1., 2., 3., 4., 5., 6., 7., 8.]);
+        fs.push(&[9.0, 9.0, 9.0, 9.0]);
+        assert_eq!(fs.as_slice(), &[1., 2., 3., 4., 5., 6., 7., 8., 9., 9., 9., 9.]);
+        assert_eq!(fs.dim(), 12);
+    }
+
+    #[test]
+    fn single_frame_is_the_state() {
+        let mut fs = FrameStack::new(1);
+        fs.reset(&[1.0, 2.0, 3.0, 4.0]);
+        fs.push(&[5.0, 6.0, 7.0, 8.0]);
+        assert_eq!(fs.as_slice(), &[5.0, 6.0, 7.0, 8.0]);
+    }
+}

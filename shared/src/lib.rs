@@ -1,0 +1,25 @@
+//! # shared
+//!
+//! What both process roles use, and nothing about transport:
+//!
+//! - [`cartpole`]: [`cartpole::CartPole`], a faithful port of Gymnasium's CartPole-v1.
+//! - [`frames`]: [`frames::FrameStack`], the last `k` states as one observation.
+//! - [`mlp`]: [`mlp::Mlp`], a ReLU MLP on nalgebra whose parameters are one flat `f32`
+//!   buffer, with a hand-written backward pass.
+//! - [`optim`]: [`optim::Optimizer`] (RMSprop, Adam) and gradient clamping.
+//! - [`schedule`]: exploration schedules as pure functions.
+//! - [`transition`]: [`transition::Transition`], what an actor emits per step.
+//! - [`config`]: [`config::TrainConfig`], the typed run configuration.
+//!
+//! Data flow: an actor steps a `CartPole`, stacks frames, picks actions with its copy
+//! of the `Mlp` and emits `Transition`s; the learner rebuilds the stacks, trains its
+//! `Mlp` with an `Optimizer`, and hands the flat parameter buffer back to actors.
+#![deny(missing_docs)]
+
+pub mod cartpole;
+pub mod config;
+pub mod frames;
+pub mod mlp;
+pub mod optim;
+pub mod schedule;
+pub mod transition;

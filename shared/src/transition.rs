@@ -1,0 +1,46 @@
+//! The transition an actor emits for each environment step.
+//!
+//! It carries single CartPole states, not stacked observations: the learner rebuilds
+//! the frame stack per actor from `step` (0 at an episode's first step) and the
+//! states, so stacking `k` frames never multiplies what crosses the process boundary
+//! by `k`. The layout is `#[repr(C)]` with fixed-size fields only, ready to be
+//! written in place into shared memory.
+
+use crate::cartpole::STATE_DIM;
+
+/// One environment step as the actor saw it.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Transition {
+    /// Policy version (learner update count of the weights) that chose `action`.
+    pub policy_version: u64,
+    /// Actor-local episode number, from 0.
+    pub episode: u64,
+    /// Index of the actor that produced it.
+    pub actor: u32,
+    /// Step within the episode, 0 for the first step after reset.
+    pub step: u32,
+    /// State before the action.
+    pub state: [f32; STATE_DIM],
+    /// State after the action (the true final state on truncation).
+    pub next_state: [f32; STATE_DIM],
+    /// Reward received.
+    pub reward: f32,
+    /// Action taken (0 or 1).
+    pub action: u8,
+    /// 1 if the episode terminated (no bootstrap), else 0.
+    pub terminated: u8,
+    /// 1 if the episode hit the time limit (bootstrap from `next_state`), else 0.
+    pub truncated: u8,
+    /// Padding to a multiple of 8 bytes; always 0.
+    pub _pad: [u8; 1],
+}
+
+const _: () = assert!(std::mem::size_of::<Transition>() == 64);
+
+impl Transition {
+    /// Whether this step ended the episode.
+    pub fn is_last(&self) -> bool {
+        self.terminated != 0 || self.truncated != 0
+    }
+}
