@@ -9,6 +9,8 @@
 //! [`evaluate`] runs greedy episodes with a network, for periodic and final
 //! evaluation.
 
+pub mod remote;
+
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use shared::cartpole::{CartPole, StepError};
@@ -125,10 +127,11 @@ impl Actor {
             state: self.state,
             next_state: out.obs,
             reward: out.reward,
+            epsilon: epsilon as f32,
             action: action as u8,
             terminated: u8::from(out.terminated),
             truncated: u8::from(out.truncated),
-            _pad: [0],
+            _pad: [0; 5],
         };
         self.steps += 1;
         self.ret += out.reward;

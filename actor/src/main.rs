@@ -1,56 +1,114 @@
-//! `actor`: one ε-greedy CartPole actor.
+//! `actor`: one ε-greedy CartPole actor process.
 //!
-//! This build has the actor's local mode only: it steps the environment and its
-//! policy network with no transport, which is the ceiling on what one actor can
-//! produce. Connecting to a learner over shared memory comes with the
-//! multi-process system.
+//! ```text
+//! actor --run-id ID --index I        # act for the learner of run ID (config comes from it)
+//! actor --local [--env-steps N]      # no learner: env + policy throughput, transport off
+//! ```
 
 use std::process::ExitCode;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
+use actor::remote::{run_remote, ActorError, Expect, RemoteOptions};
 use actor::Actor;
 use anyhow::{Context, Result};
 use clap::Parser;
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use shared::config::{ExplorationConfig, NetworkConfig};
-use shared::mlp::Mlp;
+use shared::mlp::{Layout, Mlp};
 
-/// One ε-greedy CartPole actor (local mode: no learner, no transport).
+/// One ε-greedy CartPole actor.
 #[derive(Debug, Parser)]
 #[command(version, about)]
 struct Cli {
-    /// Env steps to take.
-    #[arg(long, default_value_t = 100_000)]
-    env_steps: u64,
-    /// Actor index (selects the RNG stream).
+    /// Run id of the learner to act for (required unless --local).
+    #[arg(long, value_name = "ID", required_unless_present = "local")]
+    run_id: Option<String>,
+    /// This actor's index, 0 ≤ I < the learner's --actors (selects its RNG stream and Ape-X ε).
     #[arg(long, default_value_t = 0)]
     index: u32,
-    /// Run seed.
+    /// Seconds to wait for the learner to appear.
+    #[arg(long, default_value_t = 10.0, value_name = "S")]
+    connect_timeout: f64,
+    /// Seconds without a learner heartbeat after which the actor exits.
+    #[arg(long, default_value_t = 3.0, value_name = "S")]
+    learner_timeout: f64,
+    /// Expected stacked frames; the actor refuses a learner that runs another value.
+    #[arg(long, value_name = "K")]
+    frames: Option<usize>,
+    /// Expected hidden widths; the actor refuses a learner with another layout.
+    #[arg(long, value_delimiter = ',', value_name = "W,W,...")]
+    hidden: Option<Vec<usize>>,
+    /// Local mode: no learner, no transport; measures env + policy steps/s.
+    #[arg(long)]
+    local: bool,
+    /// Local mode: env steps to take.
+    #[arg(long, default_value_t = 100_000)]
+    env_steps: u64,
+    /// Local mode: seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    #[command(flatten)]
-    network: NetworkConfig,
     #[command(flatten)]
     exploration: ExplorationConfig,
 }
 
+fn usage_error(msg: impl std::fmt::Display) -> Result<ExitCode> {
+    eprintln!("error: {msg}");
+    Ok(ExitCode::from(2))
+}
+
 fn run() -> Result<ExitCode> {
     let cli = Cli::parse();
-    let checked = cli.network.layout().and_then(|l| cli.exploration.schedule().map(|s| (l, s)));
-    let (layout, schedule) = match checked {
-        Ok(v) if cli.network.frames > 0 && cli.env_steps > 0 => v,
-        Ok(_) => {
-            eprintln!("error: --frames and --env-steps must be >= 1");
-            return Ok(ExitCode::from(2));
+    if cli.frames == Some(0) {
+        return usage_error("invalid value 0 for --frames: K >= 1 stacked states");
+    }
+    let expected_layout = match &cli.hidden {
+        Some(h) => match Layout::new(4 * cli.frames.unwrap_or(1), h, 2) {
+            Ok(l) => Some(l),
+            Err(_) => return usage_error("invalid value for --hidden: a comma-separated list of positive widths"),
+        },
+        None => None,
+    };
+    if cli.local {
+        return local(&cli);
+    }
+    if !(cli.connect_timeout > 0.0 && cli.learner_timeout > 0.0) {
+        return usage_error("--connect-timeout and --learner-timeout must be > 0 seconds");
+    }
+    let run_id = cli.run_id.clone().unwrap_or_default();
+    // A layout is only checked when both --frames and --hidden were given (the input width needs frames).
+    let expect = Expect { frames: cli.frames, layout: expected_layout.filter(|_| cli.frames.is_some()) };
+    let opts = RemoteOptions {
+        connect_timeout: Duration::from_secs_f64(cli.connect_timeout),
+        learner_timeout: Duration::from_secs_f64(cli.learner_timeout),
+    };
+    match run_remote(&run_id, cli.index, &expect, &opts) {
+        Ok(report) => {
+            println!("{}", serde_json::to_string(&report).context("report")?);
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(e @ ActorError::Mismatch { .. }) => {
+            eprintln!("actor {}: error: {e}", cli.index);
+            Ok(ExitCode::from(3))
         }
         Err(e) => {
-            eprintln!("error: {e}");
-            return Ok(ExitCode::from(2));
+            eprintln!("actor {}: error: {e}", cli.index);
+            Ok(ExitCode::FAILURE)
         }
+    }
+}
+
+fn local(cli: &Cli) -> Result<ExitCode> {
+    let network = NetworkConfig { hidden: cli.hidden.clone().unwrap_or(vec![64, 64]), frames: cli.frames.unwrap_or(1) };
+    let (layout, schedule) = match network.layout().and_then(|l| cli.exploration.schedule().map(|s| (l, s))) {
+        Ok(v) => v,
+        Err(e) => return usage_error(e),
     };
+    if cli.env_steps == 0 {
+        return usage_error("invalid value 0 for --env-steps: N >= 1");
+    }
     let policy = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(cli.seed));
-    let mut actor = Actor::new(cli.index, cli.seed, cli.network.frames, policy, schedule);
+    let mut actor = Actor::new(cli.index, cli.seed, network.frames, policy, schedule);
     let start = Instant::now();
     let mut episodes = 0u64;
     for _ in 0..cli.env_steps {

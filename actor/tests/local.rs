@@ -4,8 +4,10 @@ use std::process::Command;
 
 #[test]
 fn local_mode_reports_throughput() {
-    let out =
-        Command::new(env!("CARGO_BIN_EXE_actor")).args(["--env-steps", "3000", "--frames", "2"]).output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_actor"))
+        .args(["--local", "--env-steps", "3000", "--frames", "2"])
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["env_steps"], 3000);
@@ -16,7 +18,7 @@ fn local_mode_reports_throughput() {
 
 #[test]
 fn bad_flags_exit_2_with_the_flag_named() {
-    let out = Command::new(env!("CARGO_BIN_EXE_actor")).args(["--hidden", "64,0"]).output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_actor")).args(["--local", "--hidden", "64,0"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--hidden"));
 }

@@ -176,7 +176,8 @@ impl DqnLearner {
         self.ingest.skipped()
     }
 
-    /// Mean of (update count at training − policy version that acted) over all trained samples.
+    /// Mean policy lag: learner updates done when a transition was taken in, minus the
+    /// version of the weights that chose its action, averaged over transitions.
     pub fn mean_policy_lag(&self) -> f64 {
         if self.lag_count == 0 {
             0.0
@@ -198,6 +199,8 @@ impl DqnLearner {
     /// refreshes the target on the episode rule), and earns replay-ratio credit.
     pub fn observe(&mut self, t: &Transition) {
         self.transitions += 1;
+        self.lag_sum += self.updates.saturating_sub(t.policy_version) as f64;
+        self.lag_count += 1;
         if self.ingest.stack(t, &mut self.obs, &mut self.next_obs) {
             let done = t.terminated != 0 || (self.cfg.truncation_as_terminal && t.truncated != 0);
             self.replay.push(StackedRef {
@@ -297,10 +300,6 @@ impl DqnLearner {
                 *g += h;
             }
         }
-        for &v in &self.batch.policy_versions {
-            self.lag_sum += self.updates.saturating_sub(v) as f64;
-        }
-        self.lag_count += n as u64;
         let grad = &mut self.shards[0].grad;
         if self.cfg.grad_clamp > 0.0 {
             clamp_gradients(grad, self.cfg.grad_clamp);

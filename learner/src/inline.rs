@@ -24,9 +24,9 @@ use crate::output::{write_json, CsvLog, EVALS_HEADER, METRICS_HEADER};
 use crate::progress::{Progress, Status};
 
 /// Seed stream of the learner's network initialisation and sampling.
-const LEARNER_STREAM: u64 = 0;
+pub(crate) const LEARNER_STREAM: u64 = 0;
 /// Seed stream of evaluation episodes (actors use 1 + index).
-const EVAL_STREAM: u64 = 1 << 32;
+pub(crate) const EVAL_STREAM: u64 = 1 << 32;
 
 /// Errors of an inline run.
 #[derive(Debug, thiserror::Error)]
@@ -94,6 +94,12 @@ pub struct Summary {
     pub solved_at_env_steps: Option<u64>,
     /// Episodes at that evaluation.
     pub solved_at_episode: Option<u64>,
+    /// Transition batches refused as malformed (bad count, actor index or protocol).
+    pub malformed_batches: u64,
+    /// Why training stopped: `limit`, `solved` or `signal`.
+    pub stop_reason: &'static str,
+    /// Run id of a multi-process run.
+    pub run_id: Option<String>,
 }
 
 /// The default run directory name: `runs/cartpole__<algo>__<seed>__<unix time>`.
@@ -171,6 +177,7 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
                 updates: learner.updates(),
                 epsilon: actor.epsilon(),
                 last_eval: status.last_eval,
+                policy_lag: None,
             };
             if let Some(p) = progress.as_mut() {
                 p.update(&status);
@@ -227,6 +234,9 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
         solved_at_s: solved.map(|s| s.0),
         solved_at_env_steps: solved.map(|s| s.1),
         solved_at_episode: solved.map(|s| s.2),
+        malformed_batches: 0,
+        stop_reason: if solved.is_some() && cfg.run.until_solved { "solved" } else { "limit" },
+        run_id: None,
     };
     let summary_path = out.join("summary.json");
     write_json(&summary_path, &summary).map_err(io_err(&summary_path))?;

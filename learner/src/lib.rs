@@ -12,6 +12,7 @@
 //! Data flow: `Transition` → `Ingest` (stack) → `ReplayBuffer` → `DqnLearner::update`
 //! → online parameters → the actor's policy.
 
+pub mod distributed;
 pub mod dqn;
 pub mod ingest;
 pub mod inline;

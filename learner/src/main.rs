@@ -7,11 +7,12 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
+use learner::distributed::{run_id, run_learner};
 use learner::inline::{default_out_dir, run_inline};
 use learner::plot::learning_curve;
-use shared::config::TrainConfig;
+use shared::config::{DistributedConfig, TrainConfig};
 
 /// DQN and Double DQN on CartPole-v1: the learner process.
 #[derive(Debug, Parser)]
@@ -49,6 +50,8 @@ struct TrainArgs {
     quiet: bool,
     #[command(flatten)]
     config: TrainConfig,
+    #[command(flatten)]
+    distributed: DistributedConfig,
 }
 
 fn run() -> Result<ExitCode> {
@@ -63,12 +66,27 @@ fn run() -> Result<ExitCode> {
                 eprintln!("error: {e}");
                 return Ok(ExitCode::from(2));
             }
-            if !args.inline {
-                bail!("only --inline training is available in this build: the multi-process actor-learner mode is not built yet");
+            if let Err(e) = args.distributed.validate() {
+                eprintln!("error: {e}");
+                return Ok(ExitCode::from(2));
             }
-            let out = args.config.run.out.clone().unwrap_or_else(|| default_out_dir(&args.config));
-            let summary = run_inline(&args.config, &out, !args.quiet)
-                .with_context(|| format!("inline training into {}", out.display()))?;
+            let (summary, out) = if args.inline {
+                let out = args.config.run.out.clone().unwrap_or_else(|| default_out_dir(&args.config));
+                let summary = run_inline(&args.config, &out, !args.quiet)
+                    .with_context(|| format!("inline training into {}", out.display()))?;
+                (summary, out)
+            } else {
+                let id = run_id(&args.distributed);
+                let out = args.config.run.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(&id));
+                eprintln!(
+                    "learner: run id {id}, waiting for {} actor(s); output in {}",
+                    args.distributed.actors,
+                    out.display()
+                );
+                let summary = run_learner(&args.config, &args.distributed, &id, &out, !args.quiet)
+                    .with_context(|| format!("learner of run {id} into {}", out.display()))?;
+                (summary, out)
+            };
             plot_run(&out, 20)?;
             println!(
                 "{}: {} episodes, {} env steps, {} updates in {:.1}s; greedy eval {:.1}; solved at {}",

@@ -21,6 +21,8 @@ pub struct Status {
     pub epsilon: f64,
     /// Last greedy evaluation's mean, if any.
     pub last_eval: Option<f64>,
+    /// Mean policy lag in updates (multi-process runs).
+    pub policy_lag: Option<f64>,
 }
 
 /// Progress display; `total` is in env steps when known.
@@ -53,11 +55,12 @@ impl Progress {
     fn message(&self, s: &Status) -> String {
         let secs = self.start.elapsed().as_secs_f64().max(1e-9);
         let eval = s.last_eval.map(|e| format!(" eval {e:.1}")).unwrap_or_default();
+        let lag = s.policy_lag.map(|l| format!(" lag {l:.0}")).unwrap_or_default();
+        let eps = if s.epsilon.is_nan() { String::new() } else { format!(" eps {:.3}", s.epsilon) };
         format!(
-            "ep {} ret20 {:.1} eps {:.3} upd {} ({:.0} steps/s, {:.0} upd/s){eval}",
+            "ep {} ret20 {:.1}{eps} upd {} ({:.0} steps/s, {:.0} upd/s){lag}{eval}",
             s.episodes,
             s.mean_return_20,
-            s.epsilon,
             s.updates,
             s.env_steps as f64 / secs,
             s.updates as f64 / secs

@@ -62,9 +62,12 @@ impl NetworkConfig {
 #[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
 pub struct ExplorationConfig {
     /// Constant ε (the original study: 0.09).
-    #[arg(long, value_name = "EPS", conflicts_with_all = ["epsilon_decay", "epsilon_linear"])]
+    #[arg(long, value_name = "EPS", conflicts_with_all = ["epsilon_decay", "epsilon_linear", "epsilon_apex"])]
     pub epsilon: Option<f64>,
-    /// Exponential decay END + (START−END)·exp(−steps/DECAY), the original's "dynamic ε".
+    /// Ape-X per-actor constant ε_i = 0.4^(1 + 7·i/(N−1)) over the N actors (multi-process runs).
+    #[arg(long, conflicts_with_all = ["epsilon_decay", "epsilon_linear"])]
+    pub epsilon_apex: bool,
+    /// Exponential decay END + (START−END)·exp(−steps/DECAY), the original's "dynamic ε" (steps counted per actor).
     #[arg(long, value_name = "START,END,DECAY", value_delimiter = ',', conflicts_with = "epsilon_linear")]
     pub epsilon_decay: Option<Vec<f64>>,
     /// Linear decay from START to END over STEPS env steps, then flat [default: 1.0,0.05,10000].
@@ -84,6 +87,10 @@ impl ExplorationConfig {
         };
         if let Some(e) = self.epsilon {
             return Ok(EpsilonSchedule::Constant { epsilon: prob("--epsilon", e)? });
+        }
+        if self.epsilon_apex {
+            // Actor 0's value; each actor derives its own from its index (see `wire`).
+            return Ok(EpsilonSchedule::Constant { epsilon: APEX_BASE });
         }
         if let Some(v) = &self.epsilon_decay {
             let (start, end, decay) = triple(v, "--epsilon-decay")?;
@@ -110,6 +117,11 @@ impl ExplorationConfig {
         })
     }
 }
+
+/// Ape-X's base ε.
+pub const APEX_BASE: f64 = 0.4;
+/// Ape-X's α.
+pub const APEX_ALPHA: f64 = 7.0;
 
 fn triple(v: &[f64], flag: &'static str) -> Result<(f64, f64, f64), ConfigError> {
     match v {
@@ -332,6 +344,54 @@ impl RunConfig {
     }
 }
 
+/// The multi-process system: run identity, actor count and transport knobs.
+#[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
+pub struct DistributedConfig {
+    /// Run id; every shared-memory service name is prefixed with it [default: random].
+    #[arg(long, value_name = "ID")]
+    pub run_id: Option<String>,
+    /// Actor processes the learner serves (they are started separately, e.g. by scripts/train.sh).
+    #[arg(long, default_value_t = 2, value_name = "N")]
+    pub actors: u32,
+    /// Transitions per shared-memory sample; a batch is also sent at every episode end.
+    #[arg(long, default_value_t = 16, value_name = "N")]
+    pub send_batch: u32,
+    /// Publish the online weights every N learner updates.
+    #[arg(long, default_value_t = 10, value_name = "N")]
+    pub publish_every: u64,
+    /// Transitions an actor may have in flight beyond what the learner has taken in.
+    #[arg(long, default_value_t = 64, value_name = "N")]
+    pub window: u64,
+}
+
+impl DistributedConfig {
+    /// Checks every value, naming the first bad one.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let max_actors = crate::wire::MAX_ACTORS as u32 - 4;
+        if self.actors == 0 || self.actors > max_actors {
+            return Err(invalid("--actors", self.actors, format!("1 to {max_actors} actors")));
+        }
+        let max_batch = crate::wire::MAX_SEND_BATCH as u32;
+        if self.send_batch == 0 || self.send_batch > max_batch {
+            return Err(invalid("--send-batch", self.send_batch, format!("1 to {max_batch}")));
+        }
+        if self.publish_every == 0 {
+            return Err(invalid("--publish-every", 0, "N >= 1"));
+        }
+        if self.window > 4096 {
+            return Err(invalid("--window", self.window, "at most 4096 transitions"));
+        }
+        if self.window < u64::from(self.send_batch) {
+            return Err(invalid("--window", self.window, format!("at least --send-batch ({})", self.send_batch)));
+        }
+        if let Some(id) = &self.run_id {
+            crate::transport::Names::new(id)
+                .map_err(|_| invalid("--run-id", id, "1 to 64 letters, digits, '-' or '_'"))?;
+        }
+        Ok(())
+    }
+}
+
 /// A named set of hyperparameters.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -368,7 +428,7 @@ impl TrainConfig {
     pub fn apply_preset(&mut self, matches: &ArgMatches) {
         let Some(Preset::Original) = self.preset else { return };
         let unset = |id: &str| matches.value_source(id) != Some(ValueSource::CommandLine);
-        let explored = ["epsilon", "epsilon_decay", "epsilon_linear"].iter().any(|id| !unset(id));
+        let explored = ["epsilon", "epsilon_decay", "epsilon_linear", "epsilon_apex"].iter().any(|id| !unset(id));
         if unset("hidden") {
             self.network.hidden = vec![200; 5];
         }

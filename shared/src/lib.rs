@@ -23,3 +23,5 @@ pub mod mlp;
 pub mod optim;
 pub mod schedule;
 pub mod transition;
+pub mod transport;
+pub mod wire;

@@ -169,6 +169,10 @@ impl Workspace {
     }
 }
 
+/// Batches up to this size go through nalgebra's matrix-vector code in the
+/// forward pass (contiguous operands only, where it is correct and fastest).
+const SMALL_BATCH: usize = 4;
+
 /// `c ← α·a·b + β·c` on nalgebra views of any strides, through `matrixmultiply`.
 ///
 /// nalgebra's own `gemm` does the same for matrices whose every dimension exceeds 5
@@ -296,7 +300,12 @@ impl Mlp {
             for mut col in z.column_iter_mut() {
                 col.copy_from(&bias);
             }
-            gemm(1.0, &w, &x, 1.0, &mut z);
+            if batch <= SMALL_BATCH {
+                // Acting (batch 1): nalgebra's gemv path beats packing for matrixmultiply.
+                z.gemm(1.0, &w, &x, 1.0);
+            } else {
+                gemm(1.0, &w, &x, 1.0, &mut z);
+            }
             if l < last {
                 z.apply(|v| *v = v.max(0.0));
             }

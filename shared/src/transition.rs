@@ -6,11 +6,14 @@
 //! by `k`. The layout is `#[repr(C)]` with fixed-size fields only, ready to be
 //! written in place into shared memory.
 
+use iceoryx2::prelude::ZeroCopySend;
+
 use crate::cartpole::STATE_DIM;
 
 /// One environment step as the actor saw it.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("zcdqn::Transition")]
 pub struct Transition {
     /// Policy version (learner update count of the weights) that chose `action`.
     pub policy_version: u64,
@@ -26,6 +29,8 @@ pub struct Transition {
     pub next_state: [f32; STATE_DIM],
     /// Reward received.
     pub reward: f32,
+    /// ε the actor used for this step.
+    pub epsilon: f32,
     /// Action taken (0 or 1).
     pub action: u8,
     /// 1 if the episode terminated (no bootstrap), else 0.
@@ -33,10 +38,10 @@ pub struct Transition {
     /// 1 if the episode hit the time limit (bootstrap from `next_state`), else 0.
     pub truncated: u8,
     /// Padding to a multiple of 8 bytes; always 0.
-    pub _pad: [u8; 1],
+    pub _pad: [u8; 5],
 }
 
-const _: () = assert!(std::mem::size_of::<Transition>() == 64);
+const _: () = assert!(std::mem::size_of::<Transition>() == 72);
 
 impl Transition {
     /// Whether this step ended the episode.

@@ -1,0 +1,453 @@
+//! The learner process of the multi-process system.
+//!
+//! Actors publish transition batches into shared memory; this loop takes them in
+//! only as fast as the replay ratio allows (`--updates-per-step`), so the ratio is
+//! exact whatever the actor count: when actors produce faster than the learner
+//! trains, their credit runs out and they block (see `shared::transport`), nothing
+//! is dropped. Every `--publish-every` updates the online weights go out as one
+//! shared-memory sample. Greedy evaluations run on their own thread on a snapshot of
+//! the weights, so they never stall training.
+//!
+//! Reading order: [`run_learner`] sets up ports, config and the evaluator, then loops
+//! ingest → train → publish → control → evaluate → stop checks → wait.
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use actor::{derive_seed, evaluate};
+use crossbeam::channel::{self, Receiver, Sender, TryRecvError};
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use shared::config::{DistributedConfig, TrainConfig, APEX_ALPHA, APEX_BASE};
+use shared::mlp::{Layout, Mlp};
+use shared::schedule::EpsilonSchedule;
+use shared::transport::{random_run_id, Capacity, LearnerPorts, Names, TransportError};
+use shared::wire::{
+    schedule_kind, Control, TransitionBatch, WireConfig, BATCH_FINAL, MAX_ACTORS, MAX_LAYER_SIZES, PROTOCOL_VERSION,
+};
+
+use crate::dqn::DqnLearner;
+use crate::inline::{Summary, EVAL_STREAM, LEARNER_STREAM};
+use crate::output::{write_json, CsvLog, EVALS_HEADER, METRICS_HEADER};
+use crate::progress::{Progress, Status};
+
+/// Errors of a multi-process learner run.
+#[derive(Debug, thiserror::Error)]
+pub enum LearnerError {
+    /// The configuration is invalid.
+    #[error(transparent)]
+    Config(#[from] shared::config::ConfigError),
+    /// Shared-memory transport failed.
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    /// A file of the run directory could not be written.
+    #[error("cannot write {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The layout does not fit the wire config.
+    #[error("--hidden gives {0} layer sizes; at most {MAX_LAYER_SIZES} fit the wire config")]
+    TooManyLayers(usize),
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> LearnerError + '_ {
+    move |source| LearnerError::Io { path: path.to_owned(), source }
+}
+
+/// The run id to use: the given one or a fresh random one.
+pub fn run_id(dist: &DistributedConfig) -> String {
+    dist.run_id.clone().unwrap_or_else(random_run_id)
+}
+
+/// The config actors receive.
+pub fn wire_config(cfg: &TrainConfig, dist: &DistributedConfig, layout: &Layout) -> Result<WireConfig, LearnerError> {
+    if layout.sizes().len() > MAX_LAYER_SIZES {
+        return Err(LearnerError::TooManyLayers(layout.sizes().len()));
+    }
+    let mut sizes = [0u32; MAX_LAYER_SIZES];
+    for (d, s) in sizes.iter_mut().zip(layout.sizes()) {
+        *d = *s as u32;
+    }
+    let (kind, eps) = if cfg.exploration.epsilon_apex {
+        (schedule_kind::APEX, [APEX_BASE, APEX_ALPHA, 0.0])
+    } else {
+        match cfg.exploration.schedule()? {
+            EpsilonSchedule::Constant { epsilon } => (schedule_kind::CONSTANT, [epsilon, 0.0, 0.0]),
+            EpsilonSchedule::Exponential { start, end, decay } => (schedule_kind::EXPONENTIAL, [start, end, decay]),
+            EpsilonSchedule::Linear { start, end, duration } => (schedule_kind::LINEAR, [start, end, duration as f64]),
+        }
+    };
+    Ok(WireConfig {
+        protocol: PROTOCOL_VERSION,
+        frames: cfg.network.frames as u32,
+        num_sizes: layout.sizes().len() as u32,
+        num_actors: dist.actors,
+        sizes,
+        fingerprint: layout.fingerprint(),
+        seed: cfg.run.seed,
+        schedule_kind: kind,
+        send_batch: dist.send_batch,
+        eps,
+        window: dist.window,
+    })
+}
+
+/// Per-actor bookkeeping on the learner side.
+#[derive(Debug, Clone, Default)]
+struct ActorBook {
+    received: u64,
+    /// Highest `sent_total` seen: the credit handed back.
+    acked: u64,
+    /// `sent_total` of the final batch, once it came.
+    final_sent: Option<u64>,
+    /// Return of the episode in progress.
+    ret: f64,
+    next_seq: u64,
+    lost_batches: u64,
+}
+
+/// Takes batches in: validates them, stacks and stores their transitions, logs
+/// finished episodes, and books each actor's credit.
+struct Intake {
+    books: Vec<ActorBook>,
+    malformed: u64,
+    last20: VecDeque<f64>,
+    metrics: CsvLog,
+    metrics_path: PathBuf,
+    io_error: Option<LearnerError>,
+}
+
+impl Intake {
+    /// Returns false for a malformed batch (counted and dropped, never trusted).
+    fn ingest(&mut self, b: &TransitionBatch, learner: &mut DqnLearner, wall: f64) -> bool {
+        let (Some(items), Some(book)) = (b.transitions(), self.books.get_mut(b.actor as usize)) else {
+            self.malformed += 1;
+            return false;
+        };
+        if b.protocol != PROTOCOL_VERSION {
+            self.malformed += 1;
+            return false;
+        }
+        book.lost_batches += b.seq.saturating_sub(book.next_seq);
+        book.next_seq = b.seq + 1;
+        for t in items {
+            learner.observe(t);
+            book.ret += f64::from(t.reward);
+            if t.is_last() {
+                if self.last20.len() == 20 {
+                    self.last20.pop_front();
+                }
+                self.last20.push_back(book.ret);
+                let row = self.metrics.row(&[
+                    &format!("{wall:.3}"),
+                    &b.actor,
+                    &t.episode,
+                    &book.ret,
+                    &(t.step + 1),
+                    &format!("{:.5}", t.epsilon),
+                    &t.policy_version,
+                    &learner.updates(),
+                ]);
+                if let Err(source) = row {
+                    self.io_error.get_or_insert(LearnerError::Io { path: self.metrics_path.clone(), source });
+                }
+                book.ret = 0.0;
+            }
+        }
+        book.received += u64::from(b.count);
+        book.acked = book.acked.max(b.sent_total);
+        if b.flags & BATCH_FINAL != 0 {
+            book.final_sent = Some(b.sent_total);
+        }
+        true
+    }
+
+    fn mean_return_20(&self) -> f64 {
+        if self.last20.is_empty() {
+            0.0
+        } else {
+            self.last20.iter().sum::<f64>() / self.last20.len() as f64
+        }
+    }
+}
+
+/// Greedy evaluations on their own thread.
+struct Evaluator {
+    tx: Option<Sender<(u64, Vec<f32>)>>,
+    rx: Receiver<(u64, Vec<f32>)>,
+    busy: bool,
+    handle: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Evaluator {
+    fn spawn(layout: Layout, frames: usize, episodes: u32, seed: u64) -> Self {
+        let (tx, job_rx) = channel::bounded::<(u64, Vec<f32>)>(1);
+        let (res_tx, rx) = channel::bounded::<(u64, Vec<f32>)>(1);
+        let handle = std::thread::spawn(move || {
+            let mut k = 0u64;
+            while let Ok((steps, params)) = job_rx.recv() {
+                let Ok(net) = Mlp::from_params(layout.clone(), params) else { break };
+                let ev = evaluate(&net, frames, episodes, derive_seed(seed, EVAL_STREAM + k));
+                k += 1;
+                if res_tx.send((steps, ev.returns)).is_err() {
+                    break;
+                }
+            }
+        });
+        Self { tx: Some(tx), rx, busy: false, handle: Some(handle) }
+    }
+
+    fn submit(&mut self, env_steps: u64, params: &[f32]) {
+        if let Some(tx) = &self.tx {
+            if !self.busy && tx.send((env_steps, params.to_vec())).is_ok() {
+                self.busy = true;
+            }
+        }
+    }
+
+    fn poll(&mut self) -> Option<(u64, Vec<f32>)> {
+        match self.rx.try_recv() {
+            Ok(r) => {
+                self.busy = false;
+                Some(r)
+            }
+            Err(TryRecvError::Empty | TryRecvError::Disconnected) => None,
+        }
+    }
+}
+
+impl Drop for Evaluator {
+    fn drop(&mut self) {
+        self.tx = None;
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+/// Runs the learner process into `out` and returns the summary.
+pub fn run_learner(
+    cfg: &TrainConfig,
+    dist: &DistributedConfig,
+    run_id: &str,
+    out: &Path,
+    show_progress: bool,
+) -> Result<Summary, LearnerError> {
+    cfg.validate()?;
+    dist.validate()?;
+    let layout = cfg.network.layout()?;
+    let frames = cfg.network.frames;
+    let seed = cfg.run.seed;
+    let wire = wire_config(cfg, dist, &layout)?;
+    std::fs::create_dir_all(out).map_err(io_err(out))?;
+    let config_path = out.join("config.json");
+    write_json(
+        &config_path,
+        &serde_json::json!({
+            "train": cfg, "distributed": dist, "run_id": run_id, "layout": layout.sizes(),
+            "epsilon": if cfg.exploration.epsilon_apex { serde_json::json!({"kind": "apex", "base": APEX_BASE, "alpha": APEX_ALPHA}) } else { serde_json::to_value(cfg.exploration.schedule()?).unwrap_or_default() },
+            "mode": "multiprocess",
+        }),
+    )
+    .map_err(io_err(&config_path))?;
+    let metrics_path = out.join("metrics.csv");
+    let metrics = CsvLog::create(&metrics_path, METRICS_HEADER).map_err(io_err(&metrics_path))?;
+    let evals_path = out.join("evals.csv");
+    let mut evals = CsvLog::create(&evals_path, EVALS_HEADER).map_err(io_err(&evals_path))?;
+
+    let online = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(derive_seed(seed, LEARNER_STREAM)));
+    let mut learner = DqnLearner::new(&cfg.dqn, frames, online, derive_seed(seed, LEARNER_STREAM + 7));
+    let names = Names::new(run_id)?;
+    // Episode ends flush short batches, so a window can span up to `window` samples.
+    let batches_in_flight = dist.window as usize + 2;
+    let ports = LearnerPorts::create(
+        &names,
+        Capacity { actors: dist.actors as usize, num_params: layout.num_params(), batches_in_flight },
+    )?;
+    ports.publish_config(&wire)?;
+    ports.publish_weights(0, layout.fingerprint(), learner.online().params())?;
+    let mut control = Control::default();
+    ports.publish_control(&control)?;
+    let mut evaluator = Evaluator::spawn(layout.clone(), frames, cfg.run.eval_episodes, seed);
+
+    let step_limit = cfg.run.env_step_limit();
+    let mut progress = show_progress.then(|| Progress::new(step_limit));
+    let start = Instant::now();
+    let mut intake = Intake {
+        books: vec![ActorBook::default(); MAX_ACTORS],
+        malformed: 0,
+        last20: VecDeque::with_capacity(20),
+        metrics,
+        metrics_path,
+        io_error: None,
+    };
+    let mut status = Status::default();
+    let (mut best_eval, mut solved): (Option<f64>, Option<(f64, u64, u64)>) = (None, None);
+    let mut next_eval = cfg.run.eval_every;
+    let mut last_published = 0u64;
+    let (mut last_control, mut last_cleanup) = (Instant::now(), Instant::now());
+    let mut acks_changed = false;
+
+    let mut stop_reason = "limit";
+    loop {
+        let wall = start.elapsed().as_secs_f64();
+        // 1. Ingest while no update is owed (this is what holds the replay ratio).
+        let mut got = false;
+        while learner.pending_updates() == 0 {
+            let mut any = false;
+            let received = ports.receive(|b| any = intake.ingest(b, &mut learner, wall))?;
+            if !received {
+                break;
+            }
+            got |= any;
+            acks_changed = true;
+        }
+        // 2. Train what the ratio earned.
+        let (n_updates, _) = learner.train_pending();
+        // 3. Publish weights.
+        if learner.updates() >= last_published + dist.publish_every {
+            ports.publish_weights(learner.updates(), layout.fingerprint(), learner.online().params())?;
+            last_published = learner.updates();
+        }
+        // 4. Hand credit back and show we are alive.
+        if acks_changed || last_control.elapsed() >= Duration::from_millis(100) {
+            for (slot, book) in control.acked.iter_mut().zip(&intake.books) {
+                *slot = book.acked;
+            }
+            control.heartbeat += 1;
+            control.updates = learner.updates();
+            ports.publish_control(&control)?;
+            ports.serve_late_joiners()?;
+            last_control = Instant::now();
+            acks_changed = false;
+        }
+        // 5. Evaluate on the side.
+        let env_steps = learner.transitions();
+        if cfg.run.eval_every > 0 && env_steps >= next_eval && !evaluator.busy {
+            evaluator.submit(env_steps, learner.online().params());
+            next_eval = env_steps + cfg.run.eval_every;
+        }
+        if let Some((at_steps, returns)) = evaluator.poll() {
+            let mean = returns.iter().map(|&r| f64::from(r)).sum::<f64>() / returns.len().max(1) as f64;
+            let (lo, hi) = returns.iter().fold((f32::MAX, f32::MIN), |(a, b), &r| (a.min(r), b.max(r)));
+            evals
+                .row(&[&format!("{wall:.3}"), &at_steps, &learner.updates(), &format!("{mean:.2}"), &lo, &hi])
+                .map_err(io_err(&evals_path))?;
+            best_eval = Some(best_eval.map_or(mean, |b: f64| b.max(mean)));
+            status.last_eval = Some(mean);
+            if mean >= cfg.run.solve_return && solved.is_none() {
+                solved = Some((wall, at_steps, learner.episodes()));
+                if cfg.run.until_solved {
+                    stop_reason = "solved";
+                    break;
+                }
+            }
+        }
+        if let Some(e) = intake.io_error.take() {
+            return Err(e);
+        }
+        // 6. Progress and limits.
+        status = Status {
+            env_steps,
+            episodes: learner.episodes(),
+            mean_return_20: intake.mean_return_20(),
+            updates: learner.updates(),
+            epsilon: f64::NAN,
+            last_eval: status.last_eval,
+            policy_lag: Some(learner.mean_policy_lag()),
+        };
+        if let Some(p) = progress.as_mut() {
+            p.update(&status);
+        }
+        let done_episodes = cfg.run.episodes.is_some_and(|n| learner.episodes() >= n);
+        let done_steps = step_limit.is_some_and(|n| env_steps >= n);
+        let done_time = cfg.run.max_seconds.is_some_and(|s| wall >= s);
+        if done_episodes || done_steps || done_time {
+            break;
+        }
+        if ports.termination_requested() {
+            stop_reason = "signal";
+            break;
+        }
+        if last_cleanup.elapsed() >= Duration::from_secs(1) {
+            let cleaned = ports.cleanup_dead_nodes();
+            if cleaned > 0 {
+                eprintln!("learner: cleaned up {cleaned} dead process(es) (an actor died?)");
+            }
+            last_cleanup = Instant::now();
+        }
+        // 7. Nothing to do: block until an actor sends (no CPU while idle).
+        if !got && n_updates == 0 {
+            ports.wait_for_data(Duration::from_millis(50))?;
+        }
+    }
+    let train_wall = start.elapsed().as_secs_f64();
+
+    // Stop the actors and take in what they still had in flight, until every actor
+    // that ever sent has sent its final batch (or 3 s passed).
+    control.stop = 1;
+    let drain_start = Instant::now();
+    loop {
+        control.heartbeat += 1;
+        ports.publish_control(&control)?;
+        let wall = start.elapsed().as_secs_f64();
+        while ports.receive(|b| {
+            intake.ingest(b, &mut learner, wall);
+        })? {}
+        let waiting = intake.books.iter().filter(|b| b.acked > 0 && b.final_sent.is_none()).count();
+        if waiting == 0 || drain_start.elapsed() >= Duration::from_secs(3) {
+            break;
+        }
+        ports.wait_for_data(Duration::from_millis(20))?;
+    }
+    // Pay the updates the drained transitions earned, so the replay ratio holds exactly.
+    learner.train_pending();
+    if let Some(e) = intake.io_error.take() {
+        return Err(e);
+    }
+    drop(evaluator);
+    let books = &intake.books;
+
+    let final_eval =
+        evaluate(learner.online(), frames, cfg.run.eval_episodes, derive_seed(seed, EVAL_STREAM + u64::from(u32::MAX)));
+    let actors_seen = books.iter().filter(|b| b.acked > 0 || b.final_sent.is_some()).count() as u32;
+    let sent: u64 = books.iter().map(|b| b.final_sent.unwrap_or(b.acked)).sum();
+    let received: u64 = books.iter().map(|b| b.received).sum();
+    let env_steps = learner.transitions();
+    let summary = Summary {
+        mode: "multiprocess",
+        algo: cfg.dqn.algo,
+        actors: actors_seen,
+        seed,
+        episodes: learner.episodes(),
+        env_steps,
+        updates: learner.updates(),
+        wall_s: train_wall,
+        env_steps_per_s: env_steps as f64 / train_wall.max(1e-9),
+        updates_per_s: learner.updates() as f64 / train_wall.max(1e-9),
+        transitions_sent: sent,
+        transitions_received: received,
+        transitions_dropped: sent.saturating_sub(received),
+        mean_policy_lag: learner.mean_policy_lag(),
+        mean_return_last_20: intake.mean_return_20(),
+        eval_mean_return: final_eval.mean(),
+        best_eval_mean_return: best_eval,
+        solved_at_s: solved.map(|s| s.0),
+        solved_at_env_steps: solved.map(|s| s.1),
+        solved_at_episode: solved.map(|s| s.2),
+        malformed_batches: intake.malformed,
+        stop_reason,
+        run_id: Some(run_id.to_string()),
+    };
+    let summary_path = out.join("summary.json");
+    write_json(&summary_path, &summary).map_err(io_err(&summary_path))?;
+    if let Some(p) = progress.as_mut() {
+        status.last_eval = Some(final_eval.mean());
+        p.finish(&status);
+    }
+    Ok(summary)
+}

@@ -1,0 +1,598 @@
+//! The iceoryx2 transport: service names, QoS and the two process-side bundles of
+//! ports, [`LearnerPorts`] and [`ActorPorts`]. Role logic sees only the small
+//! methods here, never iceoryx2 types.
+//!
+//! Flow control is by credit: an actor may have at most `window` transitions sent
+//! beyond the highest `sent_total` the learner has acknowledged in [`Control`].
+//! The learner takes transitions in only as fast as its replay ratio allows, so
+//! fast actors block (on the `control-ev` event, using no CPU) instead of
+//! overrunning the queue: nothing is dropped by design, and the subscriber buffer is
+//! sized so every actor's whole window fits.
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use iceoryx2::sample_mut::SampleMut;
+
+use crate::wire::{Control, TransitionBatch, WeightsHeader, WireConfig, PROTOCOL_VERSION};
+
+type Svc = ipc::Service;
+
+/// Transport failures, each naming what was being done.
+#[derive(Debug, thiserror::Error)]
+pub enum TransportError {
+    /// An iceoryx2 call failed.
+    #[error("iceoryx2: {what}: {detail}")]
+    Ipc {
+        /// The operation.
+        what: String,
+        /// iceoryx2's error.
+        detail: String,
+    },
+    /// No learner published a config for this run id in time.
+    #[error("no learner for run id {run_id:?} within {waited:.1?}: start `learner train --run-id {run_id}` first, or check the run id (last attempt: {last})")]
+    NoLearner {
+        /// The run id.
+        run_id: String,
+        /// How long the actor waited.
+        waited: Duration,
+        /// What the last attempt to open the learner's services said.
+        last: String,
+    },
+    /// The peer speaks another protocol version.
+    #[error("protocol version mismatch: this actor speaks {ours}, the learner {theirs}")]
+    Protocol {
+        /// Ours.
+        ours: u32,
+        /// Theirs.
+        theirs: u32,
+    },
+    /// The run id cannot be part of a service name.
+    #[error("invalid run id {0:?}: use 1 to 64 letters, digits, '-' or '_'")]
+    RunId(String),
+    /// SIGINT or SIGTERM arrived while waiting.
+    #[error("interrupted by a termination signal")]
+    Interrupted,
+}
+
+fn ipc<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> TransportError {
+    let what = what.into();
+    move |e| TransportError::Ipc { what, detail: format!("{e:?}") }
+}
+
+/// Service names of one run: `zcdqn/<run id>/<leaf>`.
+#[derive(Debug, Clone)]
+pub struct Names {
+    run_id: String,
+}
+
+/// Leaf names of the services.
+pub mod leaf {
+    /// Transition batches, actor `i` → learner, under `transitions/<i>`.
+    pub const TRANSITIONS: &str = "transitions";
+    /// Actors notify the learner after sending.
+    pub const TRANSITIONS_EV: &str = "transitions-ev";
+    /// Weights, learner → actors.
+    pub const WEIGHTS: &str = "weights";
+    /// Run config, learner → actors.
+    pub const CONFIG: &str = "config";
+    /// Credits, stop and heartbeat, learner → actors.
+    pub const CONTROL: &str = "control";
+    /// The learner wakes blocked actors.
+    pub const CONTROL_EV: &str = "control-ev";
+}
+
+impl Names {
+    /// Names for `run_id` (letters, digits, `-`, `_`; 1–64 characters).
+    pub fn new(run_id: &str) -> Result<Self, TransportError> {
+        let ok = !run_id.is_empty()
+            && run_id.len() <= 64
+            && run_id.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+        if !ok {
+            return Err(TransportError::RunId(run_id.to_string()));
+        }
+        Ok(Self { run_id: run_id.to_string() })
+    }
+
+    /// The run id.
+    pub fn run_id(&self) -> &str {
+        &self.run_id
+    }
+
+    /// Full service name of `leaf`.
+    pub fn service(&self, leaf: &str) -> Result<ServiceName, TransportError> {
+        let s = format!("zcdqn/{}/{leaf}", self.run_id);
+        ServiceName::new(&s).map_err(ipc(format!("service name {s}")))
+    }
+}
+
+/// A fresh random run id (16 hex digits from the OS RNG).
+pub fn random_run_id() -> String {
+    format!("{:016x}", rand::random::<u64>())
+}
+
+/// Set by SIGINT or SIGTERM. iceoryx2's own handler hands a signal to whichever
+/// call asks first (and forgets it), so this process keeps its own flag instead.
+#[derive(Debug, Clone)]
+struct TermFlag(std::sync::Arc<std::sync::atomic::AtomicBool>);
+
+impl TermFlag {
+    fn register() -> Result<Self, TransportError> {
+        let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+            signal_hook::flag::register(sig, flag.clone()).map_err(ipc("install signal handler"))?;
+        }
+        Ok(Self(flag))
+    }
+
+    fn raised(&self) -> bool {
+        self.0.load(std::sync::atomic::Ordering::Relaxed)
+    }
+}
+
+fn node(name: &str) -> Result<(Node<Svc>, TermFlag), TransportError> {
+    // iceoryx2 warns on every start that no config file exists; errors still show.
+    set_log_level(LogLevel::Error);
+    let name = NodeName::new(name).map_err(ipc("node name"))?;
+    let node = NodeBuilder::new()
+        .name(&name)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Svc>()
+        .map_err(ipc("create node"))?;
+    let term = TermFlag::register()?;
+    // Creating a node already removes resources of dead nodes; do it explicitly too,
+    // so a crashed earlier run never blocks this one.
+    node.try_cleanup_dead_nodes();
+    Ok((node, term))
+}
+
+/// Sizes the learner creates services with.
+#[derive(Debug, Clone, Copy)]
+pub struct Capacity {
+    /// Actors expected (ports are sized for a few more, so restarted actors fit).
+    pub actors: usize,
+    /// Floats in the parameter slice.
+    pub num_params: usize,
+    /// Batch samples one actor can have in flight.
+    pub batches_in_flight: usize,
+}
+
+impl Capacity {
+    fn ports(&self) -> usize {
+        self.actors + 4
+    }
+}
+
+/// The learner's ports.
+pub struct LearnerPorts {
+    node: Node<Svc>,
+    term: TermFlag,
+    transitions: Vec<Subscriber<Svc, TransitionBatch, ()>>,
+    next: std::cell::Cell<usize>,
+    transitions_ev: Listener<Svc>,
+    weights: Publisher<Svc, [f32], WeightsHeader>,
+    config: Publisher<Svc, WireConfig, ()>,
+    control: Publisher<Svc, Control, ()>,
+    control_ev: Notifier<Svc>,
+    epoch: Instant,
+}
+
+impl std::fmt::Debug for LearnerPorts {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("LearnerPorts")
+    }
+}
+
+impl LearnerPorts {
+    /// Creates every service of the run. Fails if a live learner already serves this run id.
+    pub fn create(names: &Names, cap: Capacity) -> Result<Self, TransportError> {
+        let (node, term) = node("learner")?;
+        let ports = cap.ports();
+        // One transitions service per actor index, read round-robin, so a busy actor
+        // cannot starve the others (a subscriber drains its publishers in a fixed order).
+        let transitions = (0..ports)
+            .map(|i| {
+                node.service_builder(&names.service(&format!("{}/{i}", leaf::TRANSITIONS))?)
+                    .publish_subscribe::<TransitionBatch>()
+                    .enable_safe_overflow(false)
+                    .subscriber_max_buffer_size(cap.batches_in_flight)
+                    .max_publishers(2)
+                    .max_subscribers(1)
+                    .max_nodes(4)
+                    .create()
+                    .map_err(ipc("create transitions service (is another learner using this run id?)"))?
+                    .subscriber_builder()
+                    .buffer_size(cap.batches_in_flight)
+                    .create()
+                    .map_err(ipc("create transitions subscriber"))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let transitions_ev = event(&node, names, leaf::TRANSITIONS_EV, ports)?
+            .listener_builder()
+            .create()
+            .map_err(ipc("create transitions listener"))?;
+        let weights = node
+            .service_builder(&names.service(leaf::WEIGHTS)?)
+            .publish_subscribe::<[f32]>()
+            .user_header::<WeightsHeader>()
+            .history_size(1)
+            .subscriber_max_buffer_size(1)
+            .max_subscribers(ports)
+            .max_publishers(1)
+            .max_nodes(ports + 4)
+            .create()
+            .map_err(ipc("create weights service"))?
+            .publisher_builder()
+            .initial_max_slice_len(cap.num_params)
+            .create()
+            .map_err(ipc("create weights publisher"))?;
+        let config = latest_value_service::<WireConfig>(&node, names, leaf::CONFIG, ports)?
+            .publisher_builder()
+            .create()
+            .map_err(ipc("create config publisher"))?;
+        let control = latest_value_service::<Control>(&node, names, leaf::CONTROL, ports)?
+            .publisher_builder()
+            .create()
+            .map_err(ipc("create control publisher"))?;
+        let control_ev = event(&node, names, leaf::CONTROL_EV, ports)?
+            .notifier_builder()
+            .create()
+            .map_err(ipc("create control notifier"))?;
+        Ok(Self {
+            node,
+            term,
+            transitions,
+            next: std::cell::Cell::new(0),
+            transitions_ev,
+            weights,
+            config,
+            control,
+            control_ev,
+            epoch: Instant::now(),
+        })
+    }
+
+    /// Publishes the run config (kept as history for late actors).
+    pub fn publish_config(&self, cfg: &WireConfig) -> Result<(), TransportError> {
+        self.config.send_copy(*cfg).map_err(ipc("publish config"))?;
+        Ok(())
+    }
+
+    /// Publishes the weights: one copy into shared memory.
+    pub fn publish_weights(&self, version: u64, fingerprint: u64, params: &[f32]) -> Result<(), TransportError> {
+        let mut sample = self.weights.loan_slice_uninit(params.len()).map_err(ipc("loan weights"))?;
+        *sample.user_header_mut() = WeightsHeader {
+            protocol: PROTOCOL_VERSION,
+            _pad: 0,
+            version,
+            fingerprint,
+            len: params.len() as u64,
+            publish_ns: self.epoch.elapsed().as_nanos() as u64,
+        };
+        let sample = sample.write_from_slice(params);
+        sample.send().map_err(ipc("send weights"))?;
+        Ok(())
+    }
+
+    /// Publishes `control` and wakes actors waiting for credit.
+    pub fn publish_control(&self, control: &Control) -> Result<(), TransportError> {
+        self.control.send_copy(*control).map_err(ipc("publish control"))?;
+        self.control_ev.notify().map_err(ipc("notify control"))?;
+        Ok(())
+    }
+
+    /// Hands the next batch sample, if any, to `f` (read in place from shared memory),
+    /// taking actors in turn. Returns whether there was one.
+    pub fn receive(&self, f: impl FnOnce(&TransitionBatch)) -> Result<bool, TransportError> {
+        let n = self.transitions.len();
+        for k in 0..n {
+            let i = (self.next.get() + k) % n;
+            if let Some(sample) = self.transitions[i].receive().map_err(ipc("receive transitions"))? {
+                self.next.set((i + 1) % n);
+                f(sample.payload());
+                return Ok(true);
+            }
+        }
+        Ok(false)
+    }
+
+    /// Blocks until an actor signals new data or `timeout` passes (no CPU while waiting).
+    pub fn wait_for_data(&self, timeout: Duration) -> Result<(), TransportError> {
+        if let Err(e) = self.transitions_ev.timed_wait(|_| {}, timeout) {
+            // A signal interrupts the wait; the caller sees it in `termination_requested`.
+            return if self.term.raised() { Ok(()) } else { Err(ipc("wait for transitions")(e)) };
+        }
+        // Several notifications may be queued; take them all so the next wait blocks.
+        self.transitions_ev.try_wait(|_| {}).map_err(ipc("drain transitions events"))?;
+        Ok(())
+    }
+
+    /// Delivers the latest config, weights and control (history) to actors that
+    /// connected since the last call. Call it periodically.
+    pub fn serve_late_joiners(&self) -> Result<(), TransportError> {
+        self.config.update_connections().map_err(ipc("connect config subscribers"))?;
+        self.weights.update_connections().map_err(ipc("connect weights subscribers"))?;
+        self.control.update_connections().map_err(ipc("connect control subscribers"))?;
+        Ok(())
+    }
+
+    /// Whether SIGINT or SIGTERM arrived.
+    pub fn termination_requested(&self) -> bool {
+        self.term.raised()
+    }
+
+    /// Removes resources of dead processes; returns how many nodes were cleaned.
+    pub fn cleanup_dead_nodes(&self) -> u64 {
+        self.node.try_cleanup_dead_nodes().cleanups
+    }
+
+    /// Nanoseconds since these ports were created (the clock of `publish_ns`).
+    pub fn clock_ns(&self) -> u64 {
+        self.epoch.elapsed().as_nanos() as u64
+    }
+}
+
+fn event(
+    node: &Node<Svc>,
+    names: &Names,
+    name: &str,
+    ports: usize,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, TransportError> {
+    node.service_builder(&names.service(name)?)
+        .event()
+        .max_notifiers(ports)
+        .max_listeners(ports)
+        .max_nodes(ports + 4)
+        .open_or_create()
+        .map_err(ipc(format!("open event service {name}")))
+}
+
+fn latest_value_service<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<Svc>,
+    names: &Names,
+    name: &str,
+    ports: usize,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>, TransportError> {
+    node.service_builder(&names.service(name)?)
+        .publish_subscribe::<T>()
+        .history_size(1)
+        .subscriber_max_buffer_size(1)
+        .max_subscribers(ports)
+        .max_publishers(1)
+        .max_nodes(ports + 4)
+        .create()
+        .map_err(ipc(format!("create {name} service")))
+}
+
+/// An actor's ports.
+pub struct ActorPorts {
+    /// Owns the ports' lifetime in iceoryx2 (dropping it deregisters this process).
+    _node: Node<Svc>,
+    term: TermFlag,
+    weights: Subscriber<Svc, [f32], WeightsHeader>,
+    control: Subscriber<Svc, Control, ()>,
+    control_ev: Listener<Svc>,
+    transitions: Publisher<Svc, TransitionBatch, ()>,
+    transitions_ev: Notifier<Svc>,
+    pending: Option<SampleMut<Svc, TransitionBatch, ()>>,
+    last_control: Option<Control>,
+}
+
+impl std::fmt::Debug for ActorPorts {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("ActorPorts")
+    }
+}
+
+impl ActorPorts {
+    /// Waits up to `timeout` for the learner of `names`' run, then opens every port
+    /// and returns the learner's config.
+    pub fn open(names: &Names, index: u32, timeout: Duration) -> Result<(Self, WireConfig), TransportError> {
+        let (node, term) = node(&format!("actor-{index}"))?;
+        let start = Instant::now();
+        let mut last;
+        let no_learner = |last: &str| TransportError::NoLearner {
+            run_id: names.run_id().to_string(),
+            waited: start.elapsed(),
+            last: last.to_string(),
+        };
+        // The learner creates the services; until then `open` fails.
+        let config_sub = loop {
+            let svc = node
+                .service_builder(&names.service(leaf::CONFIG)?)
+                .publish_subscribe::<WireConfig>()
+                .history_size(1)
+                .subscriber_max_buffer_size(1)
+                .max_publishers(1)
+                .max_subscribers(1)
+                .max_nodes(1)
+                .open();
+            match svc {
+                Ok(svc) => break svc.subscriber_builder().create().map_err(ipc("create config subscriber"))?,
+                Err(e) => last = format!("{e:?}"),
+            }
+            if start.elapsed() >= timeout {
+                return Err(no_learner(&last));
+            }
+            if term.raised() {
+                return Err(TransportError::Interrupted);
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        };
+        let config = loop {
+            config_sub.update_connections().map_err(ipc("connect config"))?;
+            if let Some(s) = config_sub.receive().map_err(ipc("receive config"))? {
+                break *s.payload();
+            }
+            if start.elapsed() >= timeout {
+                return Err(no_learner("the config service exists but holds no config"));
+            }
+            if term.raised() {
+                return Err(TransportError::Interrupted);
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        };
+        if config.protocol != PROTOCOL_VERSION {
+            return Err(TransportError::Protocol { ours: PROTOCOL_VERSION, theirs: config.protocol });
+        }
+        let weights = node
+            .service_builder(&names.service(leaf::WEIGHTS)?)
+            .publish_subscribe::<[f32]>()
+            .user_header::<WeightsHeader>()
+            .history_size(1)
+            .subscriber_max_buffer_size(1)
+            .max_publishers(1)
+            .max_subscribers(1)
+            .max_nodes(1)
+            .open()
+            .map_err(ipc("open weights service"))?
+            .subscriber_builder()
+            .create()
+            .map_err(ipc("create weights subscriber"))?;
+        let control = node
+            .service_builder(&names.service(leaf::CONTROL)?)
+            .publish_subscribe::<Control>()
+            .history_size(1)
+            .subscriber_max_buffer_size(1)
+            .max_publishers(1)
+            .max_subscribers(1)
+            .max_nodes(1)
+            .open()
+            .map_err(ipc("open control service"))?
+            .subscriber_builder()
+            .create()
+            .map_err(ipc("create control subscriber"))?;
+        let control_ev = node
+            .service_builder(&names.service(leaf::CONTROL_EV)?)
+            .event()
+            .max_notifiers(1)
+            .max_listeners(1)
+            .max_nodes(1)
+            .open()
+            .map_err(ipc("open control events"))?
+            .listener_builder()
+            .create()
+            .map_err(ipc("create control listener"))?;
+        let transitions = node
+            .service_builder(&names.service(&format!("{}/{index}", leaf::TRANSITIONS))?)
+            .publish_subscribe::<TransitionBatch>()
+            .enable_safe_overflow(false)
+            .subscriber_max_buffer_size(1)
+            .max_publishers(1)
+            .max_subscribers(1)
+            .max_nodes(1)
+            .open()
+            .map_err(ipc(format!(
+                "open transitions service of actor {index} (is --index below the learner's --actors + 4?)"
+            )))?
+            .publisher_builder()
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .create()
+            .map_err(ipc("create transitions publisher"))?;
+        transitions.update_connections().map_err(ipc("connect transitions"))?;
+        let transitions_ev = node
+            .service_builder(&names.service(leaf::TRANSITIONS_EV)?)
+            .event()
+            .max_notifiers(1)
+            .max_listeners(1)
+            .max_nodes(1)
+            .open()
+            .map_err(ipc("open transitions events"))?
+            .notifier_builder()
+            .create()
+            .map_err(ipc("create transitions notifier"))?;
+        drop(config_sub);
+        let ports = Self {
+            _node: node,
+            term,
+            weights,
+            control,
+            control_ev,
+            transitions,
+            transitions_ev,
+            pending: None,
+            last_control: None,
+        };
+        Ok((ports, config))
+    }
+
+    /// If newer weights than `current` arrived, hands the newest to `f` (in place in
+    /// shared memory) and returns its version.
+    pub fn poll_weights(
+        &mut self,
+        current: Option<u64>,
+        f: impl FnOnce(&WeightsHeader, &[f32]),
+    ) -> Result<Option<u64>, TransportError> {
+        let mut newest = None;
+        while let Some(s) = self.weights.receive().map_err(ipc("receive weights"))? {
+            newest = Some(s);
+        }
+        match newest {
+            Some(s) if current.is_none_or(|c| s.user_header().version > c) => {
+                let h = *s.user_header();
+                f(&h, s.payload());
+                Ok(Some(h.version))
+            }
+            _ => Ok(None),
+        }
+    }
+
+    /// The newest control message (the last one seen if nothing new arrived).
+    pub fn control(&mut self) -> Result<Option<Control>, TransportError> {
+        while let Some(s) = self.control.receive().map_err(ipc("receive control"))? {
+            self.last_control = Some(*s.payload());
+        }
+        Ok(self.last_control)
+    }
+
+    /// Blocks until the learner publishes control or `timeout` passes.
+    pub fn wait_for_control(&self, timeout: Duration) -> Result<(), TransportError> {
+        if let Err(e) = self.control_ev.timed_wait(|_| {}, timeout) {
+            return if self.term.raised() { Ok(()) } else { Err(ipc("wait for control")(e)) };
+        }
+        self.control_ev.try_wait(|_| {}).map_err(ipc("drain control events"))?;
+        Ok(())
+    }
+
+    /// Appends `t` to the batch being written in shared memory (loaning one if
+    /// needed); returns the number of transitions now in it.
+    pub fn push(&mut self, t: &crate::transition::Transition) -> Result<usize, TransportError> {
+        if self.pending.is_none() {
+            self.pending = Some(self.transitions.loan().map_err(ipc("loan transition batch"))?);
+        }
+        // Just set above.
+        let Some(sample) = self.pending.as_mut() else { unreachable!() };
+        let b = sample.payload_mut();
+        b.items[b.count as usize] = *t;
+        b.count += 1;
+        Ok(b.count as usize)
+    }
+
+    /// Sends the pending batch with this header; returns whether the learner got it
+    /// (`false`: dropped). An empty final batch is loaned just to carry the header.
+    pub fn send(&mut self, actor: u32, seq: u64, sent_total: u64, flags: u32) -> Result<bool, TransportError> {
+        let mut sample = match self.pending.take() {
+            Some(s) => s,
+            None => self.transitions.loan().map_err(ipc("loan transition batch"))?,
+        };
+        let b = sample.payload_mut();
+        b.protocol = PROTOCOL_VERSION;
+        b.actor = actor;
+        b.seq = seq;
+        b.sent_total = sent_total;
+        b.flags = flags;
+        let delivered = sample.send().map_err(ipc("send transition batch"))?;
+        self.transitions_ev.notify().map_err(ipc("notify transitions"))?;
+        Ok(delivered > 0)
+    }
+
+    /// Whether SIGINT or SIGTERM arrived.
+    pub fn termination_requested(&self) -> bool {
+        self.term.raised()
+    }
+}

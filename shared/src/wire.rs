@@ -1,0 +1,222 @@
+//! What crosses process boundaries: `#[repr(C)]`, `ZeroCopySend`, fixed-size, no
+//! pointers, each with a stable `type_name` so every process agrees on the type.
+//!
+//! | service (under `zcdqn/<run id>/`) | payload | direction |
+//! |---|---|---|
+//! | `transitions` | [`TransitionBatch`] | actors → learner |
+//! | `weights` | `[f32]` with a [`WeightsHeader`] user header | learner → actors |
+//! | `config` | [`WireConfig`] | learner → actors (history 1: late joiners get it) |
+//! | `control` | [`Control`] | learner → actors (credits, stop, heartbeat) |
+//!
+//! plus the event services `transitions-ev` (actors wake the learner) and
+//! `control-ev` (the learner wakes blocked actors).
+
+use iceoryx2::prelude::ZeroCopySend;
+
+use crate::mlp::Layout;
+use crate::schedule::EpsilonSchedule;
+use crate::transition::Transition;
+
+/// Bumped on any change to these types; peers of another version are refused.
+pub const PROTOCOL_VERSION: u32 = 1;
+/// Most transitions in one batch sample (`--send-batch` is at most this).
+pub const MAX_SEND_BATCH: usize = 64;
+/// Most layer sizes (input, hidden…, output) a config can describe.
+pub const MAX_LAYER_SIZES: usize = 16;
+/// Most actors one learner serves.
+pub const MAX_ACTORS: usize = 64;
+/// [`TransitionBatch::flags`]: the actor's last batch (it is exiting).
+pub const BATCH_FINAL: u32 = 1;
+
+/// Up to [`MAX_SEND_BATCH`] transitions of one actor, written in place into shared memory.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("zcdqn::TransitionBatch")]
+pub struct TransitionBatch {
+    /// [`PROTOCOL_VERSION`] of the sender.
+    pub protocol: u32,
+    /// Sending actor's index.
+    pub actor: u32,
+    /// Valid entries in `items`.
+    pub count: u32,
+    /// Bit set of `BATCH_*` flags.
+    pub flags: u32,
+    /// Batch sequence number of this actor, from 0.
+    pub seq: u64,
+    /// Transitions this actor has sent including this batch.
+    pub sent_total: u64,
+    /// The transitions; only the first `count` are meaningful.
+    pub items: [Transition; MAX_SEND_BATCH],
+}
+
+impl Default for TransitionBatch {
+    fn default() -> Self {
+        Self {
+            protocol: PROTOCOL_VERSION,
+            actor: 0,
+            count: 0,
+            flags: 0,
+            seq: 0,
+            sent_total: 0,
+            items: [Transition::default(); MAX_SEND_BATCH],
+        }
+    }
+}
+
+impl TransitionBatch {
+    /// The valid transitions, or `None` if `count` is beyond the payload (malformed).
+    pub fn transitions(&self) -> Option<&[Transition]> {
+        self.items.get(..self.count as usize)
+    }
+}
+
+/// User header of a weights sample; the payload is the flat parameter slice.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("zcdqn::WeightsHeader")]
+pub struct WeightsHeader {
+    /// [`PROTOCOL_VERSION`] of the learner.
+    pub protocol: u32,
+    /// Always 0.
+    pub _pad: u32,
+    /// Policy version: the learner's update count when published.
+    pub version: u64,
+    /// [`Layout::fingerprint`] of the network.
+    pub fingerprint: u64,
+    /// Number of floats in the payload.
+    pub len: u64,
+    /// CLOCK_MONOTONIC nanoseconds at publish (for latency measurements).
+    pub publish_ns: u64,
+}
+
+/// ε schedule kinds in [`WireConfig::schedule_kind`].
+pub mod schedule_kind {
+    /// `eps[0]` constant.
+    pub const CONSTANT: u32 = 0;
+    /// `eps = [start, end, decay]`, exponential.
+    pub const EXPONENTIAL: u32 = 1;
+    /// `eps = [start, end, duration]`, linear.
+    pub const LINEAR: u32 = 2;
+    /// `eps = [base, alpha, _]`, Ape-X per-actor constant.
+    pub const APEX: u32 = 3;
+}
+
+/// The run's configuration as the learner publishes it: everything an actor started
+/// with only `--run-id` and `--index` needs.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("zcdqn::WireConfig")]
+pub struct WireConfig {
+    /// [`PROTOCOL_VERSION`] of the learner.
+    pub protocol: u32,
+    /// Stacked frames.
+    pub frames: u32,
+    /// Valid entries of `sizes`.
+    pub num_sizes: u32,
+    /// Actors the learner expects (Ape-X ε needs it).
+    pub num_actors: u32,
+    /// Layer sizes, input first.
+    pub sizes: [u32; MAX_LAYER_SIZES],
+    /// [`Layout::fingerprint`].
+    pub fingerprint: u64,
+    /// Run seed; actor `i` seeds its RNG from (seed, i).
+    pub seed: u64,
+    /// One of [`schedule_kind`].
+    pub schedule_kind: u32,
+    /// Transitions per batch sample.
+    pub send_batch: u32,
+    /// Schedule parameters (see [`schedule_kind`]).
+    pub eps: [f64; 3],
+    /// Transitions an actor may have sent beyond what the learner has taken in.
+    pub window: u64,
+}
+
+impl WireConfig {
+    /// The layout, or `None` if the sizes are malformed.
+    pub fn layout(&self) -> Option<Layout> {
+        let n = self.num_sizes as usize;
+        let sizes = self.sizes.get(..n)?.iter().map(|&s| s as usize).collect();
+        Layout::from_sizes(sizes).ok()
+    }
+
+    /// Actor `index`'s ε schedule.
+    pub fn schedule_for(&self, index: u32) -> Option<EpsilonSchedule> {
+        let [a, b, c] = self.eps;
+        Some(match self.schedule_kind {
+            schedule_kind::CONSTANT => EpsilonSchedule::Constant { epsilon: a },
+            schedule_kind::EXPONENTIAL => EpsilonSchedule::Exponential { start: a, end: b, decay: c },
+            schedule_kind::LINEAR => EpsilonSchedule::Linear { start: a, end: b, duration: c as u64 },
+            schedule_kind::APEX => EpsilonSchedule::Constant {
+                epsilon: crate::schedule::apex_epsilon(a, b, index as usize, self.num_actors as usize),
+            },
+            _ => return None,
+        })
+    }
+}
+
+/// Flow control from the learner, published whenever it changes and at least every
+/// heartbeat period.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[type_name("zcdqn::Control")]
+pub struct Control {
+    /// [`PROTOCOL_VERSION`] of the learner.
+    pub protocol: u32,
+    /// 1: actors flush, send their final batch and exit.
+    pub stop: u32,
+    /// Increases with every publish; actors that see it stall conclude the learner is gone.
+    pub heartbeat: u64,
+    /// Learner updates so far.
+    pub updates: u64,
+    /// Per actor: the highest `sent_total` the learner has taken in (credit returned).
+    pub acked: [u64; MAX_ACTORS],
+}
+
+impl Default for Control {
+    fn default() -> Self {
+        Self { protocol: PROTOCOL_VERSION, stop: 0, heartbeat: 0, updates: 0, acked: [0; MAX_ACTORS] }
+    }
+}
+
+const _: () = assert!(std::mem::size_of::<TransitionBatch>() == 32 + 72 * MAX_SEND_BATCH);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn batch_count_beyond_payload_is_rejected() {
+        let mut b = TransitionBatch { count: 3, ..Default::default() };
+        assert_eq!(b.transitions().map(<[_]>::len), Some(3));
+        b.count = MAX_SEND_BATCH as u32 + 1;
+        assert!(b.transitions().is_none());
+    }
+
+    #[test]
+    fn config_round_trips_layout_and_apex() {
+        let layout = Layout::new(8, &[32, 32], 2).unwrap();
+        let mut sizes = [0u32; MAX_LAYER_SIZES];
+        for (d, s) in sizes.iter_mut().zip(layout.sizes()) {
+            *d = *s as u32;
+        }
+        let cfg = WireConfig {
+            protocol: PROTOCOL_VERSION,
+            frames: 2,
+            num_sizes: 4,
+            num_actors: 8,
+            sizes,
+            fingerprint: layout.fingerprint(),
+            seed: 1,
+            schedule_kind: schedule_kind::APEX,
+            send_batch: 16,
+            eps: [0.4, 7.0, 0.0],
+            window: 64,
+        };
+        assert_eq!(cfg.layout(), Some(layout));
+        assert_eq!(cfg.schedule_for(0), Some(EpsilonSchedule::Constant { epsilon: 0.4 }));
+        let EpsilonSchedule::Constant { epsilon } = cfg.schedule_for(7).unwrap() else { panic!() };
+        assert!((epsilon - 0.4f64.powi(8)).abs() < 1e-15);
+        assert!(WireConfig { num_sizes: 17, ..cfg }.layout().is_none());
+        assert!(WireConfig { schedule_kind: 9, ..cfg }.schedule_for(0).is_none());
+    }
+}

@@ -1,0 +1,178 @@
+//! The real actor–learner system: a learner process and actor processes over
+//! iceoryx2 shared memory, each test with its own run id.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use integration_tests::{read_json, unique_run_id, Proc, TempDir};
+
+const T: Duration = Duration::from_secs(90);
+
+fn learner_args<'a>(run_id: &'a str, out: &'a str, actors: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut v = vec!["train", "--run-id", run_id, "--actors", actors, "--out", out, "--quiet"];
+    v.extend_from_slice(extra);
+    v
+}
+
+#[test]
+fn transitions_from_every_actor_arrive_and_accounting_is_exact() {
+    let dir = TempDir::new("mp");
+    let run_id = unique_run_id("mp");
+    let out = dir.join("run");
+    let learner =
+        Proc::spawn("learner", &learner_args(&run_id, &out, "3", &["--env-steps", "6000", "--eval-every", "0"]));
+    let actors: Vec<Proc> =
+        (0..3).map(|i| Proc::spawn("actor", &["--run-id", &run_id, "--index", &i.to_string()])).collect();
+    let (status, _) = learner.wait(T);
+    assert!(status.success(), "learner failed");
+    // Every actor stops by itself once the learner is done.
+    let reports: Vec<serde_json::Value> = actors
+        .into_iter()
+        .map(|a| {
+            let (status, stdout) = a.wait(Duration::from_secs(10));
+            assert!(status.success(), "actor failed");
+            serde_json::from_str(stdout.trim()).expect("actor report")
+        })
+        .collect();
+    let summary = read_json(&Path::new(&out).join("summary.json"));
+    let sent: u64 = reports.iter().map(|r| r["transitions_sent"].as_u64().unwrap()).sum();
+    assert_eq!(summary["transitions_sent"].as_u64(), Some(sent));
+    let (received, dropped) =
+        (summary["transitions_received"].as_u64().unwrap(), summary["transitions_dropped"].as_u64().unwrap());
+    assert_eq!(sent, received + dropped);
+    assert_eq!(dropped, 0, "credit flow control should never drop");
+    assert!(received >= 6000);
+    assert_eq!(summary["actors"], 3);
+    for r in &reports {
+        // Each actor contributed and loaded newer weights than version 0.
+        assert!(r["env_steps"].as_u64().unwrap() > 300, "{r}");
+        assert!(r["weight_updates"].as_u64().unwrap() > 0 && r["policy_version"].as_u64().unwrap() > 0, "{r}");
+    }
+    // metrics.csv has episodes of every actor.
+    let metrics = std::fs::read_to_string(Path::new(&out).join("metrics.csv")).unwrap();
+    for i in 0..3 {
+        assert!(
+            metrics.lines().skip(1).any(|l| l.split(',').nth(1) == Some(&i.to_string())),
+            "no episode of actor {i}"
+        );
+    }
+    // The replay ratio (1 update per step once 1000 transitions are stored) is exact.
+    let updates = summary["updates"].as_u64().unwrap();
+    assert_eq!(updates, received - 999, "{updates} updates for {received} transitions");
+}
+
+#[test]
+fn idle_processes_do_not_spin() {
+    // An actor waiting for a learner, and a learner waiting for actors, both block.
+    let run_id = unique_run_id("idle");
+    let dir = TempDir::new("idle");
+    let out = dir.join("run");
+    let actor = Proc::spawn("actor", &["--run-id", &format!("{run_id}-none"), "--connect-timeout", "5"]);
+    let learner =
+        Proc::spawn("learner", &learner_args(&run_id, &out, "1", &["--max-seconds", "4", "--eval-every", "0"]));
+    std::thread::sleep(Duration::from_millis(800));
+    let (a0, l0) = (actor.cpu_seconds(), learner.cpu_seconds());
+    std::thread::sleep(Duration::from_secs(2));
+    let (a1, l1) = (actor.cpu_seconds(), learner.cpu_seconds());
+    assert!(a1 - a0 <= 0.05, "waiting actor used {:.2}s CPU in 2s", a1 - a0);
+    assert!(l1 - l0 <= 0.1, "idle learner used {:.2}s CPU in 2s", l1 - l0);
+    let (status, _) = learner.wait(T);
+    assert!(status.success());
+    let (status, _) = actor.wait(T);
+    assert!(!status.success(), "an actor with no learner must fail");
+}
+
+#[test]
+fn actor_without_learner_fails_clearly() {
+    let out = std::process::Command::new(integration_tests::bin("actor"))
+        .args(["--run-id", &unique_run_id("nolearner"), "--connect-timeout", "0.5"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("no learner") && !err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn mismatched_actor_is_refused_naming_both_values() {
+    let run_id = unique_run_id("mismatch");
+    let dir = TempDir::new("mismatch");
+    let out = dir.join("run");
+    let learner = Proc::spawn(
+        "learner",
+        &learner_args(&run_id, &out, "1", &["--max-seconds", "20", "--eval-every", "0", "--frames", "2"]),
+    );
+    let res = std::process::Command::new(integration_tests::bin("actor"))
+        .args(["--run-id", &run_id, "--index", "0", "--frames", "3"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&res.stderr);
+    assert!(!res.status.success());
+    assert!(err.contains("frames") && err.contains('3') && err.contains('2'), "{err}");
+    let res = std::process::Command::new(integration_tests::bin("actor"))
+        .args(["--run-id", &run_id, "--index", "0", "--frames", "2", "--hidden", "32"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&res.stderr);
+    assert!(!res.status.success());
+    assert!(err.contains("8-32-2") && err.contains("8-64-64-2"), "{err}");
+    learner.interrupt();
+    let (status, _) = learner.wait(T);
+    assert!(status.success(), "learner should stop cleanly on SIGINT");
+}
+
+#[test]
+fn train_script_stops_every_child_on_sigint() {
+    let dir = TempDir::new("sigint");
+    let out = dir.join("run");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    let mut child = std::process::Command::new(root.join("scripts/train.sh"))
+        .args(["--actors", "2", "--max-seconds", "120", "--quiet", "--out", &out])
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(3));
+    let _ = std::process::Command::new("kill").args(["-INT", &child.id().to_string()]).status();
+    let start = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(start.elapsed() < Duration::from_secs(20), "train.sh did not stop");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(!status.success());
+    // No learner or actor of this run is left.
+    std::thread::sleep(Duration::from_millis(300));
+    let ps = std::process::Command::new("ps").args(["-eo", "args"]).output().unwrap();
+    let left: Vec<String> =
+        String::from_utf8_lossy(&ps.stdout).lines().filter(|l| l.contains(&out)).map(String::from).collect();
+    assert!(left.is_empty(), "left running: {left:?}");
+}
+
+#[test]
+fn train_script_solves_cartpole() {
+    let dir = TempDir::new("solve");
+    let out = dir.join("run");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    let status = std::process::Command::new(root.join("scripts/train.sh"))
+        .args([
+            "--actors",
+            "2",
+            "--until-solved",
+            "--env-steps",
+            "150000",
+            "--eval-every",
+            "2500",
+            "--quiet",
+            "--out",
+            &out,
+        ])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let summary = read_json(&Path::new(&out).join("summary.json"));
+    eprintln!("solved at {} env steps, {} s", summary["solved_at_env_steps"], summary["solved_at_s"]);
+    assert!(summary["solved_at_env_steps"].as_u64().is_some_and(|s| s <= 150_000), "{summary}");
+    assert_eq!(summary["transitions_dropped"], 0);
+    assert!(Path::new(&out).join("learning_curve.png").exists());
+}
