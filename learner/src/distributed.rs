@@ -49,6 +49,9 @@ pub enum LearnerError {
         /// Why.
         source: std::io::Error,
     },
+    /// The final checkpoint could not be written.
+    #[error(transparent)]
+    Checkpoint(#[from] crate::checkpoint::CheckpointError),
     /// The layout does not fit the wire config.
     #[error("--hidden gives {0} layer sizes; at most {MAX_LAYER_SIZES} fit the wire config")]
     TooManyLayers(usize),
@@ -443,6 +446,8 @@ pub fn run_learner(
         stop_reason,
         run_id: Some(run_id.to_string()),
     };
+    let config_text = std::fs::read_to_string(&config_path).unwrap_or_default();
+    crate::checkpoint::Checkpoint::of(&learner, frames, config_text).save(&out.join("checkpoint.bin"))?;
     let summary_path = out.join("summary.json");
     write_json(&summary_path, &summary).map_err(io_err(&summary_path))?;
     if let Some(p) = progress.as_mut() {

@@ -156,6 +156,11 @@ impl DqnLearner {
         &self.target
     }
 
+    /// The optimizer state.
+    pub fn optimizer(&self) -> &Optimizer {
+        &self.opt
+    }
+
     /// Updates done.
     pub fn updates(&self) -> u64 {
         self.updates
@@ -218,7 +223,7 @@ impl DqnLearner {
         if t.is_last() {
             self.episodes += 1;
             if let TargetUpdate::Episodes(n) = self.target_rule {
-                if self.episodes % n == 0 {
+                if self.episodes.is_multiple_of(n) {
                     self.sync_target();
                 }
             }
@@ -307,7 +312,7 @@ impl DqnLearner {
         self.opt.step(self.online.params_mut(), grad);
         self.updates += 1;
         if let TargetUpdate::Updates(every) = self.target_rule {
-            if self.updates % every == 0 {
+            if self.updates.is_multiple_of(every) {
                 self.sync_target();
             }
         }

@@ -45,6 +45,9 @@ pub enum InlineError {
     /// The environment refused a step (a bug if it happens).
     #[error("environment: {0}")]
     Env(#[from] shared::cartpole::StepError),
+    /// The final checkpoint could not be written.
+    #[error(transparent)]
+    Checkpoint(#[from] crate::checkpoint::CheckpointError),
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> InlineError + '_ {
@@ -183,7 +186,7 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
                 p.update(&status);
             }
         }
-        if cfg.run.eval_every > 0 && env_steps % cfg.run.eval_every == 0 {
+        if cfg.run.eval_every > 0 && env_steps.is_multiple_of(cfg.run.eval_every) {
             let ev =
                 evaluate(learner.online(), frames, cfg.run.eval_episodes, derive_seed(seed, EVAL_STREAM + eval_index));
             eval_index += 1;
@@ -238,6 +241,8 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
         stop_reason: if solved.is_some() && cfg.run.until_solved { "solved" } else { "limit" },
         run_id: None,
     };
+    let config_text = std::fs::read_to_string(&config_path).unwrap_or_default();
+    crate::checkpoint::Checkpoint::of(&learner, frames, config_text).save(&out.join("checkpoint.bin"))?;
     let summary_path = out.join("summary.json");
     write_json(&summary_path, &summary).map_err(io_err(&summary_path))?;
     if let Some(p) = progress.as_mut() {

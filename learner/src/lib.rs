@@ -7,11 +7,14 @@
 //! - [`targets`]: TD target, double-Q target and losses as pure functions.
 //! - [`dqn`]: [`dqn::DqnLearner`], observe → train_pending → update.
 //! - [`inline`]: [`inline::run_inline`], one actor and the learner in one process.
+//! - [`distributed`]: [`distributed::run_learner`], the learner process over iceoryx2.
+//! - [`checkpoint`]: [`checkpoint::Checkpoint`], `checkpoint.bin` (networks, optimizer, counters).
 //! - [`output`]: run directory files (config, metrics, summary), written safely.
 //!
 //! Data flow: `Transition` → `Ingest` (stack) → `ReplayBuffer` → `DqnLearner::update`
 //! → online parameters → the actor's policy.
 
+pub mod checkpoint;
 pub mod distributed;
 pub mod dqn;
 pub mod ingest;

@@ -9,6 +9,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
+use learner::checkpoint::Checkpoint;
 use learner::distributed::{run_id, run_learner};
 use learner::inline::{default_out_dir, run_inline};
 use learner::plot::learning_curve;
@@ -26,8 +27,23 @@ struct Cli {
 enum Command {
     /// Train an agent and write a run directory (config.json, metrics.csv, evals.csv, summary.json).
     Train(Box<TrainArgs>),
+    /// Greedy evaluation of a checkpoint: prints the mean return.
+    Eval(EvalArgs),
     /// Draw learning_curve.png (return per episode, running mean, mean ± std) from a run's metrics.csv.
     Plot(PlotArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct EvalArgs {
+    /// A checkpoint.bin written by `learner train`.
+    #[arg(long, value_name = "FILE")]
+    checkpoint: PathBuf,
+    /// Greedy episodes.
+    #[arg(long, default_value_t = 20)]
+    episodes: u32,
+    /// Seed of the episodes' initial states.
+    #[arg(long, default_value_t = 12345)]
+    seed: u64,
 }
 
 #[derive(Debug, clap::Args)]
@@ -97,6 +113,23 @@ fn run() -> Result<ExitCode> {
                 summary.wall_s,
                 summary.eval_mean_return,
                 summary.solved_at_env_steps.map_or("never".to_string(), |s| format!("{s} env steps"))
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Eval(args) => {
+            if args.episodes == 0 {
+                eprintln!("error: invalid value 0 for --episodes: N >= 1");
+                return Ok(ExitCode::from(2));
+            }
+            let ck = Checkpoint::load(&args.checkpoint)?;
+            let net = ck.online_net().with_context(|| format!("checkpoint {}", args.checkpoint.display()))?;
+            let ev = actor::evaluate(&net, ck.frames, args.episodes, args.seed);
+            println!(
+                "{{\"checkpoint\":{:?},\"episodes\":{},\"mean_return\":{:.2},\"updates\":{}}}",
+                args.checkpoint.display().to_string(),
+                args.episodes,
+                ev.mean(),
+                ck.updates
             );
             Ok(ExitCode::SUCCESS)
         }

@@ -143,3 +143,28 @@ fn plot_reports_a_missing_run() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("metrics.csv") && !err.contains("panicked"), "{err}");
 }
+
+#[test]
+fn eval_reads_the_final_checkpoint_and_refuses_bad_files() {
+    let dir = Dir::new("ckpt");
+    let out = short_run(dir.s(), "5");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let ck = dir.0.join("checkpoint.bin");
+    let res = learner(&["eval", "--checkpoint", ck.to_str().unwrap(), "--episodes", "3"]);
+    assert!(res.status.success(), "{}", String::from_utf8_lossy(&res.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&res.stdout).unwrap();
+    assert_eq!(v["episodes"], 3);
+    assert_eq!(v["updates"], 2201);
+    assert!(v["mean_return"].as_f64().unwrap() >= 1.0);
+    // Truncated, garbage and missing files: non-zero exit, "checkpoint" in the message, no panic.
+    let bytes = std::fs::read(&ck).unwrap();
+    let bad = dir.0.join("bad.bin");
+    for content in [&bytes[..bytes.len() / 2], &b"not a checkpoint"[..]] {
+        std::fs::write(&bad, content).unwrap();
+        let res = learner(&["eval", "--checkpoint", bad.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&res.stderr);
+        assert!(!res.status.success() && err.contains("checkpoint") && !err.contains("panicked"), "{err}");
+    }
+    let res = learner(&["eval", "--checkpoint", "/nonexistent/checkpoint.bin"]);
+    assert!(!res.status.success() && String::from_utf8_lossy(&res.stderr).contains("checkpoint"));
+}

@@ -6,8 +6,9 @@
 use serde::{Deserialize, Serialize};
 
 /// Which optimizer, and its hyperparameters.
+// Externally tagged (serde's default), so binary formats such as bincode can read it back.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "lowercase")]
+#[serde(rename_all = "lowercase")]
 pub enum OptimizerSpec {
     /// `torch.optim.RMSprop` without momentum or centering:
     /// `v ← αv + (1−α)g²; p ← p − lr·g/(√v + eps)`.

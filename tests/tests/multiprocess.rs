@@ -122,31 +122,42 @@ fn mismatched_actor_is_refused_naming_both_values() {
 }
 
 #[test]
-fn train_script_stops_every_child_on_sigint() {
+fn train_script_stops_every_child_on_ctrl_c() {
+    use std::os::unix::process::CommandExt;
     let dir = TempDir::new("sigint");
     let out = dir.join("run");
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    // Its own process group, signalled as a whole: what Ctrl-C in a terminal does.
     let mut child = std::process::Command::new(root.join("scripts/train.sh"))
         .args(["--actors", "2", "--max-seconds", "120", "--quiet", "--out", &out])
+        .process_group(0)
         .spawn()
         .unwrap();
-    std::thread::sleep(Duration::from_secs(3));
-    let _ = std::process::Command::new("kill").args(["-INT", &child.id().to_string()]).status();
+    // Wait until the learner has written its config (the run is up), then interrupt.
     let start = Instant::now();
-    let status = loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            break s;
+    while !Path::new(&out).join("config.json").exists() {
+        assert!(start.elapsed() < Duration::from_secs(60), "train.sh did not start");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_secs(2));
+    let _ = std::process::Command::new("kill").args(["-s", "INT", "--", &format!("-{}", child.id())]).status();
+    let start = Instant::now();
+    loop {
+        if child.try_wait().unwrap().is_some() {
+            break;
         }
         assert!(start.elapsed() < Duration::from_secs(20), "train.sh did not stop");
         std::thread::sleep(Duration::from_millis(50));
-    };
-    assert!(!status.success());
-    // No learner or actor of this run is left.
+    }
+    // No learner or actor of this run is left, and the learner finished its files.
     std::thread::sleep(Duration::from_millis(300));
     let ps = std::process::Command::new("ps").args(["-eo", "args"]).output().unwrap();
     let left: Vec<String> =
         String::from_utf8_lossy(&ps.stdout).lines().filter(|l| l.contains(&out)).map(String::from).collect();
     assert!(left.is_empty(), "left running: {left:?}");
+    let summary = read_json(&Path::new(&out).join("summary.json"));
+    assert_eq!(summary["stop_reason"], "signal");
+    assert_eq!(summary["transitions_dropped"], 0);
 }
 
 #[test]

@@ -1,0 +1,212 @@
+//! `checkpoint.bin`: networks, optimizer state and counters of a run.
+//!
+//! Layout: `ZCDQNCKP` magic, format version (u32 LE), payload length (u64 LE),
+//! FNV-1a 64 of the payload (u64 LE), then the bincode payload ([`Checkpoint`]).
+//! Written atomically (temp file, fsync, rename). Reading checks every part, so a
+//! truncated, corrupted or foreign file is refused with an error naming the file.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use shared::mlp::{Layout, Mlp};
+use shared::optim::Optimizer;
+
+use crate::output::atomic_write;
+
+const MAGIC: &[u8; 8] = b"ZCDQNCKP";
+/// Format version written by this build.
+pub const FORMAT_VERSION: u32 = 1;
+const HEADER: usize = 8 + 4 + 8 + 8;
+
+/// What a checkpoint holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// Layer sizes, input first.
+    pub sizes: Vec<usize>,
+    /// [`Layout::fingerprint`] of `sizes`.
+    pub fingerprint: u64,
+    /// Stacked frames the network expects.
+    pub frames: usize,
+    /// Online network parameters.
+    pub online: Vec<f32>,
+    /// Target network parameters.
+    pub target: Vec<f32>,
+    /// Optimizer state.
+    pub optimizer: Optimizer,
+    /// Learner updates.
+    pub updates: u64,
+    /// Env steps taken in.
+    pub env_steps: u64,
+    /// Episodes finished.
+    pub episodes: u64,
+    /// The run's config.json, verbatim.
+    pub config_json: String,
+}
+
+/// Why a checkpoint could not be read or written.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    /// The file could not be read or written.
+    #[error("checkpoint {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The file is not a checkpoint of this project.
+    #[error("checkpoint {path}: not a zc-dqn checkpoint (bad magic bytes)")]
+    NotACheckpoint {
+        /// The file.
+        path: PathBuf,
+    },
+    /// Written by another format version.
+    #[error("checkpoint {path}: format version {found}, this build reads version {FORMAT_VERSION}")]
+    Version {
+        /// The file.
+        path: PathBuf,
+        /// The file's version.
+        found: u32,
+    },
+    /// Truncated or damaged.
+    #[error("checkpoint {path}: corrupted or truncated ({detail})")]
+    Corrupt {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        detail: String,
+    },
+}
+
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3))
+}
+
+impl Checkpoint {
+    /// A checkpoint of `learner`'s current state.
+    pub fn of(learner: &crate::dqn::DqnLearner, frames: usize, config_json: String) -> Self {
+        let layout = learner.online().layout();
+        Self {
+            sizes: layout.sizes().to_vec(),
+            fingerprint: layout.fingerprint(),
+            frames,
+            online: learner.online().params().to_vec(),
+            target: learner.target().params().to_vec(),
+            optimizer: learner.optimizer().clone(),
+            updates: learner.updates(),
+            env_steps: learner.transitions(),
+            episodes: learner.episodes(),
+            config_json,
+        }
+    }
+
+    /// Writes the checkpoint to `path` atomically.
+    pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
+        let payload = bincode::serialize(self)
+            .map_err(|e| CheckpointError::Corrupt { path: path.to_owned(), detail: e.to_string() })?;
+        let mut bytes = Vec::with_capacity(HEADER + payload.len());
+        bytes.extend_from_slice(MAGIC);
+        bytes.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+        bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+        bytes.extend_from_slice(&fnv1a(&payload).to_le_bytes());
+        bytes.extend_from_slice(&payload);
+        atomic_write(path, &bytes).map_err(|source| CheckpointError::Io { path: path.to_owned(), source })
+    }
+
+    /// Reads and checks a checkpoint.
+    pub fn load(path: &Path) -> Result<Self, CheckpointError> {
+        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io { path: path.to_owned(), source })?;
+        let corrupt = |detail: String| CheckpointError::Corrupt { path: path.to_owned(), detail };
+        if bytes.len() < 8 || &bytes[..8] != MAGIC {
+            return Err(CheckpointError::NotACheckpoint { path: path.to_owned() });
+        }
+        if bytes.len() < HEADER {
+            return Err(corrupt(format!("{} bytes, shorter than the {HEADER}-byte header", bytes.len())));
+        }
+        let u32_at = |i: usize| u32::from_le_bytes([bytes[i], bytes[i + 1], bytes[i + 2], bytes[i + 3]]);
+        let u64_at = |i: usize| {
+            let mut b = [0u8; 8];
+            b.copy_from_slice(&bytes[i..i + 8]);
+            u64::from_le_bytes(b)
+        };
+        let version = u32_at(8);
+        if version != FORMAT_VERSION {
+            return Err(CheckpointError::Version { path: path.to_owned(), found: version });
+        }
+        let len = u64_at(12) as usize;
+        let payload = &bytes[HEADER..];
+        if payload.len() != len {
+            return Err(corrupt(format!("payload is {} bytes, header says {len}", payload.len())));
+        }
+        if fnv1a(payload) != u64_at(20) {
+            return Err(corrupt("checksum mismatch".into()));
+        }
+        let ck: Checkpoint = bincode::deserialize(payload).map_err(|e| corrupt(e.to_string()))?;
+        let layout = Layout::from_sizes(ck.sizes.clone()).map_err(|e| corrupt(e.to_string()))?;
+        if layout.fingerprint() != ck.fingerprint {
+            return Err(corrupt(format!("layout {layout} does not match its fingerprint")));
+        }
+        if ck.online.len() != layout.num_params() || ck.target.len() != layout.num_params() {
+            return Err(corrupt(format!("parameter count does not match layout {layout}")));
+        }
+        Ok(ck)
+    }
+
+    /// The online network.
+    pub fn online_net(&self) -> Result<Mlp, shared::mlp::MlpError> {
+        Mlp::from_params(Layout::from_sizes(self.sizes.clone())?, self.online.clone())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{rngs::StdRng, SeedableRng};
+    use shared::optim::OptimizerSpec;
+
+    fn sample() -> Checkpoint {
+        let layout = Layout::new(4, &[8], 2).unwrap();
+        let net = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(1));
+        Checkpoint {
+            sizes: layout.sizes().to_vec(),
+            fingerprint: layout.fingerprint(),
+            frames: 1,
+            online: net.params().to_vec(),
+            target: net.params().to_vec(),
+            optimizer: Optimizer::new(OptimizerSpec::adam(1e-3), layout.num_params()),
+            updates: 7,
+            env_steps: 9,
+            episodes: 1,
+            config_json: "{}".into(),
+        }
+    }
+
+    #[test]
+    fn round_trips_and_refuses_damage() {
+        let dir = std::env::temp_dir().join(format!("zc-dqn-ck-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("checkpoint.bin");
+        let ck = sample();
+        ck.save(&p).unwrap();
+        assert_eq!(Checkpoint::load(&p).unwrap(), ck);
+        let bytes = std::fs::read(&p).unwrap();
+        // Truncated.
+        std::fs::write(&p, &bytes[..bytes.len() - 5]).unwrap();
+        assert!(matches!(Checkpoint::load(&p), Err(CheckpointError::Corrupt { .. })));
+        // One flipped byte in the payload.
+        let mut flipped = bytes.clone();
+        flipped[HEADER + 10] ^= 0xff;
+        std::fs::write(&p, &flipped).unwrap();
+        let e = Checkpoint::load(&p).unwrap_err().to_string();
+        assert!(e.contains("checkpoint") && e.contains("checksum"), "{e}");
+        // Another version.
+        let mut v2 = bytes.clone();
+        v2[8] = 2;
+        std::fs::write(&p, &v2).unwrap();
+        assert!(matches!(Checkpoint::load(&p), Err(CheckpointError::Version { found: 2, .. })));
+        // Not a checkpoint.
+        std::fs::write(&p, b"hello").unwrap();
+        assert!(matches!(Checkpoint::load(&p), Err(CheckpointError::NotACheckpoint { .. })));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
