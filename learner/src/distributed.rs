@@ -29,7 +29,7 @@ use shared::wire::{
 
 use crate::dqn::DqnLearner;
 use crate::inline::{Summary, EVAL_STREAM, LEARNER_STREAM};
-use crate::output::{write_json, CsvLog, EVALS_HEADER, METRICS_HEADER};
+use crate::output::{write_json, CsvLog, EvalLog, METRICS_HEADER};
 use crate::progress::{Progress, Status};
 
 /// Errors of a multi-process learner run.
@@ -260,7 +260,7 @@ pub fn run_learner(
     let metrics_path = out.join("metrics.csv");
     let metrics = CsvLog::create(&metrics_path, METRICS_HEADER).map_err(io_err(&metrics_path))?;
     let evals_path = out.join("evals.csv");
-    let mut evals = CsvLog::create(&evals_path, EVALS_HEADER).map_err(io_err(&evals_path))?;
+    let mut evals = EvalLog::create(&evals_path, cfg.run.solve_return).map_err(io_err(&evals_path))?;
 
     let online = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(derive_seed(seed, LEARNER_STREAM)));
     let mut learner = DqnLearner::new(&cfg.dqn, frames, online, derive_seed(seed, LEARNER_STREAM + 7));
@@ -289,7 +289,6 @@ pub fn run_learner(
         io_error: None,
     };
     let mut status = Status::default();
-    let (mut best_eval, mut solved): (Option<f64>, Option<(f64, u64, u64)>) = (None, None);
     let mut next_eval = cfg.run.eval_every;
     let mut last_published = 0u64;
     let (mut last_control, mut last_cleanup) = (Instant::now(), Instant::now());
@@ -335,19 +334,13 @@ pub fn run_learner(
             next_eval = env_steps + cfg.run.eval_every;
         }
         if let Some((at_steps, returns)) = evaluator.poll() {
-            let mean = returns.iter().map(|&r| f64::from(r)).sum::<f64>() / returns.len().max(1) as f64;
-            let (lo, hi) = returns.iter().fold((f32::MAX, f32::MIN), |(a, b), &r| (a.min(r), b.max(r)));
-            evals
-                .row(&[&format!("{wall:.3}"), &at_steps, &learner.updates(), &format!("{mean:.2}"), &lo, &hi])
+            let solved_now = evals
+                .record(wall, at_steps, learner.updates(), learner.episodes(), &returns)
                 .map_err(io_err(&evals_path))?;
-            best_eval = Some(best_eval.map_or(mean, |b: f64| b.max(mean)));
-            status.last_eval = Some(mean);
-            if mean >= cfg.run.solve_return && solved.is_none() {
-                solved = Some((wall, at_steps, learner.episodes()));
-                if cfg.run.until_solved {
-                    stop_reason = "solved";
-                    break;
-                }
+            status.last_eval = evals.last;
+            if solved_now && cfg.run.until_solved {
+                stop_reason = "solved";
+                break;
             }
         }
         if let Some(e) = intake.io_error.take() {
@@ -438,10 +431,10 @@ pub fn run_learner(
         mean_policy_lag: learner.mean_policy_lag(),
         mean_return_last_20: intake.mean_return_20(),
         eval_mean_return: final_eval.mean(),
-        best_eval_mean_return: best_eval,
-        solved_at_s: solved.map(|s| s.0),
-        solved_at_env_steps: solved.map(|s| s.1),
-        solved_at_episode: solved.map(|s| s.2),
+        best_eval_mean_return: evals.best,
+        solved_at_s: evals.solved.map(|s| s.0),
+        solved_at_env_steps: evals.solved.map(|s| s.1),
+        solved_at_episode: evals.solved.map(|s| s.2),
         malformed_batches: intake.malformed,
         stop_reason,
         run_id: Some(run_id.to_string()),

@@ -20,7 +20,7 @@ use shared::config::{Algo, TrainConfig};
 use shared::mlp::Mlp;
 
 use crate::dqn::DqnLearner;
-use crate::output::{write_json, CsvLog, EVALS_HEADER, METRICS_HEADER};
+use crate::output::{write_json, CsvLog, EvalLog, METRICS_HEADER};
 use crate::progress::{Progress, Status};
 
 /// Seed stream of the learner's network initialisation and sampling.
@@ -132,7 +132,7 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
     let metrics_path = out.join("metrics.csv");
     let mut metrics = CsvLog::create(&metrics_path, METRICS_HEADER).map_err(io_err(&metrics_path))?;
     let evals_path = out.join("evals.csv");
-    let mut evals = CsvLog::create(&evals_path, EVALS_HEADER).map_err(io_err(&evals_path))?;
+    let mut evals = EvalLog::create(&evals_path, cfg.run.solve_return).map_err(io_err(&evals_path))?;
 
     let mut init_rng = StdRng::seed_from_u64(derive_seed(seed, LEARNER_STREAM));
     let online = Mlp::new(layout, &mut init_rng);
@@ -144,7 +144,6 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
     let start = Instant::now();
     let mut last20: VecDeque<f64> = VecDeque::with_capacity(20);
     let mut status = Status::default();
-    let (mut best_eval, mut solved): (Option<f64>, Option<(f64, u64, u64)>) = (None, None);
     let mut eval_index = 0u64;
 
     loop {
@@ -190,18 +189,12 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
             let ev =
                 evaluate(learner.online(), frames, cfg.run.eval_episodes, derive_seed(seed, EVAL_STREAM + eval_index));
             eval_index += 1;
-            let mean = ev.mean();
-            let (lo, hi) = ev.returns.iter().fold((f32::MAX, f32::MIN), |(a, b), &r| (a.min(r), b.max(r)));
-            evals
-                .row(&[&format!("{wall:.3}"), &env_steps, &learner.updates(), &format!("{mean:.2}"), &lo, &hi])
+            let solved_now = evals
+                .record(wall, env_steps, learner.updates(), learner.episodes(), &ev.returns)
                 .map_err(io_err(&evals_path))?;
-            best_eval = Some(best_eval.map_or(mean, |b: f64| b.max(mean)));
-            status.last_eval = Some(mean);
-            if mean >= cfg.run.solve_return && solved.is_none() {
-                solved = Some((wall, env_steps, learner.episodes()));
-                if cfg.run.until_solved {
-                    break;
-                }
+            status.last_eval = evals.last;
+            if solved_now && cfg.run.until_solved {
+                break;
             }
         }
         let done_episodes = cfg.run.episodes.is_some_and(|n| learner.episodes() >= n);
@@ -233,12 +226,12 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
         mean_policy_lag: learner.mean_policy_lag(),
         mean_return_last_20: if last20.is_empty() { 0.0 } else { last20.iter().sum::<f64>() / last20.len() as f64 },
         eval_mean_return: final_eval.mean(),
-        best_eval_mean_return: best_eval,
-        solved_at_s: solved.map(|s| s.0),
-        solved_at_env_steps: solved.map(|s| s.1),
-        solved_at_episode: solved.map(|s| s.2),
+        best_eval_mean_return: evals.best,
+        solved_at_s: evals.solved.map(|s| s.0),
+        solved_at_env_steps: evals.solved.map(|s| s.1),
+        solved_at_episode: evals.solved.map(|s| s.2),
         malformed_batches: 0,
-        stop_reason: if solved.is_some() && cfg.run.until_solved { "solved" } else { "limit" },
+        stop_reason: if evals.solved.is_some() && cfg.run.until_solved { "solved" } else { "limit" },
         run_id: None,
     };
     let config_text = std::fs::read_to_string(&config_path).unwrap_or_default();

@@ -73,6 +73,52 @@ pub const METRICS_HEADER: &str = "wall_s,actor,episode,return,length,epsilon,pol
 /// Header of `evals.csv`: one row per greedy evaluation.
 pub const EVALS_HEADER: &str = "wall_s,env_steps,updates,mean_return,min_return,max_return";
 
+/// The `evals.csv` log and what the evaluations so far add up to.
+#[derive(Debug)]
+pub struct EvalLog {
+    log: CsvLog,
+    solve_return: f64,
+    /// Best mean so far.
+    pub best: Option<f64>,
+    /// Most recent mean.
+    pub last: Option<f64>,
+    /// (wall seconds, env steps, episodes) at the first mean reaching `solve_return`.
+    pub solved: Option<(f64, u64, u64)>,
+}
+
+impl EvalLog {
+    /// Creates `path` with its header.
+    pub fn create(path: &Path, solve_return: f64) -> io::Result<Self> {
+        Ok(Self { log: CsvLog::create(path, EVALS_HEADER)?, solve_return, best: None, last: None, solved: None })
+    }
+
+    /// Where the log is.
+    pub fn path(&self) -> &Path {
+        self.log.path()
+    }
+
+    /// Logs one greedy evaluation; returns true if it is the first that solves.
+    pub fn record(
+        &mut self,
+        wall: f64,
+        env_steps: u64,
+        updates: u64,
+        episodes: u64,
+        returns: &[f32],
+    ) -> io::Result<bool> {
+        let mean = returns.iter().map(|&r| f64::from(r)).sum::<f64>() / returns.len().max(1) as f64;
+        let (lo, hi) = returns.iter().fold((f32::MAX, f32::MIN), |(a, b), &r| (a.min(r), b.max(r)));
+        self.log.row(&[&format!("{wall:.3}"), &env_steps, &updates, &format!("{mean:.2}"), &lo, &hi])?;
+        self.best = Some(self.best.map_or(mean, |b| b.max(mean)));
+        self.last = Some(mean);
+        let first_solve = mean >= self.solve_return && self.solved.is_none();
+        if first_solve {
+            self.solved = Some((wall, env_steps, episodes));
+        }
+        Ok(first_solve)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -216,21 +216,18 @@ impl LearnerPorts {
             .listener_builder()
             .create()
             .map_err(ipc("create transitions listener"))?;
-        let weights = node
-            .service_builder(&names.service(leaf::WEIGHTS)?)
-            .publish_subscribe::<[f32]>()
-            .user_header::<WeightsHeader>()
-            .history_size(1)
-            .subscriber_max_buffer_size(1)
-            .max_subscribers(ports)
-            .max_publishers(1)
-            .max_nodes(ports + 4)
-            .create()
-            .map_err(ipc("create weights service"))?
-            .publisher_builder()
-            .initial_max_slice_len(cap.num_params)
-            .create()
-            .map_err(ipc("create weights publisher"))?;
+        let weights = latest_qos(
+            node.service_builder(&names.service(leaf::WEIGHTS)?)
+                .publish_subscribe::<[f32]>()
+                .user_header::<WeightsHeader>(),
+            ports,
+        )
+        .create()
+        .map_err(ipc("create weights service"))?
+        .publisher_builder()
+        .initial_max_slice_len(cap.num_params)
+        .create()
+        .map_err(ipc("create weights publisher"))?;
         let config = latest_value_service::<WireConfig>(&node, names, leaf::CONFIG, ports)?
             .publisher_builder()
             .create()
@@ -352,19 +349,24 @@ fn event(
         .map_err(ipc(format!("open event service {name}")))
 }
 
+/// The QoS every latest-value service (config, control, weights) uses: history 1 so
+/// late joiners get the newest sample, buffer 1 so slow readers see only the newest,
+/// one publisher. The learner creates with `ports` readers; actors open with `ports = 1`,
+/// which only states a minimum.
+fn latest_qos<P: std::fmt::Debug + IceoryxSend + ?Sized, H: std::fmt::Debug + ZeroCopySend>(
+    b: iceoryx2::service::builder::publish_subscribe::Builder<P, H, Svc>,
+    ports: usize,
+) -> iceoryx2::service::builder::publish_subscribe::Builder<P, H, Svc> {
+    b.history_size(1).subscriber_max_buffer_size(1).max_publishers(1).max_subscribers(ports).max_nodes(ports + 4)
+}
+
 fn latest_value_service<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<Svc>,
     names: &Names,
     name: &str,
     ports: usize,
 ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>, TransportError> {
-    node.service_builder(&names.service(name)?)
-        .publish_subscribe::<T>()
-        .history_size(1)
-        .subscriber_max_buffer_size(1)
-        .max_subscribers(ports)
-        .max_publishers(1)
-        .max_nodes(ports + 4)
+    latest_qos(node.service_builder(&names.service(name)?).publish_subscribe::<T>(), ports)
         .create()
         .map_err(ipc(format!("create {name} service")))
 }
@@ -403,15 +405,9 @@ impl ActorPorts {
         };
         // The learner creates the services; until then `open` fails.
         let config_sub = loop {
-            let svc = node
-                .service_builder(&names.service(leaf::CONFIG)?)
-                .publish_subscribe::<WireConfig>()
-                .history_size(1)
-                .subscriber_max_buffer_size(1)
-                .max_publishers(1)
-                .max_subscribers(1)
-                .max_nodes(1)
-                .open();
+            let svc =
+                latest_qos(node.service_builder(&names.service(leaf::CONFIG)?).publish_subscribe::<WireConfig>(), 1)
+                    .open();
             match svc {
                 Ok(svc) => break svc.subscriber_builder().create().map_err(ipc("create config subscriber"))?,
                 Err(e) => last = format!("{e:?}"),
@@ -440,33 +436,24 @@ impl ActorPorts {
         if config.protocol != PROTOCOL_VERSION {
             return Err(TransportError::Protocol { ours: PROTOCOL_VERSION, theirs: config.protocol });
         }
-        let weights = node
-            .service_builder(&names.service(leaf::WEIGHTS)?)
-            .publish_subscribe::<[f32]>()
-            .user_header::<WeightsHeader>()
-            .history_size(1)
-            .subscriber_max_buffer_size(1)
-            .max_publishers(1)
-            .max_subscribers(1)
-            .max_nodes(1)
-            .open()
-            .map_err(ipc("open weights service"))?
-            .subscriber_builder()
-            .create()
-            .map_err(ipc("create weights subscriber"))?;
-        let control = node
-            .service_builder(&names.service(leaf::CONTROL)?)
-            .publish_subscribe::<Control>()
-            .history_size(1)
-            .subscriber_max_buffer_size(1)
-            .max_publishers(1)
-            .max_subscribers(1)
-            .max_nodes(1)
-            .open()
-            .map_err(ipc("open control service"))?
-            .subscriber_builder()
-            .create()
-            .map_err(ipc("create control subscriber"))?;
+        let weights = latest_qos(
+            node.service_builder(&names.service(leaf::WEIGHTS)?)
+                .publish_subscribe::<[f32]>()
+                .user_header::<WeightsHeader>(),
+            1,
+        )
+        .open()
+        .map_err(ipc("open weights service"))?
+        .subscriber_builder()
+        .create()
+        .map_err(ipc("create weights subscriber"))?;
+        let control =
+            latest_qos(node.service_builder(&names.service(leaf::CONTROL)?).publish_subscribe::<Control>(), 1)
+                .open()
+                .map_err(ipc("open control service"))?
+                .subscriber_builder()
+                .create()
+                .map_err(ipc("create control subscriber"))?;
         let control_ev = node
             .service_builder(&names.service(leaf::CONTROL_EV)?)
             .event()
