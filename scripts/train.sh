@@ -8,7 +8,7 @@
 # are passed to it) and N `actor --run-id ID --index i` processes, shows the learner's
 # live progress, and stops every child on Ctrl-C or when training ends. Exits
 # non-zero if any process failed. With no stopping flag it trains until solved
-# (first greedy evaluation with mean >= 475 over 20 episodes, at most 100000 env steps).
+# (first greedy evaluation with mean >= 475 over 20 episodes, at most 150000 env steps).
 # Output: --out DIR (default runs/<run id>), plus DIR/actor-<i>.json per actor.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -37,7 +37,7 @@ if ! [[ "$actors" =~ ^[0-9]+$ ]] || (( actors < 1 )); then
   echo "train.sh: invalid value '$actors' for --actors: a whole number >= 1" >&2
   exit 2
 fi
-(( stop_given )) || args+=(--until-solved --env-steps 100000)
+(( stop_given )) || args+=(--until-solved --env-steps 150000)
 run_id=${run_id:-run-$(date +%Y%m%d-%H%M%S)-$$}
 out=${out:-runs/$run_id}
 

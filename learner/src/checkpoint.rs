@@ -31,6 +31,9 @@ pub struct Checkpoint {
     pub online: Vec<f32>,
     /// Target network parameters.
     pub target: Vec<f32>,
+    /// The delivered policy (what `learner eval` evaluates): the online network, or
+    /// the weights that passed the solving evaluation of an `--until-solved` run.
+    pub policy: Vec<f32>,
     /// Optimizer state.
     pub optimizer: Optimizer,
     /// Learner updates.
@@ -84,7 +87,7 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 
 impl Checkpoint {
     /// A checkpoint of `learner`'s current state.
-    pub fn of(learner: &crate::dqn::DqnLearner, frames: usize, config_json: String) -> Self {
+    pub fn of(learner: &crate::dqn::DqnLearner, policy: &[f32], frames: usize, config_json: String) -> Self {
         let layout = learner.online().layout();
         Self {
             sizes: layout.sizes().to_vec(),
@@ -92,6 +95,7 @@ impl Checkpoint {
             frames,
             online: learner.online().params().to_vec(),
             target: learner.target().params().to_vec(),
+            policy: policy.to_vec(),
             optimizer: learner.optimizer().clone(),
             updates: learner.updates(),
             env_steps: learner.transitions(),
@@ -146,15 +150,16 @@ impl Checkpoint {
         if layout.fingerprint() != ck.fingerprint {
             return Err(corrupt(format!("layout {layout} does not match its fingerprint")));
         }
-        if ck.online.len() != layout.num_params() || ck.target.len() != layout.num_params() {
+        let n = layout.num_params();
+        if ck.online.len() != n || ck.target.len() != n || ck.policy.len() != n {
             return Err(corrupt(format!("parameter count does not match layout {layout}")));
         }
         Ok(ck)
     }
 
-    /// The online network.
-    pub fn online_net(&self) -> Result<Mlp, shared::mlp::MlpError> {
-        Mlp::from_params(Layout::from_sizes(self.sizes.clone())?, self.online.clone())
+    /// The delivered policy network.
+    pub fn policy_net(&self) -> Result<Mlp, shared::mlp::MlpError> {
+        Mlp::from_params(Layout::from_sizes(self.sizes.clone())?, self.policy.clone())
     }
 }
 
@@ -173,6 +178,7 @@ mod tests {
             frames: 1,
             online: net.params().to_vec(),
             target: net.params().to_vec(),
+            policy: net.params().to_vec(),
             optimizer: Optimizer::new(OptimizerSpec::adam(1e-3), layout.num_params()),
             updates: 7,
             env_steps: 9,

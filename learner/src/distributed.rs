@@ -178,10 +178,13 @@ impl Intake {
     }
 }
 
+/// An evaluation's result: env steps at submission, the weights evaluated, the returns.
+type EvalResult = (u64, Vec<f32>, Vec<f32>);
+
 /// Greedy evaluations on their own thread.
 struct Evaluator {
     tx: Option<Sender<(u64, Vec<f32>)>>,
-    rx: Receiver<(u64, Vec<f32>)>,
+    rx: Receiver<EvalResult>,
     busy: bool,
     handle: Option<std::thread::JoinHandle<()>>,
 }
@@ -189,14 +192,14 @@ struct Evaluator {
 impl Evaluator {
     fn spawn(layout: Layout, frames: usize, episodes: u32, seed: u64) -> Self {
         let (tx, job_rx) = channel::bounded::<(u64, Vec<f32>)>(1);
-        let (res_tx, rx) = channel::bounded::<(u64, Vec<f32>)>(1);
+        let (res_tx, rx) = channel::bounded::<EvalResult>(1);
         let handle = std::thread::spawn(move || {
             let mut k = 0u64;
             while let Ok((steps, params)) = job_rx.recv() {
                 let Ok(net) = Mlp::from_params(layout.clone(), params) else { break };
                 let ev = evaluate(&net, frames, episodes, derive_seed(seed, EVAL_STREAM + k));
                 k += 1;
-                if res_tx.send((steps, ev.returns)).is_err() {
+                if res_tx.send((steps, net.params().to_vec(), ev.returns)).is_err() {
                     break;
                 }
             }
@@ -212,7 +215,7 @@ impl Evaluator {
         }
     }
 
-    fn poll(&mut self) -> Option<(u64, Vec<f32>)> {
+    fn poll(&mut self) -> Option<EvalResult> {
         match self.rx.try_recv() {
             Ok(r) => {
                 self.busy = false;
@@ -295,6 +298,7 @@ pub fn run_learner(
     let mut acks_changed = false;
 
     let mut stop_reason = "limit";
+    let mut solving_policy: Option<Vec<f32>> = None;
     loop {
         let wall = start.elapsed().as_secs_f64();
         // 1. Ingest while no update is owed (this is what holds the replay ratio).
@@ -333,11 +337,15 @@ pub fn run_learner(
             evaluator.submit(env_steps, learner.online().params());
             next_eval = env_steps + cfg.run.eval_every;
         }
-        if let Some((at_steps, returns)) = evaluator.poll() {
+        if let Some((at_steps, params, returns)) = evaluator.poll() {
             let solved_now = evals
                 .record(wall, at_steps, learner.updates(), learner.episodes(), &returns)
                 .map_err(io_err(&evals_path))?;
             status.last_eval = evals.last;
+            if solved_now {
+                // The weights that passed: what --until-solved delivers.
+                solving_policy = Some(params);
+            }
             if solved_now && cfg.run.until_solved {
                 stop_reason = "solved";
                 break;
@@ -408,8 +416,14 @@ pub fn run_learner(
     drop(evaluator);
     let books = &intake.books;
 
+    // The delivered policy: the online network, or under --until-solved the weights
+    // that passed the solving evaluation (the learner went on training while it ran).
+    let policy = match solving_policy.filter(|_| stop_reason == "solved") {
+        Some(p) => Mlp::from_params(layout.clone(), p).unwrap_or_else(|_| learner.online().clone()),
+        None => learner.online().clone(),
+    };
     let final_eval =
-        evaluate(learner.online(), frames, cfg.run.eval_episodes, derive_seed(seed, EVAL_STREAM + u64::from(u32::MAX)));
+        evaluate(&policy, frames, cfg.run.eval_episodes, derive_seed(seed, EVAL_STREAM + u64::from(u32::MAX)));
     let actors_seen = books.iter().filter(|b| b.acked > 0 || b.final_sent.is_some()).count() as u32;
     let sent: u64 = books.iter().map(|b| b.final_sent.unwrap_or(b.acked)).sum();
     let received: u64 = books.iter().map(|b| b.received).sum();
@@ -440,7 +454,8 @@ pub fn run_learner(
         run_id: Some(run_id.to_string()),
     };
     let config_text = std::fs::read_to_string(&config_path).unwrap_or_default();
-    crate::checkpoint::Checkpoint::of(&learner, frames, config_text).save(&out.join("checkpoint.bin"))?;
+    crate::checkpoint::Checkpoint::of(&learner, policy.params(), frames, config_text)
+        .save(&out.join("checkpoint.bin"))?;
     let summary_path = out.join("summary.json");
     write_json(&summary_path, &summary).map_err(io_err(&summary_path))?;
     if let Some(p) = progress.as_mut() {

@@ -235,7 +235,8 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
         run_id: None,
     };
     let config_text = std::fs::read_to_string(&config_path).unwrap_or_default();
-    crate::checkpoint::Checkpoint::of(&learner, frames, config_text).save(&out.join("checkpoint.bin"))?;
+    crate::checkpoint::Checkpoint::of(&learner, learner.online().params(), frames, config_text)
+        .save(&out.join("checkpoint.bin"))?;
     let summary_path = out.join("summary.json");
     write_json(&summary_path, &summary).map_err(io_err(&summary_path))?;
     if let Some(p) = progress.as_mut() {

@@ -122,7 +122,7 @@ fn run() -> Result<ExitCode> {
                 return Ok(ExitCode::from(2));
             }
             let ck = Checkpoint::load(&args.checkpoint)?;
-            let net = ck.online_net().with_context(|| format!("checkpoint {}", args.checkpoint.display()))?;
+            let net = ck.policy_net().with_context(|| format!("checkpoint {}", args.checkpoint.display()))?;
             let ev = actor::evaluate(&net, ck.frames, args.episodes, args.seed);
             println!(
                 "{{\"checkpoint\":{:?},\"episodes\":{},\"mean_return\":{:.2},\"updates\":{}}}",

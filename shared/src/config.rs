@@ -301,7 +301,7 @@ pub struct RunConfig {
     #[arg(long, value_name = "S")]
     pub max_seconds: Option<f64>,
     /// Run a greedy evaluation every N env steps (0: only at the end).
-    #[arg(long, default_value_t = 5000, value_name = "N")]
+    #[arg(long, default_value_t = 2500, value_name = "N")]
     pub eval_every: u64,
     /// Episodes per greedy evaluation.
     #[arg(long, default_value_t = 20, value_name = "N")]

@@ -186,4 +186,10 @@ fn train_script_solves_cartpole() {
     assert!(summary["solved_at_env_steps"].as_u64().is_some_and(|s| s <= 150_000), "{summary}");
     assert_eq!(summary["transitions_dropped"], 0);
     assert!(Path::new(&out).join("learning_curve.png").exists());
+    // The checkpoint holds the policy that passed: far above a random policy's ~20.
+    let ck = Path::new(&out).join("checkpoint.bin");
+    let res = integration_tests::run("learner", &["eval", "--checkpoint", ck.to_str().unwrap()]);
+    assert!(res.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&res.stdout).unwrap();
+    assert!(v["mean_return"].as_f64().unwrap() >= 200.0, "{v}");
 }
