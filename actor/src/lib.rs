@@ -6,6 +6,12 @@
 //! drives it (the learner's inline loop, or the actor process) decides where
 //! transitions go and when new weights are loaded with [`Actor::load_policy`].
 //!
+//! The outside world reaches an actor through two small interfaces, in the spirit
+//! of Acme's Adder and VariableSource: a [`TransitionSink`] takes its transitions
+//! and a [`WeightSource`] hands it newer weights. [`Actor::act`] is one step of the
+//! acting loop over them. The inline mode uses the in-memory implementations in
+//! [`memory`]; the actor process uses shared-memory ones (`remote`).
+//!
 //! [`evaluate`] runs greedy episodes with a network, for periodic and final
 //! evaluation.
 
@@ -18,6 +24,61 @@ use shared::frames::FrameStack;
 use shared::mlp::{Mlp, MlpError, Workspace};
 use shared::schedule::EpsilonSchedule;
 use shared::transition::Transition;
+
+/// Where an actor's transitions go.
+pub trait TransitionSink {
+    /// The transport's error.
+    type Error;
+    /// Takes one transition; `episode_end` marks the last one of an episode.
+    fn push(&mut self, t: &Transition, episode_end: bool) -> Result<(), Self::Error>;
+}
+
+/// Where an actor's weights come from.
+pub trait WeightSource {
+    /// The transport's error.
+    type Error;
+    /// Loads weights newer than the actor's current version, if any; returns whether it did.
+    fn refresh(&mut self, actor: &mut Actor) -> Result<bool, Self::Error>;
+}
+
+/// In-memory sink and source, for the inline mode and tests.
+pub mod memory {
+    use std::collections::VecDeque;
+
+    use shared::mlp::MlpError;
+    use shared::transition::Transition;
+
+    use super::{Actor, TransitionSink, WeightSource};
+
+    /// A queue the learner drains.
+    impl TransitionSink for VecDeque<Transition> {
+        type Error = std::convert::Infallible;
+        fn push(&mut self, t: &Transition, _episode_end: bool) -> Result<(), Self::Error> {
+            self.push_back(*t);
+            Ok(())
+        }
+    }
+
+    /// The learner's current weights, borrowed.
+    #[derive(Debug, Clone, Copy)]
+    pub struct Latest<'a> {
+        /// Their version (learner update count).
+        pub version: u64,
+        /// The flat parameter buffer.
+        pub params: &'a [f32],
+    }
+
+    impl WeightSource for Latest<'_> {
+        type Error = MlpError;
+        fn refresh(&mut self, actor: &mut Actor) -> Result<bool, MlpError> {
+            if self.version <= actor.policy_version() {
+                return Ok(false);
+            }
+            actor.load_policy(self.version, self.params)?;
+            Ok(true)
+        }
+    }
+}
 
 /// Summary of an episode that just ended.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -107,6 +168,21 @@ impl Actor {
     /// ε for the next step.
     pub fn epsilon(&self) -> f64 {
         self.schedule.value(self.steps)
+    }
+
+    /// One step of the acting loop: take newer weights from `weights` if there are
+    /// any, act, and hand the transition to `sink`. Returns the episode summary at an
+    /// episode's end.
+    pub fn act<S, W, E>(&mut self, sink: &mut S, weights: &mut W) -> Result<Option<EpisodeEnd>, E>
+    where
+        S: TransitionSink,
+        W: WeightSource,
+        E: From<S::Error> + From<W::Error> + From<StepError>,
+    {
+        weights.refresh(self)?;
+        let (t, end) = self.step()?;
+        sink.push(&t, end.is_some())?;
+        Ok(end)
     }
 
     /// Picks an action ε-greedily, steps the environment, and returns the
@@ -251,6 +327,28 @@ mod tests {
         let e2 = evaluate(&a.policy, 1, 5, 3);
         assert_eq!(e1, e2);
         assert!(e1.returns.iter().all(|&r| (1.0..=500.0).contains(&r)));
+    }
+
+    #[test]
+    fn act_uses_the_sink_and_takes_only_newer_weights() {
+        use std::collections::VecDeque;
+        let mut a = actor(1, 0.0);
+        let mut queue: VecDeque<Transition> = VecDeque::new();
+        let other = Mlp::new(Layout::new(4, &[8], 2).unwrap(), &mut StdRng::seed_from_u64(9));
+        let mut latest = memory::Latest { version: 3, params: other.params() };
+        let end = a.act::<_, _, Box<dyn std::error::Error>>(&mut queue, &mut latest).unwrap();
+        assert_eq!(queue.len(), 1);
+        assert_eq!(a.policy_version(), 3);
+        assert_eq!(queue[0].policy_version, 3);
+        assert_eq!(a.policy.params(), other.params());
+        assert!(end.is_none());
+        // An older or equal version is not loaded again.
+        let mut stale = memory::Latest { version: 2, params: &[] };
+        a.act::<_, _, Box<dyn std::error::Error>>(&mut queue, &mut stale).unwrap();
+        assert_eq!((a.policy_version(), queue.len()), (3, 2));
+        // Weights of another layout are refused.
+        let mut bad = memory::Latest { version: 4, params: &[0.0; 3] };
+        assert!(a.act::<_, _, Box<dyn std::error::Error>>(&mut queue, &mut bad).is_err());
     }
 
     #[test]

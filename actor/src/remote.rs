@@ -13,10 +13,11 @@ use std::time::{Duration, Instant};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use shared::mlp::{Layout, Mlp};
-use shared::transport::{ActorPorts, Names, TransportError};
+use shared::transition::Transition;
+use shared::transport::{ActorLink, ActorPorts, Names, TransportError, WeightPorts};
 use shared::wire::{WireConfig, BATCH_FINAL, MAX_SEND_BATCH};
 
-use crate::Actor;
+use crate::{Actor, TransitionSink, WeightSource};
 
 /// Why an actor refused to run or stopped abnormally.
 #[derive(Debug, thiserror::Error)]
@@ -105,67 +106,114 @@ fn check(cfg: &WireConfig, expect: &Expect) -> Result<Layout, ActorError> {
     Ok(layout)
 }
 
+/// The shared-memory [`TransitionSink`]: writes transitions straight into the loaned
+/// batch sample and sends it when full or at an episode's end.
+struct ShmSink<'a> {
+    link: &'a mut ActorLink,
+    index: u32,
+    send_batch: usize,
+    seq: u64,
+    sent_total: u64,
+    in_batch: usize,
+    undelivered: u64,
+}
+
+impl ShmSink<'_> {
+    fn send(&mut self, flags: u32) -> Result<(), TransportError> {
+        self.sent_total += self.in_batch as u64;
+        self.undelivered += u64::from(!self.link.send(self.index, self.seq, self.sent_total, flags)?);
+        self.seq += 1;
+        self.in_batch = 0;
+        Ok(())
+    }
+
+    /// Transitions sent or being written.
+    fn outstanding(&self) -> u64 {
+        self.sent_total + self.in_batch as u64
+    }
+}
+
+impl TransitionSink for ShmSink<'_> {
+    type Error = TransportError;
+    fn push(&mut self, t: &Transition, episode_end: bool) -> Result<(), TransportError> {
+        self.in_batch = self.link.push(t)?;
+        if self.in_batch >= self.send_batch || episode_end {
+            self.send(0)?;
+        }
+        Ok(())
+    }
+}
+
+/// The shared-memory [`WeightSource`]: the newest weights sample, checked against
+/// this actor's layout and loaded with one copy.
+struct ShmWeights<'a> {
+    ports: &'a mut WeightPorts,
+    layout: Layout,
+}
+
+impl ShmWeights<'_> {
+    /// Loads weights newer than `current` (`None`: any); returns the version loaded.
+    fn load(&mut self, actor: &mut Actor, current: Option<u64>) -> Result<Option<u64>, ActorError> {
+        let (fingerprint, n, layout) = (self.layout.fingerprint(), self.layout.num_params(), &self.layout);
+        self.ports.poll_weights(current, |h, w| {
+            if h.fingerprint != fingerprint || w.len() != n {
+                return Err(ActorError::Mismatch {
+                    what: "layout",
+                    ours: format!("{layout} (fingerprint {fingerprint:016x}, {n} floats)"),
+                    theirs: format!("weights with fingerprint {:016x}, {} floats", h.fingerprint, w.len()),
+                });
+            }
+            actor.load_policy(h.version, w).map_err(|e| ActorError::Malformed(e.to_string()))
+        })
+    }
+}
+
+impl WeightSource for ShmWeights<'_> {
+    type Error = ActorError;
+    fn refresh(&mut self, actor: &mut Actor) -> Result<bool, ActorError> {
+        let current = actor.policy_version();
+        Ok(self.load(actor, Some(current))?.is_some())
+    }
+}
+
 /// Runs actor `index` of run `run_id` until the learner stops it.
 pub fn run_remote(run_id: &str, index: u32, expect: &Expect, opts: &RemoteOptions) -> Result<ActorReport, ActorError> {
     let names = Names::new(run_id)?;
-    let (mut ports, cfg) = ActorPorts::open(&names, index, opts.connect_timeout)?;
+    let (ports, cfg) = ActorPorts::open(&names, index, opts.connect_timeout)?;
+    let ActorPorts { mut link, weights: mut weight_ports } = ports;
     let layout = check(&cfg, expect)?;
     let schedule =
         cfg.schedule_for(index).ok_or_else(|| ActorError::Malformed(format!("schedule kind {}", cfg.schedule_kind)))?;
     let frames = cfg.frames as usize;
-    let fingerprint = layout.fingerprint();
-    let num_params = layout.num_params();
     let mut actor =
         Actor::new(index, cfg.seed, frames, Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(0)), schedule);
     let mut report = ActorReport { index, ..Default::default() };
+    let mut weights = ShmWeights { ports: &mut weight_ports, layout };
 
     // Weights: the learner keeps the newest as history, so they are there at once.
     let start = Instant::now();
-    let mut version: Option<u64> = None;
-    let mut bad_weights: Option<ActorError> = None;
-    let mut load = |ports: &mut ActorPorts, actor: &mut Actor, version: &mut Option<u64>| -> Result<(), ActorError> {
-        let got = ports.poll_weights(*version, |h, w| {
-            if h.fingerprint != fingerprint || w.len() != num_params {
-                bad_weights = Some(ActorError::Mismatch {
-                    what: "layout",
-                    ours: format!("{layout} (fingerprint {fingerprint:016x}, {num_params} floats)"),
-                    theirs: format!("weights with fingerprint {:016x}, {} floats", h.fingerprint, w.len()),
-                });
-            } else if actor.load_policy(h.version, w).is_err() {
-                bad_weights = Some(ActorError::Malformed("weights length".into()));
-            }
-        })?;
-        if let Some(e) = bad_weights.take() {
-            return Err(e);
+    while weights.load(&mut actor, None)?.is_none() {
+        if start.elapsed() > opts.connect_timeout {
+            let last = "config arrived but no weights".into();
+            return Err(TransportError::NoLearner { run_id: run_id.into(), waited: start.elapsed(), last }.into());
         }
-        if got.is_some() {
-            *version = got;
-        }
-        Ok(())
-    };
-    while version.is_none() {
-        load(&mut ports, &mut actor, &mut version)?;
-        if version.is_none() {
-            if start.elapsed() > opts.connect_timeout {
-                return Err(TransportError::NoLearner {
-                    run_id: run_id.into(),
-                    waited: start.elapsed(),
-                    last: "config arrived but no weights".into(),
-                }
-                .into());
-            }
-            ports.wait_for_control(Duration::from_millis(10))?;
-        }
+        link.wait_for_control(Duration::from_millis(10))?;
     }
 
-    let send_batch = cfg.send_batch as usize;
     let window = cfg.window;
-    let (mut seq, mut sent_total, mut in_batch) = (0u64, 0u64, 0usize);
+    let mut sink = ShmSink {
+        link: &mut link,
+        index,
+        send_batch: cfg.send_batch as usize,
+        seq: 0,
+        sent_total: 0,
+        in_batch: 0,
+        undelivered: 0,
+    };
     let mut heartbeat = (0u64, Instant::now());
-    let mut loaded = 0u64;
     loop {
         // Control: stop, heartbeat, credit.
-        let control = ports.control()?;
+        let control = sink.link.control()?;
         if let Some(c) = control {
             if c.stop != 0 {
                 break;
@@ -177,43 +225,30 @@ pub fn run_remote(run_id: &str, index: u32, expect: &Expect, opts: &RemoteOption
         if heartbeat.1.elapsed() > opts.learner_timeout {
             return Err(ActorError::LearnerGone(heartbeat.1.elapsed()));
         }
-        if ports.termination_requested() {
+        if sink.link.termination_requested() {
             break;
         }
         let acked = control.map_or(0, |c| c.acked.get(index as usize).copied().unwrap_or(0));
-        if sent_total + in_batch as u64 >= acked + window {
+        if sink.outstanding() >= acked + window {
             // Out of credit: send what we hold, then sleep until the learner hands some back.
-            if in_batch > 0 {
-                sent_total += in_batch as u64;
-                report.batches_undelivered += u64::from(!ports.send(index, seq, sent_total, 0)?);
-                seq += 1;
-                in_batch = 0;
+            if sink.in_batch > 0 {
+                sink.send(0)?;
             }
             let t0 = Instant::now();
-            ports.wait_for_control(Duration::from_millis(100))?;
+            sink.link.wait_for_control(Duration::from_millis(100))?;
             report.blocked_s += t0.elapsed().as_secs_f64();
             continue;
         }
-        load(&mut ports, &mut actor, &mut version)?;
-        if actor.policy_version() != report.policy_version {
-            loaded += 1;
-            report.policy_version = actor.policy_version();
-        }
-        let (t, end) = actor.step()?;
-        in_batch = ports.push(&t)?;
+        let version = actor.policy_version();
+        let end = actor.act::<_, _, ActorError>(&mut sink, &mut weights)?;
+        report.weight_updates += u64::from(actor.policy_version() != version);
         report.episodes += u64::from(end.is_some());
-        if in_batch >= send_batch || end.is_some() {
-            sent_total += in_batch as u64;
-            report.batches_undelivered += u64::from(!ports.send(index, seq, sent_total, 0)?);
-            seq += 1;
-            in_batch = 0;
-        }
     }
     // The final batch carries what is left and the total, so the learner's accounting is exact.
-    sent_total += in_batch as u64;
-    report.batches_undelivered += u64::from(!ports.send(index, seq, sent_total, BATCH_FINAL)?);
+    sink.send(BATCH_FINAL)?;
     report.env_steps = actor.steps();
-    report.transitions_sent = sent_total;
-    report.weight_updates = loaded;
+    report.transitions_sent = sink.sent_total;
+    report.batches_undelivered = sink.undelivered;
+    report.policy_version = actor.policy_version();
     Ok(report)
 }

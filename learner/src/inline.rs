@@ -1,10 +1,12 @@
 //! Inline training: one actor and the learner in one process, with the same
 //! [`actor::Actor`] and [`DqnLearner`] code the multi-process system runs.
 //!
-//! Each env step: the actor acts with its copy of the policy, the learner observes
-//! the transition and runs the updates the replay ratio has earned, and the actor
-//! loads the new weights after every update (inline, a copy costs microseconds, so
-//! the policy is never stale, as in the original single-process code). Greedy
+//! Each env step: the actor takes the learner's newest weights if they changed (one
+//! copy, microseconds inline, so the policy is never stale, as in the original
+//! single-process code), acts, and pushes the transition into an in-memory queue;
+//! the learner observes it and runs the updates the replay ratio has earned. The
+//! actor sees only the `TransitionSink` / `WeightSource` interfaces, as in the actor
+//! process. Greedy
 //! evaluations run every `--eval-every` env steps and at the end. With a fixed
 //! `--seed` two runs are identical episode by episode.
 
@@ -12,12 +14,14 @@ use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use actor::memory::Latest;
 use actor::{derive_seed, evaluate, Actor};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use serde::Serialize;
 use shared::config::{Algo, TrainConfig};
 use shared::mlp::Mlp;
+use shared::transition::Transition;
 
 use crate::dqn::DqnLearner;
 use crate::output::{write_json, CsvLog, EvalLog, METRICS_HEADER};
@@ -48,6 +52,15 @@ pub enum InlineError {
     /// The final checkpoint could not be written.
     #[error(transparent)]
     Checkpoint(#[from] crate::checkpoint::CheckpointError),
+    /// Weights did not fit the actor's network (a bug if it happens).
+    #[error("policy: {0}")]
+    Policy(#[from] shared::mlp::MlpError),
+}
+
+impl From<std::convert::Infallible> for InlineError {
+    fn from(never: std::convert::Infallible) -> Self {
+        match never {}
+    }
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> InlineError + '_ {
@@ -146,13 +159,16 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
     let mut status = Status::default();
     let mut eval_index = 0u64;
 
+    // The in-memory sink and source: a queue the learner drains after every step,
+    // and the learner's current weights (so the policy is never stale).
+    let mut queue: VecDeque<Transition> = VecDeque::with_capacity(1);
     loop {
-        let (t, end) = actor.step()?;
-        learner.observe(&t);
-        if learner.train_pending().0 > 0 {
-            // Same layout by construction: this cannot fail.
-            let _ = actor.load_policy(learner.updates(), learner.online().params());
+        let mut latest = Latest { version: learner.updates(), params: learner.online().params() };
+        let end = actor.act::<_, _, InlineError>(&mut queue, &mut latest)?;
+        while let Some(t) = queue.pop_front() {
+            learner.observe(&t);
         }
+        learner.train_pending();
         let env_steps = actor.steps();
         let wall = start.elapsed().as_secs_f64();
         if let Some(e) = end {

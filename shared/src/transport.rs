@@ -371,12 +371,21 @@ fn latest_value_service<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
         .map_err(ipc(format!("create {name} service")))
 }
 
-/// An actor's ports.
+/// An actor's ports, in two parts so the transition sink and the weight source
+/// can be borrowed apart.
+#[derive(Debug)]
 pub struct ActorPorts {
+    /// Transitions out, control in.
+    pub link: ActorLink,
+    /// Weights in.
+    pub weights: WeightPorts,
+}
+
+/// An actor's transition publisher and its view of the learner's control messages.
+pub struct ActorLink {
     /// Owns the ports' lifetime in iceoryx2 (dropping it deregisters this process).
     _node: Node<Svc>,
     term: TermFlag,
-    weights: Subscriber<Svc, [f32], WeightsHeader>,
     control: Subscriber<Svc, Control, ()>,
     control_ev: Listener<Svc>,
     transitions: Publisher<Svc, TransitionBatch, ()>,
@@ -385,9 +394,46 @@ pub struct ActorPorts {
     last_control: Option<Control>,
 }
 
-impl std::fmt::Debug for ActorPorts {
+impl std::fmt::Debug for ActorLink {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str("ActorPorts")
+        f.write_str("ActorLink")
+    }
+}
+
+/// An actor's weights subscriber.
+pub struct WeightPorts {
+    weights: Subscriber<Svc, [f32], WeightsHeader>,
+}
+
+impl std::fmt::Debug for WeightPorts {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("WeightPorts")
+    }
+}
+
+impl WeightPorts {
+    /// If newer weights than `current` arrived, hands the newest to `f` (in place in
+    /// shared memory) and returns its version.
+    pub fn poll_weights<E>(
+        &mut self,
+        current: Option<u64>,
+        f: impl FnOnce(&WeightsHeader, &[f32]) -> Result<(), E>,
+    ) -> Result<Option<u64>, E>
+    where
+        E: From<TransportError>,
+    {
+        let mut newest = None;
+        while let Some(s) = self.weights.receive().map_err(ipc("receive weights"))? {
+            newest = Some(s);
+        }
+        match newest {
+            Some(s) if current.is_none_or(|c| s.user_header().version > c) => {
+                let h = *s.user_header();
+                f(&h, s.payload())?;
+                Ok(Some(h.version))
+            }
+            _ => Ok(None),
+        }
     }
 }
 
@@ -494,10 +540,9 @@ impl ActorPorts {
             .create()
             .map_err(ipc("create transitions notifier"))?;
         drop(config_sub);
-        let ports = Self {
+        let link = ActorLink {
             _node: node,
             term,
-            weights,
             control,
             control_ev,
             transitions,
@@ -505,30 +550,11 @@ impl ActorPorts {
             pending: None,
             last_control: None,
         };
-        Ok((ports, config))
+        Ok((Self { link, weights: WeightPorts { weights } }, config))
     }
+}
 
-    /// If newer weights than `current` arrived, hands the newest to `f` (in place in
-    /// shared memory) and returns its version.
-    pub fn poll_weights(
-        &mut self,
-        current: Option<u64>,
-        f: impl FnOnce(&WeightsHeader, &[f32]),
-    ) -> Result<Option<u64>, TransportError> {
-        let mut newest = None;
-        while let Some(s) = self.weights.receive().map_err(ipc("receive weights"))? {
-            newest = Some(s);
-        }
-        match newest {
-            Some(s) if current.is_none_or(|c| s.user_header().version > c) => {
-                let h = *s.user_header();
-                f(&h, s.payload());
-                Ok(Some(h.version))
-            }
-            _ => Ok(None),
-        }
-    }
-
+impl ActorLink {
     /// The newest control message (the last one seen if nothing new arrived).
     pub fn control(&mut self) -> Result<Option<Control>, TransportError> {
         while let Some(s) = self.control.receive().map_err(ipc("receive control"))? {
