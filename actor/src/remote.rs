@@ -79,6 +79,8 @@ pub struct ActorReport {
     pub batches_undelivered: u64,
     /// Weight versions loaded.
     pub weight_updates: u64,
+    /// Policy version of the weights loaded at start (the learner's newest then).
+    pub first_policy_version: u64,
     /// Last policy version.
     pub policy_version: u64,
     /// Seconds spent blocked waiting for credit.
@@ -199,6 +201,7 @@ pub fn run_remote(run_id: &str, index: u32, expect: &Expect, opts: &RemoteOption
         }
         link.wait_for_control(Duration::from_millis(10))?;
     }
+    report.first_policy_version = actor.policy_version();
 
     let window = cfg.window;
     let mut sink = ShmSink {

@@ -62,6 +62,31 @@ fn transitions_from_every_actor_arrive_and_accounting_is_exact() {
 }
 
 #[test]
+fn late_actor_gets_the_latest_weights_at_once() {
+    let dir = TempDir::new("late");
+    let run_id = unique_run_id("late");
+    let out = dir.join("run");
+    let learner =
+        Proc::spawn("learner", &learner_args(&run_id, &out, "2", &["--env-steps", "8000", "--eval-every", "0"]));
+    let early = Proc::spawn("actor", &["--run-id", &run_id, "--index", "0"]);
+    // Let the learner train on actor 0's data for a while before actor 1 joins.
+    let metrics = Path::new(&out).join("metrics.csv");
+    let start = Instant::now();
+    while std::fs::read_to_string(&metrics).map_or(0, |m| m.lines().count()) < 80 {
+        assert!(start.elapsed() < Duration::from_secs(60), "learner made no progress");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let late = Proc::spawn("actor", &["--run-id", &run_id, "--index", "1"]);
+    assert!(learner.wait(T).0.success());
+    let (s0, _) = early.wait(Duration::from_secs(10));
+    let (s1, report) = late.wait(Duration::from_secs(10));
+    assert!(s0.success() && s1.success());
+    let report: serde_json::Value = serde_json::from_str(report.trim()).unwrap();
+    // The late actor started from the learner's current weights, not version 0.
+    assert!(report["first_policy_version"].as_u64().unwrap() > 0, "{report}");
+}
+
+#[test]
 fn idle_processes_do_not_spin() {
     // An actor waiting for a learner, and a learner waiting for actors, both block.
     let run_id = unique_run_id("idle");
