@@ -320,16 +320,20 @@ pub fn run_learner(
             last_published = learner.updates();
         }
         // 4. Hand credit back and show we are alive.
-        if acks_changed || last_control.elapsed() >= Duration::from_millis(100) {
+        let tick = last_control.elapsed() >= Duration::from_millis(100);
+        if acks_changed || tick {
             for (slot, book) in control.acked.iter_mut().zip(&intake.books) {
                 *slot = book.acked;
             }
             control.heartbeat += 1;
             control.updates = learner.updates();
             ports.publish_control(&control)?;
+            acks_changed = false;
+        }
+        if tick {
+            // Actors that connected since the last tick get config, weights and control.
             ports.serve_late_joiners()?;
             last_control = Instant::now();
-            acks_changed = false;
         }
         // 5. Evaluate on the side.
         let env_steps = learner.transitions();
