@@ -11,7 +11,6 @@
 //! Reading order: [`run_learner`] sets up ports, config and the evaluator, then loops
 //! ingest → train → publish → control → evaluate → stop checks → wait.
 
-use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -30,7 +29,7 @@ use shared::wire::{
 use crate::dqn::DqnLearner;
 use crate::inline::{Summary, EVAL_STREAM, LEARNER_STREAM};
 use crate::output::{write_json, CsvLog, EvalLog, METRICS_HEADER};
-use crate::progress::{Progress, Status};
+use crate::progress::{Progress, RecentReturns, Status};
 
 /// Errors of a multi-process learner run.
 #[derive(Debug, thiserror::Error)]
@@ -118,7 +117,7 @@ struct ActorBook {
 struct Intake {
     books: Vec<ActorBook>,
     malformed: u64,
-    last20: VecDeque<f64>,
+    last20: RecentReturns,
     metrics: CsvLog,
     metrics_path: PathBuf,
     io_error: Option<LearnerError>,
@@ -141,10 +140,7 @@ impl Intake {
             learner.observe(t);
             book.ret += f64::from(t.reward);
             if t.is_last() {
-                if self.last20.len() == 20 {
-                    self.last20.pop_front();
-                }
-                self.last20.push_back(book.ret);
+                self.last20.push(book.ret);
                 let row = self.metrics.row(&[
                     &format!("{wall:.3}"),
                     &b.actor,
@@ -170,11 +166,7 @@ impl Intake {
     }
 
     fn mean_return_20(&self) -> f64 {
-        if self.last20.is_empty() {
-            0.0
-        } else {
-            self.last20.iter().sum::<f64>() / self.last20.len() as f64
-        }
+        self.last20.mean()
     }
 }
 
@@ -286,7 +278,7 @@ pub fn run_learner(
     let mut intake = Intake {
         books: vec![ActorBook::default(); MAX_ACTORS],
         malformed: 0,
-        last20: VecDeque::with_capacity(20),
+        last20: RecentReturns::default(),
         metrics,
         metrics_path,
         io_error: None,

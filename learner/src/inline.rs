@@ -25,7 +25,7 @@ use shared::transition::Transition;
 
 use crate::dqn::DqnLearner;
 use crate::output::{write_json, CsvLog, EvalLog, METRICS_HEADER};
-use crate::progress::{Progress, Status};
+use crate::progress::{Progress, RecentReturns, Status};
 
 /// Seed stream of the learner's network initialisation and sampling.
 pub(crate) const LEARNER_STREAM: u64 = 0;
@@ -155,7 +155,7 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
     let step_limit = cfg.run.env_step_limit();
     let mut progress = show_progress.then(|| Progress::new(step_limit));
     let start = Instant::now();
-    let mut last20: VecDeque<f64> = VecDeque::with_capacity(20);
+    let mut last20 = RecentReturns::default();
     let mut status = Status::default();
     let mut eval_index = 0u64;
 
@@ -172,10 +172,7 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
         let env_steps = actor.steps();
         let wall = start.elapsed().as_secs_f64();
         if let Some(e) = end {
-            if last20.len() == 20 {
-                last20.pop_front();
-            }
-            last20.push_back(f64::from(e.ret));
+            last20.push(f64::from(e.ret));
             metrics
                 .row(&[
                     &format!("{wall:.3}"),
@@ -191,7 +188,7 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
             status = Status {
                 env_steps,
                 episodes: learner.episodes(),
-                mean_return_20: last20.iter().sum::<f64>() / last20.len() as f64,
+                mean_return_20: last20.mean(),
                 updates: learner.updates(),
                 epsilon: actor.epsilon(),
                 last_eval: status.last_eval,
@@ -240,7 +237,7 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
         transitions_received: learner.transitions(),
         transitions_dropped: env_steps - learner.transitions(),
         mean_policy_lag: learner.mean_policy_lag(),
-        mean_return_last_20: if last20.is_empty() { 0.0 } else { last20.iter().sum::<f64>() / last20.len() as f64 },
+        mean_return_last_20: last20.mean(),
         eval_mean_return: final_eval.mean(),
         best_eval_mean_return: evals.best,
         solved_at_s: evals.solved.map(|s| s.0),

@@ -1,10 +1,38 @@
 //! Live progress on stderr: a bar on a terminal, a plain line every few seconds
 //! otherwise (CI logs, pipes).
 
+use std::collections::VecDeque;
 use std::io::IsTerminal;
 use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressStyle};
+
+/// Returns of the last 20 episodes (the running mean shown and summarised).
+#[derive(Debug, Clone, Default)]
+pub struct RecentReturns {
+    window: VecDeque<f64>,
+}
+
+impl RecentReturns {
+    const LEN: usize = 20;
+
+    /// Adds an episode's return, dropping the oldest beyond 20.
+    pub fn push(&mut self, ret: f64) {
+        if self.window.len() == Self::LEN {
+            self.window.pop_front();
+        }
+        self.window.push_back(ret);
+    }
+
+    /// Mean of the held returns; 0 before the first episode.
+    pub fn mean(&self) -> f64 {
+        if self.window.is_empty() {
+            0.0
+        } else {
+            self.window.iter().sum::<f64>() / self.window.len() as f64
+        }
+    }
+}
 
 /// A snapshot of the run for display.
 #[derive(Debug, Clone, Copy, Default)]
@@ -88,5 +116,21 @@ impl Progress {
             bar.finish_and_clear();
         }
         eprintln!("[{:>6.1}s] done: steps {} {}", self.start.elapsed().as_secs_f64(), s.env_steps, self.message(s));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::RecentReturns;
+
+    #[test]
+    fn recent_returns_keep_the_last_20() {
+        let mut r = RecentReturns::default();
+        assert_eq!(r.mean(), 0.0);
+        for k in 1..=25 {
+            r.push(f64::from(k));
+        }
+        // 6..=25 remain: mean 15.5.
+        assert_eq!(r.mean(), 15.5);
     }
 }
