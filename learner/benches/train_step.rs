@@ -74,11 +74,9 @@ fn train_step(c: &mut Criterion) {
 fn replay(c: &mut Criterion) {
     let mut buf = ReplayBuffer::new(5000, 16);
     let obs = [0.5f32; 16];
-    let mut k = 0u64;
     c.bench_function("replay insert (16 floats)", |b| {
         b.iter(|| {
-            k += 1;
-            buf.push(StackedRef { obs: &obs, next_obs: &obs, action: 1, reward: 1.0, done: false, policy_version: k });
+            buf.push(StackedRef { obs: &obs, next_obs: &obs, action: 1, reward: 1.0, done: false });
         })
     });
     let mut rng = StdRng::seed_from_u64(2);

@@ -214,7 +214,6 @@ impl DqnLearner {
                 action: t.action,
                 reward: t.reward,
                 done,
-                policy_version: t.policy_version,
             });
             if self.ready() && !self.cfg.no_replay {
                 self.credit += self.cfg.updates_per_step;

@@ -15,8 +15,6 @@ pub struct StackedRef<'a> {
     pub reward: f32,
     /// No bootstrap from `next_obs`.
     pub done: bool,
-    /// Policy version that chose the action.
-    pub policy_version: u64,
 }
 
 /// A sampled minibatch, laid out for the network (sample after sample).
@@ -32,8 +30,6 @@ pub struct Batch {
     pub rewards: Vec<f32>,
     /// Terminal flags (no bootstrap).
     pub dones: Vec<bool>,
-    /// Policy versions that chose the actions.
-    pub policy_versions: Vec<u64>,
 }
 
 impl Batch {
@@ -53,7 +49,6 @@ impl Batch {
         self.actions.clear();
         self.rewards.clear();
         self.dones.clear();
-        self.policy_versions.clear();
     }
 }
 
@@ -70,7 +65,6 @@ pub struct ReplayBuffer {
     actions: Vec<u8>,
     rewards: Vec<f32>,
     dones: Vec<bool>,
-    policy_versions: Vec<u64>,
 }
 
 impl ReplayBuffer {
@@ -87,7 +81,6 @@ impl ReplayBuffer {
             actions: vec![0; capacity],
             rewards: vec![0.0; capacity],
             dones: vec![false; capacity],
-            policy_versions: vec![0; capacity],
         }
     }
 
@@ -121,7 +114,6 @@ impl ReplayBuffer {
         self.actions[i] = t.action;
         self.rewards[i] = t.reward;
         self.dones[i] = t.done;
-        self.policy_versions[i] = t.policy_version;
         self.head = (self.head + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
     }
@@ -142,7 +134,6 @@ impl ReplayBuffer {
             action: self.actions[i],
             reward: self.rewards[i],
             done: self.dones[i],
-            policy_version: self.policy_versions[i],
         }
     }
 
@@ -177,7 +168,6 @@ impl ReplayBuffer {
         out.actions.push(t.action);
         out.rewards.push(t.reward);
         out.dones.push(t.done);
-        out.policy_versions.push(t.policy_version);
     }
 }
 
@@ -190,14 +180,7 @@ mod tests {
         for k in from..to {
             let o = [k as f32, 0.0];
             let n = [k as f32 + 0.5, 0.0];
-            buf.push(StackedRef {
-                obs: &o,
-                next_obs: &n,
-                action: (k % 2) as u8,
-                reward: k as f32,
-                done: k % 3 == 0,
-                policy_version: k as u64,
-            });
+            buf.push(StackedRef { obs: &o, next_obs: &n, action: (k % 2) as u8, reward: k as f32, done: k % 3 == 0 });
         }
     }
 
@@ -231,7 +214,7 @@ mod tests {
                 assert!((8.0..=12.0).contains(&r));
                 // Fields of one sample stay together.
                 assert_eq!(batch.obs[2 * k], r);
-                assert_eq!(batch.policy_versions[k], r as u64);
+                assert_eq!(batch.next_obs[2 * k], r + 0.5);
                 counts[r as usize - 8] += 1;
             }
         }
