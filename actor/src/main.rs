@@ -2,7 +2,8 @@
 //!
 //! ```text
 //! actor --run-id ID --index I        # act for the learner of run ID (config comes from it)
-//! actor --local [--env-steps N]      # no learner: env + policy throughput, transport off
+//! actor --local [--env-steps N | --seconds S]  # no learner: env + policy steps/s, transport off
+//! actor --cleanup                    # remove iceoryx2 files left by killed processes
 //! ```
 
 use std::process::ExitCode;
@@ -16,13 +17,14 @@ use rand::rngs::StdRng;
 use rand::SeedableRng;
 use shared::config::{ExplorationConfig, NetworkConfig};
 use shared::mlp::{Layout, Mlp};
+use shared::sys::process_cpu_seconds;
 
 /// One ε-greedy CartPole actor.
 #[derive(Debug, Parser)]
 #[command(version, about)]
 struct Cli {
     /// Run id of the learner to act for (required unless --local).
-    #[arg(long, value_name = "ID", required_unless_present = "local")]
+    #[arg(long, value_name = "ID", required_unless_present_any = ["local", "cleanup"])]
     run_id: Option<String>,
     /// This actor's index, 0 ≤ I < the learner's --actors (selects its RNG stream and Ape-X ε).
     #[arg(long, default_value_t = 0)]
@@ -39,12 +41,18 @@ struct Cli {
     /// Expected hidden widths; the actor refuses a learner with another layout.
     #[arg(long, value_delimiter = ',', value_name = "W,W,...")]
     hidden: Option<Vec<usize>>,
+    /// Remove iceoryx2 files that killed processes left behind, then exit (live runs are untouched).
+    #[arg(long, conflicts_with_all = ["run_id", "local"])]
+    cleanup: bool,
     /// Local mode: no learner, no transport; measures env + policy steps/s.
     #[arg(long)]
     local: bool,
     /// Local mode: env steps to take.
-    #[arg(long, default_value_t = 100_000)]
+    #[arg(long, default_value_t = 100_000, conflicts_with = "seconds")]
     env_steps: u64,
+    /// Local mode: step for this many seconds instead of a fixed number of steps.
+    #[arg(long, value_name = "S")]
+    seconds: Option<f64>,
     /// Local mode: seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -59,6 +67,11 @@ fn usage_error(msg: impl std::fmt::Display) -> Result<ExitCode> {
 
 fn run() -> Result<ExitCode> {
     let cli = Cli::parse();
+    if cli.cleanup {
+        let n = shared::transport::cleanup_dead_processes().context("cleanup")?;
+        println!("{{\"cleaned_dead_processes\":{n}}}");
+        return Ok(ExitCode::SUCCESS);
+    }
     if cli.frames == Some(0) {
         return usage_error("invalid value 0 for --frames: K >= 1 stacked states");
     }
@@ -107,20 +120,44 @@ fn local(cli: &Cli) -> Result<ExitCode> {
     if cli.env_steps == 0 {
         return usage_error("invalid value 0 for --env-steps: N >= 1");
     }
+    if cli.seconds.is_some_and(|s| !(s > 0.0 && s.is_finite())) {
+        return usage_error(format!("invalid value {:?} for --seconds: S > 0", cli.seconds.unwrap_or_default()));
+    }
     let policy = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(cli.seed));
     let mut actor = Actor::new(cli.index, cli.seed, network.frames, policy, schedule);
     let start = Instant::now();
-    let mut episodes = 0u64;
-    for _ in 0..cli.env_steps {
-        let (_, end) = actor.step().context("environment step")?;
-        episodes += u64::from(end.is_some());
+    let (mut steps, mut episodes) = (0u64, 0u64);
+    let deadline = cli.seconds.map(Duration::from_secs_f64);
+    loop {
+        // Check the clock every 256 steps: often enough, and cheap next to a step.
+        for _ in 0..256 {
+            let (_, end) = actor.step().context("environment step")?;
+            episodes += u64::from(end.is_some());
+            steps += 1;
+            if deadline.is_none() && steps >= cli.env_steps {
+                break;
+            }
+        }
+        let done = match deadline {
+            Some(d) => start.elapsed() >= d,
+            None => steps >= cli.env_steps,
+        };
+        if done {
+            break;
+        }
     }
     let secs = start.elapsed().as_secs_f64();
-    println!(
-        "{{\"mode\":\"local\",\"layout\":\"{layout}\",\"env_steps\":{},\"episodes\":{episodes},\"wall_s\":{secs:.4},\"env_steps_per_s\":{:.1}}}",
-        cli.env_steps,
-        cli.env_steps as f64 / secs.max(1e-9)
-    );
+    let report = serde_json::json!({
+        "mode": "local",
+        "index": cli.index,
+        "layout": layout.to_string(),
+        "env_steps": steps,
+        "episodes": episodes,
+        "wall_s": secs,
+        "cpu_s": process_cpu_seconds(),
+        "env_steps_per_s": steps as f64 / secs.max(1e-9),
+    });
+    println!("{report}");
     Ok(ExitCode::SUCCESS)
 }
 

@@ -2,8 +2,8 @@
 //!
 //! Open the run's services (waiting up to `--connect-timeout` for the learner), take
 //! the config and the current weights from the learner, then: check for newer
-//! weights (non-blocking) → step → write the transition into the batch being filled
-//! in shared memory → send it when full or at an episode's end. When the learner's
+//! weights (non-blocking, every [`POLL_INTERVAL`]) → step → write the transition into
+//! the batch being filled in shared memory → send it when full. When the learner's
 //! credit is used up the actor blocks on the control event (no CPU) until credit
 //! returns. It stops when the learner says so, on SIGINT/SIGTERM, or when the
 //! learner's heartbeat stops.
@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use shared::mlp::{Layout, Mlp};
+use shared::sys::{monotonic_ns, process_cpu_seconds, Latencies, LatencySummary};
 use shared::transition::Transition;
 use shared::transport::{ActorLink, ActorPorts, Names, TransportError, WeightPorts};
 use shared::wire::{WireConfig, BATCH_FINAL, MAX_SEND_BATCH};
@@ -85,6 +86,14 @@ pub struct ActorReport {
     pub policy_version: u64,
     /// Seconds spent blocked waiting for credit.
     pub blocked_s: f64,
+    /// Seconds from connecting to exiting.
+    pub wall_s: f64,
+    /// CPU seconds this process used (user + system).
+    pub cpu_s: f64,
+    /// Time from the learner's publish of a weights version to this actor having
+    /// loaded it, over the versions it loaded (a version superseded before the actor
+    /// looked is not counted).
+    pub weight_latency: LatencySummary,
 }
 
 fn check(cfg: &WireConfig, expect: &Expect) -> Result<Layout, ActorError> {
@@ -109,15 +118,25 @@ fn check(cfg: &WireConfig, expect: &Expect) -> Result<Layout, ActorError> {
 }
 
 /// The shared-memory [`TransitionSink`]: writes transitions straight into the loaned
-/// batch sample and sends it when full or at an episode's end.
+/// batch sample and sends it when full. It wakes the learner only when half of the
+/// credit window is used up since the learner's last acknowledgement (or for the
+/// final batch): the learner polls its queues at least every millisecond anyway, so a
+/// wake-up per batch would only add system calls and context switches.
 struct ShmSink<'a> {
     link: &'a mut ActorLink,
     index: u32,
     send_batch: usize,
+    window: u64,
     seq: u64,
     sent_total: u64,
     in_batch: usize,
     undelivered: u64,
+    /// The learner's last acknowledgement this actor has seen.
+    acked: u64,
+    /// `acked` when the learner was last woken (`None`: not since `acked` changed).
+    woken_at: Option<u64>,
+    /// A batch went out since the loop last polled control and weights.
+    just_sent: bool,
 }
 
 impl ShmSink<'_> {
@@ -126,6 +145,12 @@ impl ShmSink<'_> {
         self.undelivered += u64::from(!self.link.send(self.index, self.seq, self.sent_total, flags)?);
         self.seq += 1;
         self.in_batch = 0;
+        self.just_sent = true;
+        let half_used = self.sent_total >= self.acked + self.window / 2;
+        if flags & BATCH_FINAL != 0 || (half_used && self.woken_at != Some(self.acked)) {
+            self.link.wake_learner()?;
+            self.woken_at = Some(self.acked);
+        }
         Ok(())
     }
 
@@ -133,13 +158,18 @@ impl ShmSink<'_> {
     fn outstanding(&self) -> u64 {
         self.sent_total + self.in_batch as u64
     }
+
+    /// Whether the window is used up.
+    fn out_of_credit(&self) -> bool {
+        self.outstanding() >= self.acked + self.window
+    }
 }
 
 impl TransitionSink for ShmSink<'_> {
     type Error = TransportError;
-    fn push(&mut self, t: &Transition, episode_end: bool) -> Result<(), TransportError> {
+    fn push(&mut self, t: &Transition, _episode_end: bool) -> Result<(), TransportError> {
         self.in_batch = self.link.push(t)?;
-        if self.in_batch >= self.send_batch || episode_end {
+        if self.in_batch >= self.send_batch {
             self.send(0)?;
         }
         Ok(())
@@ -147,16 +177,21 @@ impl TransitionSink for ShmSink<'_> {
 }
 
 /// The shared-memory [`WeightSource`]: the newest weights sample, checked against
-/// this actor's layout and loaded with one copy.
+/// this actor's layout and loaded with one copy. It looks only when the loop says a
+/// look is `due` (see [`POLL_INTERVAL`]).
 struct ShmWeights<'a> {
     ports: &'a mut WeightPorts,
     layout: Layout,
+    fingerprint: u64,
+    latencies: Latencies,
+    due: bool,
 }
 
 impl ShmWeights<'_> {
     /// Loads weights newer than `current` (`None`: any); returns the version loaded.
     fn load(&mut self, actor: &mut Actor, current: Option<u64>) -> Result<Option<u64>, ActorError> {
-        let (fingerprint, n, layout) = (self.layout.fingerprint(), self.layout.num_params(), &self.layout);
+        let (fingerprint, n, layout) = (self.fingerprint, self.layout.num_params(), &self.layout);
+        let latencies = &mut self.latencies;
         self.ports.poll_weights(current, |h, w| {
             if h.fingerprint != fingerprint || w.len() != n {
                 return Err(ActorError::Mismatch {
@@ -165,7 +200,12 @@ impl ShmWeights<'_> {
                     theirs: format!("weights with fingerprint {:016x}, {} floats", h.fingerprint, w.len()),
                 });
             }
-            actor.load_policy(h.version, w).map_err(|e| ActorError::Malformed(e.to_string()))
+            actor.load_policy(h.version, w).map_err(|e| ActorError::Malformed(e.to_string()))?;
+            if current.is_some() {
+                // The first load is the learner's history sample, not a fresh publish.
+                latencies.record(monotonic_ns().saturating_sub(h.publish_ns));
+            }
+            Ok(())
         })
     }
 }
@@ -173,10 +213,19 @@ impl ShmWeights<'_> {
 impl WeightSource for ShmWeights<'_> {
     type Error = ActorError;
     fn refresh(&mut self, actor: &mut Actor) -> Result<bool, ActorError> {
+        if !std::mem::take(&mut self.due) {
+            return Ok(false);
+        }
         let current = actor.policy_version();
         Ok(self.load(actor, Some(current))?.is_some())
     }
 }
+
+/// How often the actor looks at control (stop, credit, heartbeat) and for new
+/// weights, besides right after each batch it sends. Looking costs two shared-memory
+/// reads; a small-network step takes about 1 µs, so looking every step would cost
+/// more than the step.
+pub const POLL_INTERVAL: Duration = Duration::from_micros(50);
 
 /// Runs actor `index` of run `run_id` until the learner stops it.
 pub fn run_remote(run_id: &str, index: u32, expect: &Expect, opts: &RemoteOptions) -> Result<ActorReport, ActorError> {
@@ -190,7 +239,9 @@ pub fn run_remote(run_id: &str, index: u32, expect: &Expect, opts: &RemoteOption
     let mut actor =
         Actor::new(index, cfg.seed, frames, Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(0)), schedule);
     let mut report = ActorReport { index, ..Default::default() };
-    let mut weights = ShmWeights { ports: &mut weight_ports, layout };
+    let fingerprint = layout.fingerprint();
+    let mut weights =
+        ShmWeights { ports: &mut weight_ports, layout, fingerprint, latencies: Latencies::default(), due: false };
 
     // Weights: the learner keeps the newest as history, so they are there at once.
     let start = Instant::now();
@@ -203,48 +254,69 @@ pub fn run_remote(run_id: &str, index: u32, expect: &Expect, opts: &RemoteOption
     }
     report.first_policy_version = actor.policy_version();
 
-    let window = cfg.window;
     let mut sink = ShmSink {
         link: &mut link,
         index,
         send_batch: cfg.send_batch as usize,
+        window: cfg.window,
         seq: 0,
         sent_total: 0,
         in_batch: 0,
         undelivered: 0,
+        acked: 0,
+        woken_at: None,
+        just_sent: true,
     };
     let mut heartbeat = (0u64, Instant::now());
+    let mut last_poll = Instant::now();
     loop {
-        // Control: stop, heartbeat, credit.
-        let control = sink.link.control()?;
-        if let Some(c) = control {
-            if c.stop != 0 {
+        // Control: stop, heartbeat, credit — after each send, when out of credit, or
+        // every POLL_INTERVAL; weights are looked at on the same occasions.
+        let now = Instant::now();
+        if sink.just_sent || sink.out_of_credit() || now.duration_since(last_poll) >= POLL_INTERVAL {
+            sink.just_sent = false;
+            last_poll = now;
+            weights.due = true;
+            if let Some(c) = sink.link.control()? {
+                if c.stop != 0 {
+                    break;
+                }
+                if c.heartbeat != heartbeat.0 {
+                    heartbeat = (c.heartbeat, now);
+                }
+                let acked = c.acked.get(index as usize).copied().unwrap_or(0);
+                if acked != sink.acked {
+                    sink.acked = acked;
+                    sink.woken_at = None;
+                }
+            }
+            if now.duration_since(heartbeat.1) > opts.learner_timeout {
+                return Err(ActorError::LearnerGone(now.duration_since(heartbeat.1)));
+            }
+            if sink.link.termination_requested() {
                 break;
             }
-            if c.heartbeat != heartbeat.0 {
-                heartbeat = (c.heartbeat, Instant::now());
-            }
+            // Also while out of credit, so a blocked actor still takes new weights.
+            let version = actor.policy_version();
+            weights.refresh(&mut actor)?;
+            report.weight_updates += u64::from(actor.policy_version() != version);
         }
-        if heartbeat.1.elapsed() > opts.learner_timeout {
-            return Err(ActorError::LearnerGone(heartbeat.1.elapsed()));
-        }
-        if sink.link.termination_requested() {
-            break;
-        }
-        let acked = control.map_or(0, |c| c.acked.get(index as usize).copied().unwrap_or(0));
-        if sink.outstanding() >= acked + window {
-            // Out of credit: send what we hold, then sleep until the learner hands some back.
+        if sink.out_of_credit() {
+            // Out of credit: send what we hold (which wakes the learner), then sleep
+            // until it hands some back.
             if sink.in_batch > 0 {
                 sink.send(0)?;
+            } else if sink.woken_at != Some(sink.acked) {
+                sink.link.wake_learner()?;
+                sink.woken_at = Some(sink.acked);
             }
             let t0 = Instant::now();
             sink.link.wait_for_control(Duration::from_millis(100))?;
             report.blocked_s += t0.elapsed().as_secs_f64();
             continue;
         }
-        let version = actor.policy_version();
+        // Weights were looked at above; `act`'s own look is a no-op until due again.
         let end = actor.act::<_, _, ActorError>(&mut sink, &mut weights)?;
-        report.weight_updates += u64::from(actor.policy_version() != version);
         report.episodes += u64::from(end.is_some());
     }
     // The final batch carries what is left and the total, so the learner's accounting is exact.
@@ -253,5 +325,8 @@ pub fn run_remote(run_id: &str, index: u32, expect: &Expect, opts: &RemoteOption
     report.transitions_sent = sink.sent_total;
     report.batches_undelivered = sink.undelivered;
     report.policy_version = actor.policy_version();
+    report.weight_latency = weights.latencies.summary();
+    report.wall_s = start.elapsed().as_secs_f64();
+    report.cpu_s = process_cpu_seconds();
     Ok(report)
 }

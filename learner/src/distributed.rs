@@ -21,6 +21,7 @@ use rand::SeedableRng;
 use shared::config::{DistributedConfig, TrainConfig, APEX_ALPHA, APEX_BASE};
 use shared::mlp::{Layout, Mlp};
 use shared::schedule::EpsilonSchedule;
+use shared::sys::process_cpu_seconds;
 use shared::transport::{random_run_id, Capacity, LearnerPorts, Names, TransportError};
 use shared::wire::{
     schedule_kind, Control, TransitionBatch, WireConfig, BATCH_FINAL, MAX_ACTORS, MAX_LAYER_SIZES, PROTOCOL_VERSION,
@@ -94,9 +95,17 @@ pub fn wire_config(cfg: &TrainConfig, dist: &DistributedConfig, layout: &Layout)
         schedule_kind: kind,
         send_batch: dist.send_batch,
         eps,
-        window: dist.window,
+        window: dist.actor_window(),
     })
 }
+
+/// Most batch samples taken in per round of the loop before control is published again.
+const MAX_BATCHES_PER_ROUND: usize = 256;
+
+/// Longest the learner sleeps before looking at the transition queues again. Actors
+/// wake it early when half their credit window is used, so this bounds only how long a
+/// partly filled window waits.
+const POLL_INTERVAL: Duration = Duration::from_millis(1);
 
 /// Per-actor bookkeeping on the learner side.
 #[derive(Debug, Clone, Default)]
@@ -141,16 +150,16 @@ impl Intake {
             book.ret += f64::from(t.reward);
             if t.is_last() {
                 self.last20.push(book.ret);
-                let row = self.metrics.row(&[
-                    &format!("{wall:.3}"),
-                    &b.actor,
-                    &t.episode,
-                    &book.ret,
-                    &(t.step + 1),
-                    &format!("{:.5}", t.epsilon),
-                    &t.policy_version,
-                    &learner.updates(),
-                ]);
+                let row = self.metrics.row_fmt(format_args!(
+                    "{wall:.3},{},{},{},{},{:.5},{},{}",
+                    b.actor,
+                    t.episode,
+                    book.ret,
+                    t.step + 1,
+                    t.epsilon,
+                    t.policy_version,
+                    learner.updates()
+                ));
                 if let Err(source) = row {
                     self.io_error.get_or_insert(LearnerError::Io { path: self.metrics_path.clone(), source });
                 }
@@ -260,8 +269,9 @@ pub fn run_learner(
     let online = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(derive_seed(seed, LEARNER_STREAM)));
     let mut learner = DqnLearner::new(&cfg.dqn, frames, online, derive_seed(seed, LEARNER_STREAM + 7));
     let names = Names::new(run_id)?;
-    // Episode ends flush short batches, so a window can span up to `window` samples.
-    let batches_in_flight = dist.window as usize + 2;
+    // An actor blocked for credit sends its partial batch, so a window can span more
+    // samples than window / send batch; never more than one per transition.
+    let batches_in_flight = dist.actor_window() as usize + 2;
     let ports = LearnerPorts::create(
         &names,
         Capacity { actors: dist.actors as usize, num_params: layout.num_params(), batches_in_flight },
@@ -287,40 +297,60 @@ pub fn run_learner(
     let mut next_eval = cfg.run.eval_every;
     let mut last_published = 0u64;
     let (mut last_control, mut last_cleanup) = (Instant::now(), Instant::now());
-    let mut acks_changed = false;
+    let half_window = (dist.actor_window() / 2).max(1);
+    let collect_only = dist.collect_only;
+    let mut weights_published = 1u64;
 
     let mut stop_reason = "limit";
     let mut solving_policy: Option<Vec<f32>> = None;
     loop {
         let wall = start.elapsed().as_secs_f64();
-        // 1. Ingest while no update is owed (this is what holds the replay ratio).
+        // 1. Ingest while no update is owed (this is what holds the replay ratio), a
+        //    bounded number of batches so credit and heartbeats keep flowing.
         let mut got = false;
-        while learner.pending_updates() == 0 {
+        for _ in 0..MAX_BATCHES_PER_ROUND {
+            if !collect_only && learner.pending_updates() > 0 {
+                break;
+            }
             let mut any = false;
             let received = ports.receive(|b| any = intake.ingest(b, &mut learner, wall))?;
             if !received {
                 break;
             }
             got |= any;
-            acks_changed = true;
         }
         // 2. Train what the ratio earned.
-        let (n_updates, _) = learner.train_pending();
+        let (n_updates, _) = if collect_only { (0, None) } else { learner.train_pending() };
         // 3. Publish weights.
-        if learner.updates() >= last_published + dist.publish_every {
+        let published = learner.updates() >= last_published + dist.publish_every;
+        if published {
             ports.publish_weights(learner.updates(), layout.fingerprint(), learner.online().params())?;
             last_published = learner.updates();
+            weights_published += 1;
         }
-        // 4. Hand credit back and show we are alive.
+        // 4. Hand credit back (once an actor has half a window more) and show we are alive.
         let tick = last_control.elapsed() >= Duration::from_millis(100);
-        if acks_changed || tick {
+        let credit_due = intake.books.iter().zip(&control.acked).any(|(b, &a)| b.acked >= a + half_window);
+        if credit_due || tick {
+            let before = control.acked;
             for (slot, book) in control.acked.iter_mut().zip(&intake.books) {
                 *slot = book.acked;
             }
             control.heartbeat += 1;
             control.updates = learner.updates();
             ports.publish_control(&control)?;
-            acks_changed = false;
+            if !published {
+                // Wake only the actors that got credit.
+                for (i, (new, old)) in control.acked.iter().zip(&before).enumerate() {
+                    if new != old {
+                        ports.wake_actor(i)?;
+                    }
+                }
+            }
+        }
+        if published {
+            // Actors blocked for credit would otherwise see the new weights only with it.
+            ports.wake_actors()?;
         }
         if tick {
             // Actors that connected since the last tick get config, weights and control.
@@ -329,7 +359,7 @@ pub fn run_learner(
         }
         // 5. Evaluate on the side.
         let env_steps = learner.transitions();
-        if cfg.run.eval_every > 0 && env_steps >= next_eval && !evaluator.busy {
+        if !collect_only && cfg.run.eval_every > 0 && env_steps >= next_eval && !evaluator.busy {
             evaluator.submit(env_steps, learner.online().params());
             next_eval = env_steps + cfg.run.eval_every;
         }
@@ -380,12 +410,15 @@ pub fn run_learner(
             }
             last_cleanup = Instant::now();
         }
-        // 7. Nothing to do: block until an actor sends (no CPU while idle).
+        // 7. Nothing to do: sleep until an actor wakes us (half its window used) or
+        //    the next poll is due; no spinning.
         if !got && n_updates == 0 {
-            ports.wait_for_data(Duration::from_millis(50))?;
+            ports.wait_for_data(POLL_INTERVAL)?;
         }
     }
     let train_wall = start.elapsed().as_secs_f64();
+    // CPU over the same span as `train_wall` (not the final evaluation and writes).
+    let train_cpu = process_cpu_seconds();
 
     // Stop the actors and take in what they still had in flight, until every actor
     // that ever sent has sent its final batch (or 3 s passed).
@@ -394,6 +427,7 @@ pub fn run_learner(
     loop {
         control.heartbeat += 1;
         ports.publish_control(&control)?;
+        ports.wake_actors()?;
         let wall = start.elapsed().as_secs_f64();
         while ports.receive(|b| {
             intake.ingest(b, &mut learner, wall);
@@ -405,7 +439,10 @@ pub fn run_learner(
         ports.wait_for_data(Duration::from_millis(20))?;
     }
     // Pay the updates the drained transitions earned, so the replay ratio holds exactly.
-    learner.train_pending();
+    if !collect_only {
+        learner.train_pending();
+    }
+    intake.metrics.flush().map_err(io_err(&intake.metrics_path))?;
     if let Some(e) = intake.io_error.take() {
         return Err(e);
     }
@@ -448,6 +485,8 @@ pub fn run_learner(
         malformed_batches: intake.malformed,
         stop_reason,
         run_id: Some(run_id.to_string()),
+        cpu_s: train_cpu,
+        weights_published,
     };
     let config_text = std::fs::read_to_string(&config_path).unwrap_or_default();
     crate::checkpoint::Checkpoint::of(&learner, policy.params(), frames, config_text)

@@ -7,8 +7,6 @@
 //! episode starts, and the transitions in between are skipped and counted. With one
 //! frame there is no history, so nothing is ever skipped.
 
-use std::collections::HashMap;
-
 use shared::frames::FrameStack;
 use shared::transition::Transition;
 
@@ -24,14 +22,15 @@ struct ActorStack {
 #[derive(Debug)]
 pub struct Ingest {
     frames: usize,
-    actors: HashMap<u32, ActorStack>,
+    /// Indexed by actor.
+    actors: Vec<ActorStack>,
     skipped: u64,
 }
 
 impl Ingest {
     /// Stacks of `frames` states.
     pub fn new(frames: usize) -> Self {
-        Self { frames, actors: HashMap::new(), skipped: 0 }
+        Self { frames, actors: Vec::new(), skipped: 0 }
     }
 
     /// Transitions skipped because their actor's stack had a gap.
@@ -43,12 +42,16 @@ impl Ingest {
     /// returns false if `t` cannot be stacked (gap) and was skipped.
     pub fn stack(&mut self, t: &Transition, obs: &mut [f32], next_obs: &mut [f32]) -> bool {
         let frames = self.frames;
-        let s = self.actors.entry(t.actor).or_insert_with(|| ActorStack {
-            stack: FrameStack::new(frames),
-            next_step: 0,
-            episode: 0,
-            valid: false,
-        });
+        let i = t.actor as usize;
+        if i >= self.actors.len() {
+            self.actors.resize_with(i + 1, || ActorStack {
+                stack: FrameStack::new(frames),
+                next_step: 0,
+                episode: 0,
+                valid: false,
+            });
+        }
+        let s = &mut self.actors[i];
         if t.step == 0 {
             s.stack.reset(&t.state);
             s.valid = true;

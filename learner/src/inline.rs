@@ -116,6 +116,10 @@ pub struct Summary {
     pub stop_reason: &'static str,
     /// Run id of a multi-process run.
     pub run_id: Option<String>,
+    /// CPU seconds (user + system) the learner process used, all threads.
+    pub cpu_s: f64,
+    /// Weight versions published to actors (multi-process runs).
+    pub weights_published: u64,
 }
 
 /// The default run directory name: `runs/cartpole__<algo>__<seed>__<unix time>`.
@@ -174,16 +178,15 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
         if let Some(e) = end {
             last20.push(f64::from(e.ret));
             metrics
-                .row(&[
-                    &format!("{wall:.3}"),
-                    &0,
-                    &e.episode,
-                    &e.ret,
-                    &e.length,
-                    &format!("{:.5}", e.epsilon),
-                    &e.policy_version,
-                    &learner.updates(),
-                ])
+                .row_fmt(format_args!(
+                    "{wall:.3},0,{},{},{},{:.5},{},{}",
+                    e.episode,
+                    e.ret,
+                    e.length,
+                    e.epsilon,
+                    e.policy_version,
+                    learner.updates()
+                ))
                 .map_err(io_err(&metrics_path))?;
             status = Status {
                 env_steps,
@@ -219,6 +222,7 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
     }
 
     let wall_s = start.elapsed().as_secs_f64();
+    metrics.flush().map_err(io_err(&metrics_path))?;
     let final_eval =
         evaluate(learner.online(), frames, cfg.run.eval_episodes, derive_seed(seed, EVAL_STREAM + u64::from(u32::MAX)));
     let env_steps = actor.steps();
@@ -246,6 +250,8 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
         malformed_batches: 0,
         stop_reason: if evals.solved.is_some() && cfg.run.until_solved { "solved" } else { "limit" },
         run_id: None,
+        cpu_s: shared::sys::process_cpu_seconds(),
+        weights_published: 0,
     };
     let config_text = std::fs::read_to_string(&config_path).unwrap_or_default();
     crate::checkpoint::Checkpoint::of(&learner, learner.online().params(), frames, config_text)

@@ -9,6 +9,7 @@
 //! - [`inline`]: [`inline::run_inline`], one actor and the learner in one process.
 //! - [`distributed`]: [`distributed::run_learner`], the learner process over iceoryx2.
 //! - [`checkpoint`]: [`checkpoint::Checkpoint`], `checkpoint.bin` (networks, optimizer, counters).
+//! - [`scaling`]: the report of an actor-count sweep (`scripts/scale_actors.sh`).
 //! - [`output`]: run directory files (config, metrics, summary), written safely.
 //!
 //! Data flow: `Transition` → `Ingest` (stack) → `ReplayBuffer` → `DqnLearner::update`
@@ -23,4 +24,5 @@ pub mod output;
 pub mod plot;
 pub mod progress;
 pub mod replay;
+pub mod scaling;
 pub mod targets;

@@ -2,6 +2,10 @@
 //!
 //! ```text
 //! learner train --inline [flags]   # one process: actor loop + learner
+//! learner train [flags]            # the learner process; actors connect over iceoryx2
+//! learner eval --checkpoint FILE   # greedy mean return of a checkpoint
+//! learner plot --run DIR           # redraw a run's learning curve
+//! learner scaling --dir DIR        # report of scripts/scale_actors.sh
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -31,6 +35,15 @@ enum Command {
     Eval(EvalArgs),
     /// Draw learning_curve.png (return per episode, running mean, mean ± std) from a run's metrics.csv.
     Plot(PlotArgs),
+    /// Report of an actor-count sweep: DIR/scaling.{csv,md,png} and broadcast.csv from DIR/<mode>-<n>/.
+    Scaling(ScalingArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct ScalingArgs {
+    /// The sweep directory written by scripts/scale_actors.sh.
+    #[arg(long, value_name = "DIR")]
+    dir: PathBuf,
 }
 
 #[derive(Debug, clap::Args)]
@@ -131,6 +144,11 @@ fn run() -> Result<ExitCode> {
                 ev.mean(),
                 ck.updates
             );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Scaling(args) => {
+            let md = learner::scaling::write_report(&args.dir)?;
+            print!("{md}");
             Ok(ExitCode::SUCCESS)
         }
         Command::Plot(args) => {

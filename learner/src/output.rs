@@ -2,11 +2,14 @@
 //!
 //! Whole files are written atomically (temp file in the same directory, fsync,
 //! rename), so a crash never leaves a half-written `summary.json`. The CSV logs are
-//! appended and flushed row by row, so a crash loses at most the row being written.
+//! appended and flushed at least every [`FLUSH_INTERVAL`] (and when dropped), so a
+//! crash loses at most that much of the log, and early training, with thousands of
+//! short episodes a second, does not pay a system call per row.
 
 use std::fs::{self, File};
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
@@ -34,11 +37,15 @@ pub fn write_json<T: Serialize>(path: &Path, value: &T) -> io::Result<()> {
     atomic_write(path, &bytes)
 }
 
-/// An append-only CSV log with a fixed header, flushed after every row.
+/// Longest a CSV row waits in memory before it is written out.
+pub const FLUSH_INTERVAL: Duration = Duration::from_millis(200);
+
+/// An append-only CSV log with a fixed header, flushed every [`FLUSH_INTERVAL`].
 #[derive(Debug)]
 pub struct CsvLog {
     path: PathBuf,
     out: BufWriter<File>,
+    last_flush: Instant,
 }
 
 impl CsvLog {
@@ -47,10 +54,11 @@ impl CsvLog {
         let mut out = BufWriter::new(File::create(path)?);
         writeln!(out, "{header}")?;
         out.flush()?;
-        Ok(Self { path: path.to_owned(), out })
+        Ok(Self { path: path.to_owned(), out, last_flush: Instant::now() })
     }
 
-    /// Appends one row (fields already formatted) and flushes it.
+    /// Appends one row (fields already formatted); flushes if the last flush is
+    /// [`FLUSH_INTERVAL`] ago.
     pub fn row(&mut self, fields: &[&dyn std::fmt::Display]) -> io::Result<()> {
         for (i, f) in fields.iter().enumerate() {
             if i > 0 {
@@ -59,6 +67,26 @@ impl CsvLog {
             write!(self.out, "{f}")?;
         }
         self.out.write_all(b"\n")?;
+        if self.last_flush.elapsed() >= FLUSH_INTERVAL {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Appends one row given as format arguments (`format_args!("{},{}", a, b)`), with
+    /// no intermediate strings; flushes like [`CsvLog::row`].
+    pub fn row_fmt(&mut self, args: std::fmt::Arguments<'_>) -> io::Result<()> {
+        self.out.write_fmt(args)?;
+        self.out.write_all(b"\n")?;
+        if self.last_flush.elapsed() >= FLUSH_INTERVAL {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Writes out every row so far.
+    pub fn flush(&mut self) -> io::Result<()> {
+        self.last_flush = Instant::now();
         self.out.flush()
     }
 
@@ -109,6 +137,7 @@ impl EvalLog {
         let mean = returns.iter().map(|&r| f64::from(r)).sum::<f64>() / returns.len().max(1) as f64;
         let (lo, hi) = returns.iter().fold((f32::MAX, f32::MIN), |(a, b), &r| (a.min(r), b.max(r)));
         self.log.row(&[&format!("{wall:.3}"), &env_steps, &updates, &format!("{mean:.2}"), &lo, &hi])?;
+        self.log.flush()?;
         self.best = Some(self.best.map_or(mean, |b| b.max(mean)));
         self.last = Some(mean);
         let first_solve = mean >= self.solve_return && self.solved.is_none();

@@ -9,7 +9,7 @@ use plotters::style::{register_font, FontStyle};
 
 /// DejaVu Sans (free licence, see `assets/DejaVuSans-LICENSE.txt`), embedded so
 /// plots render on machines without system fonts.
-static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+pub(crate) static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 
 /// Errors while plotting.
 #[derive(Debug, thiserror::Error)]

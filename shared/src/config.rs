@@ -359,12 +359,24 @@ pub struct DistributedConfig {
     /// Publish the online weights every N learner updates.
     #[arg(long, default_value_t = 10, value_name = "N")]
     pub publish_every: u64,
-    /// Transitions an actor may have in flight beyond what the learner has taken in.
-    #[arg(long, default_value_t = 64, value_name = "N")]
+    /// Transitions all actors together may have in flight beyond what the learner has
+    /// taken in; each actor gets an equal share, at least two `--send-batch`es. This bounds
+    /// the policy lag whatever the actor count.
+    #[arg(long, default_value_t = 256, value_name = "N")]
     pub window: u64,
+    /// Benchmark mode: take transitions into the replay buffer but never train (and so
+    /// never publish new weights or evaluate); measures the transport alone.
+    #[arg(long)]
+    #[serde(default)]
+    pub collect_only: bool,
 }
 
 impl DistributedConfig {
+    /// Each actor's share of `--window`: at least two send batches (one being written, one in flight).
+    pub fn actor_window(&self) -> u64 {
+        (self.window / u64::from(self.actors.max(1))).max(2 * u64::from(self.send_batch))
+    }
+
     /// Checks every value, naming the first bad one.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let max_actors = crate::wire::MAX_ACTORS as u32 - 4;

@@ -9,6 +9,7 @@
 //! - [`optim`]: [`optim::Optimizer`] (RMSprop, Adam) and gradient clamping.
 //! - [`schedule`]: exploration schedules as pure functions.
 //! - [`transition`]: [`transition::Transition`], what an actor emits per step.
+//! - [`sys`]: a machine-wide clock, process CPU time, latency percentiles.
 //! - [`config`]: [`config::TrainConfig`], the typed run configuration.
 //!
 //! Data flow: an actor steps a `CartPole`, stacks frames, picks actions with its copy
@@ -22,6 +23,7 @@ pub mod frames;
 pub mod mlp;
 pub mod optim;
 pub mod schedule;
+pub mod sys;
 pub mod transition;
 pub mod transport;
 pub mod wire;

@@ -83,7 +83,8 @@ pub mod leaf {
     pub const CONFIG: &str = "config";
     /// Credits, stop and heartbeat, learner → actors.
     pub const CONTROL: &str = "control";
-    /// The learner wakes blocked actors.
+    /// The learner wakes a blocked actor: `control-ev/<actor index>`, one per actor,
+    /// so handing one actor credit does not wake them all.
     pub const CONTROL_EV: &str = "control-ev";
 }
 
@@ -151,6 +152,14 @@ fn node(name: &str) -> Result<(Node<Svc>, TermFlag), TransportError> {
     Ok((node, term))
 }
 
+/// Removes the shared-memory files and service entries processes that died (e.g.
+/// killed with SIGKILL) left behind; returns how many dead processes were cleaned.
+/// Live runs are not touched.
+pub fn cleanup_dead_processes() -> Result<u64, TransportError> {
+    let (node, _) = node("cleanup")?;
+    Ok(node.try_cleanup_dead_nodes().cleanups)
+}
+
 /// Sizes the learner creates services with.
 #[derive(Debug, Clone, Copy)]
 pub struct Capacity {
@@ -178,8 +187,7 @@ pub struct LearnerPorts {
     weights: Publisher<Svc, [f32], WeightsHeader>,
     config: Publisher<Svc, WireConfig, ()>,
     control: Publisher<Svc, Control, ()>,
-    control_ev: Notifier<Svc>,
-    epoch: Instant,
+    control_ev: Vec<Notifier<Svc>>,
 }
 
 impl std::fmt::Debug for LearnerPorts {
@@ -236,10 +244,14 @@ impl LearnerPorts {
             .publisher_builder()
             .create()
             .map_err(ipc("create control publisher"))?;
-        let control_ev = event(&node, names, leaf::CONTROL_EV, ports)?
-            .notifier_builder()
-            .create()
-            .map_err(ipc("create control notifier"))?;
+        let control_ev = (0..ports)
+            .map(|i| {
+                event(&node, names, &format!("{}/{i}", leaf::CONTROL_EV), 2)?
+                    .notifier_builder()
+                    .create()
+                    .map_err(ipc("create control notifier"))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
         Ok(Self {
             node,
             term,
@@ -250,7 +262,6 @@ impl LearnerPorts {
             config,
             control,
             control_ev,
-            epoch: Instant::now(),
         })
     }
 
@@ -269,18 +280,30 @@ impl LearnerPorts {
             version,
             fingerprint,
             len: params.len() as u64,
-            publish_ns: self.epoch.elapsed().as_nanos() as u64,
+            publish_ns: crate::sys::monotonic_ns(),
         };
         let sample = sample.write_from_slice(params);
         sample.send().map_err(ipc("send weights"))?;
         Ok(())
     }
 
-    /// Publishes `control` and wakes actors waiting for credit.
+    /// Publishes `control` (actors read it when they next look; see [`Self::wake_actor`]).
     pub fn publish_control(&self, control: &Control) -> Result<(), TransportError> {
         self.control.send_copy(*control).map_err(ipc("publish control"))?;
-        self.control_ev.notify().map_err(ipc("notify control"))?;
         Ok(())
+    }
+
+    /// Wakes actor `index` if it is blocked for credit, so it looks at control and weights now.
+    pub fn wake_actor(&self, index: usize) -> Result<(), TransportError> {
+        if let Some(n) = self.control_ev.get(index) {
+            n.notify().map_err(ipc("notify control"))?;
+        }
+        Ok(())
+    }
+
+    /// Wakes every actor (stop, new weights).
+    pub fn wake_actors(&self) -> Result<(), TransportError> {
+        (0..self.control_ev.len()).try_for_each(|i| self.wake_actor(i))
     }
 
     /// Hands the next batch sample, if any, to `f` (read in place from shared memory),
@@ -326,11 +349,6 @@ impl LearnerPorts {
     /// Removes resources of dead processes; returns how many nodes were cleaned.
     pub fn cleanup_dead_nodes(&self) -> u64 {
         self.node.try_cleanup_dead_nodes().cleanups
-    }
-
-    /// Nanoseconds since these ports were created (the clock of `publish_ns`).
-    pub fn clock_ns(&self) -> u64 {
-        self.epoch.elapsed().as_nanos() as u64
     }
 }
 
@@ -501,7 +519,7 @@ impl ActorPorts {
                 .create()
                 .map_err(ipc("create control subscriber"))?;
         let control_ev = node
-            .service_builder(&names.service(leaf::CONTROL_EV)?)
+            .service_builder(&names.service(&format!("{}/{index}", leaf::CONTROL_EV))?)
             .event()
             .max_notifiers(1)
             .max_listeners(1)
@@ -600,8 +618,13 @@ impl ActorLink {
         b.sent_total = sent_total;
         b.flags = flags;
         let delivered = sample.send().map_err(ipc("send transition batch"))?;
-        self.transitions_ev.notify().map_err(ipc("notify transitions"))?;
         Ok(delivered > 0)
+    }
+
+    /// Wakes the learner if it is waiting for data ([`LearnerPorts::wait_for_data`]).
+    pub fn wake_learner(&self) -> Result<(), TransportError> {
+        self.transitions_ev.notify().map_err(ipc("notify transitions"))?;
+        Ok(())
     }
 
     /// Whether SIGINT or SIGTERM arrived.

@@ -1,0 +1,120 @@
+#!/usr/bin/env bash
+# Actor-count sweep: env steps/s, transport and training throughput by actor count.
+#
+#   scripts/scale_actors.sh [--actors "1 2 4 8 16"] [--seconds 20] [--out DIR] [--pin]
+#                           [--frames K] [--hidden W,W,...] [-- learner train flags...]
+#
+# For each actor count N it runs three modes, S seconds each:
+#   local    N `actor --local` processes: env + policy network, transport off (the ceiling)
+#   collect  learner `--collect-only` + N actors: transitions go through iceoryx2 into the
+#            replay buffer, no training (measures the transport)
+#   train    learner + N actors, the full system with defaults
+# --frames/--hidden pick the network for all three modes (default: the 4-64-64-2 default
+# network; the original study's is --frames 4 --hidden 200,200,200,200,200). Flags after
+# `--` go to `learner train` in collect and train mode.
+# --pin puts the learner on the first allowed CPU and actor i on CPU (i+1) mod #CPUs.
+# Nothing is pinned otherwise.
+#
+# Writes DIR/<mode>-<N>/ (the run directories and actor-<i>.json reports), then
+# DIR/scaling.csv, DIR/scaling.md, DIR/scaling.png and DIR/broadcast.csv, and prints the
+# table. Default DIR: runs/scaling-<time>. Ctrl-C stops every process it started.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+counts="1 2 4 8 16"
+seconds=20
+out=""
+pin=0
+net=()
+extra=()
+usage() { sed -n '2,21p' "$0" | sed 's/^# \{0,1\}//'; }
+die() { echo "scale_actors.sh: $*" >&2; exit 2; }
+while [[ $# -gt 0 ]]; do
+  case "$1" in
+    --actors) counts=${2:?--actors needs a list like \"1 2 4\"}; shift 2 ;;
+    --seconds) seconds=${2:?--seconds needs a number}; shift 2 ;;
+    --out) out=${2:?--out needs a directory}; shift 2 ;;
+    --pin) pin=1; shift ;;
+    --frames|--hidden) net+=("$1" "${2:?$1 needs a value}"); shift 2 ;;
+    --) shift; extra=("$@"); break ;;
+    -h|--help) usage; exit 0 ;;
+    *) die "unknown flag '$1' (see --help; learner flags go after --)" ;;
+  esac
+done
+[[ "$seconds" =~ ^[0-9]+([.][0-9]+)?$ ]] && awk "BEGIN{exit !($seconds > 0)}" ||
+  die "invalid value '$seconds' for --seconds: a number of seconds > 0"
+for n in $counts; do
+  [[ "$n" =~ ^[0-9]+$ ]] && (( n >= 1 && n <= 60 )) || die "invalid actor count '$n' in --actors: whole numbers 1 to 60"
+done
+[[ -n "${counts// /}" ]] || die "--actors is empty: give counts like \"1 2 4\""
+out=${out:-runs/scaling-$(date +%Y%m%d-%H%M%S)}
+mkdir -p "$out" 2>/dev/null && [[ -w "$out" ]] || die "cannot write to --out directory '$out'"
+
+cargo build --release -q -p learner -p actor
+bin=target/release
+
+# CPUs this script may use (taskset/cgroup limits included), for --pin.
+mapfile -t cpus < <(taskset -cp $$ | sed 's/.*: //' | tr ',' '\n' |
+  awk -F- '{ if (NF == 2) for (i = $1; i <= $2; i++) print i; else print $1 }')
+pin_cmd() { # slot -> command prefix
+  if (( pin )); then echo "taskset -c ${cpus[$(( $1 % ${#cpus[@]} ))]}"; fi
+}
+
+pids=()
+stop_all() {
+  for p in "${pids[@]}"; do kill -INT "$p" 2>/dev/null || true; done
+  sleep 1
+  for p in "${pids[@]}"; do kill -KILL "$p" 2>/dev/null || true; done
+  wait 2>/dev/null || true
+  # Remove what killed processes left in /dev/shm and /tmp/iceoryx2.
+  "$bin/actor" --cleanup >/dev/null 2>&1 || true
+}
+trap 'echo "scale_actors.sh: interrupted, stopping ${#pids[@]} process(es)" >&2; stop_all; exit 130' INT TERM
+
+# Waits for the given pids; kills them if they outlive the deadline (seconds from now).
+wait_all() {
+  local deadline=$(( SECONDS + $1 )); shift
+  local p
+  for p in "$@"; do
+    while kill -0 "$p" 2>/dev/null; do
+      if (( SECONDS > deadline )); then
+        echo "scale_actors.sh: process $p overran, killing it" >&2
+        kill -KILL "$p" 2>/dev/null || true
+      fi
+      sleep 0.2
+    done
+    wait "$p" || echo "scale_actors.sh: process $p exited with status $?" >&2
+  done
+}
+
+grace=$(( ${seconds%.*} + 30 ))
+for n in $counts; do
+  for mode in local collect train; do
+    dir="$out/$mode-$n"
+    rm -rf "$dir"
+    mkdir -p "$dir"
+    echo "scale_actors.sh: $mode, $n actor(s), ${seconds}s" >&2
+    pids=()
+    if [[ $mode == local ]]; then
+      for ((i = 0; i < n; i++)); do
+        $(pin_cmd $((i + 1))) "$bin/actor" --local --index "$i" --seconds "$seconds" "${net[@]}" \
+          >"$dir/actor-$i.json" &
+        pids+=("$!")
+      done
+    else
+      run_id="scale-$$-$mode-$n-$RANDOM"
+      flags=(--quiet --run-id "$run_id" --actors "$n" --max-seconds "$seconds" --out "$dir" "${net[@]}")
+      [[ $mode == collect ]] && flags+=(--collect-only)
+      $(pin_cmd 0) "$bin/learner" train "${flags[@]}" "${extra[@]}" >"$dir/learner.log" 2>&1 &
+      pids+=("$!")
+      for ((i = 0; i < n; i++)); do
+        $(pin_cmd $((i + 1))) "$bin/actor" --run-id "$run_id" --index "$i" >"$dir/actor-$i.json" 2>>"$dir/actors.log" &
+        pids+=("$!")
+      done
+    fi
+    wait_all "$grace" "${pids[@]}"
+  done
+done
+pids=()
+"$bin/learner" scaling --dir "$out"
+echo "scale_actors.sh: wrote $out/scaling.csv, scaling.md, scaling.png, broadcast.csv" >&2
