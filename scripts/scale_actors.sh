@@ -2,9 +2,10 @@
 # Actor-count sweep: env steps/s, transport and training throughput by actor count.
 #
 #   scripts/scale_actors.sh [--actors "1 2 4 8 16"] [--seconds 20] [--out DIR] [--pin]
-#                           [--frames K] [--hidden W,W,...] [-- learner train flags...]
+#                           [--modes "local collect train"] [--frames K] [--hidden W,W,...]
+#                           [-- learner train flags...]
 #
-# For each actor count N it runs three modes, S seconds each:
+# For each actor count N it runs three modes (or those --modes names), S seconds each:
 #   local    N `actor --local` processes: env + policy network, transport off (the ceiling)
 #   collect  learner `--collect-only` + N actors: transitions go through iceoryx2 into the
 #            replay buffer, no training (measures the transport)
@@ -25,9 +26,10 @@ counts="1 2 4 8 16"
 seconds=20
 out=""
 pin=0
+modes="local collect train"
 net=()
 extra=()
-usage() { sed -n '2,21p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,22p' "$0" | sed 's/^# \{0,1\}//'; }
 die() { echo "scale_actors.sh: $*" >&2; exit 2; }
 while [[ $# -gt 0 ]]; do
   case "$1" in
@@ -35,6 +37,7 @@ while [[ $# -gt 0 ]]; do
     --seconds) seconds=${2:?--seconds needs a number}; shift 2 ;;
     --out) out=${2:?--out needs a directory}; shift 2 ;;
     --pin) pin=1; shift ;;
+    --modes) modes=${2:?--modes needs a list like \"collect train\"}; shift 2 ;;
     --frames|--hidden) net+=("$1" "${2:?$1 needs a value}"); shift 2 ;;
     --) shift; extra=("$@"); break ;;
     -h|--help) usage; exit 0 ;;
@@ -47,6 +50,10 @@ for n in $counts; do
   [[ "$n" =~ ^[0-9]+$ ]] && (( n >= 1 && n <= 60 )) || die "invalid actor count '$n' in --actors: whole numbers 1 to 60"
 done
 [[ -n "${counts// /}" ]] || die "--actors is empty: give counts like \"1 2 4\""
+for m in $modes; do
+  [[ "$m" == local || "$m" == collect || "$m" == train ]] || die "invalid mode '$m' in --modes: local, collect or train"
+done
+[[ -n "${modes// /}" ]] || die "--modes is empty: give modes like \"collect train\""
 out=${out:-runs/scaling-$(date +%Y%m%d-%H%M%S)}
 mkdir -p "$out" 2>/dev/null && [[ -w "$out" ]] || die "cannot write to --out directory '$out'"
 
@@ -89,7 +96,7 @@ wait_all() {
 
 grace=$(( ${seconds%.*} + 30 ))
 for n in $counts; do
-  for mode in local collect train; do
+  for mode in $modes; do
     dir="$out/$mode-$n"
     rm -rf "$dir"
     mkdir -p "$dir"

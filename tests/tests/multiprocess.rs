@@ -47,7 +47,18 @@ fn transitions_from_every_actor_arrive_and_accounting_is_exact() {
         // Each actor contributed and loaded newer weights than version 0.
         assert!(r["env_steps"].as_u64().unwrap() > 300, "{r}");
         assert!(r["weight_updates"].as_u64().unwrap() > 0 && r["policy_version"].as_u64().unwrap() > 0, "{r}");
+        // It timed the broadcasts it loaded and measured its own CPU.
+        let lat = &r["weight_latency"];
+        assert!(lat["count"].as_u64().unwrap() > 0, "{r}");
+        let (p50, p99, max) =
+            (lat["p50_us"].as_f64().unwrap(), lat["p99_us"].as_f64().unwrap(), lat["max_us"].as_f64().unwrap());
+        assert!(0.0 < p50 && p50 <= p99 && p99 <= max && max < 10e6, "{r}");
+        let (cpu, wall) = (r["cpu_s"].as_f64().unwrap(), r["wall_s"].as_f64().unwrap());
+        assert!(cpu > 0.0 && wall > 0.0 && cpu <= wall * 1.2, "{r}");
     }
+    let cpu = summary["cpu_s"].as_f64().unwrap();
+    assert!(cpu > 0.0 && cpu <= summary["wall_s"].as_f64().unwrap() * 2.5, "{summary}");
+    assert!(summary["weights_published"].as_u64().unwrap() > 1, "{summary}");
     // metrics.csv has episodes of every actor.
     let metrics = std::fs::read_to_string(Path::new(&out).join("metrics.csv")).unwrap();
     for i in 0..3 {
@@ -59,6 +70,35 @@ fn transitions_from_every_actor_arrive_and_accounting_is_exact() {
     // The replay ratio (1 update per step once 1000 transitions are stored) is exact.
     let updates = summary["updates"].as_u64().unwrap();
     assert_eq!(updates, received - 999, "{updates} updates for {received} transitions");
+}
+
+#[test]
+fn collect_only_takes_transitions_in_but_never_trains() {
+    let dir = TempDir::new("collect");
+    let run_id = unique_run_id("collect");
+    let out = dir.join("run");
+    let learner =
+        Proc::spawn("learner", &learner_args(&run_id, &out, "2", &["--collect-only", "--max-seconds", "1.5"]));
+    let actors: Vec<Proc> =
+        (0..2).map(|i| Proc::spawn("actor", &["--run-id", &run_id, "--index", &i.to_string()])).collect();
+    assert!(learner.wait(T).0.success(), "learner failed");
+    let sent: u64 = actors
+        .into_iter()
+        .map(|a| {
+            let (status, stdout) = a.wait(Duration::from_secs(10));
+            assert!(status.success(), "actor failed");
+            let r: serde_json::Value = serde_json::from_str(stdout.trim()).expect("actor report");
+            // Only the initial weights were ever there to load.
+            assert_eq!(r["policy_version"], 0, "{r}");
+            r["transitions_sent"].as_u64().unwrap()
+        })
+        .sum();
+    let summary = read_json(&Path::new(&out).join("summary.json"));
+    assert_eq!(summary["updates"], 0, "{summary}");
+    assert_eq!(summary["weights_published"], 1, "{summary}");
+    assert_eq!(summary["transitions_received"].as_u64(), Some(sent));
+    // Far more than training would allow in the same time: the learner only stores.
+    assert!(sent > 20_000, "{sent} transitions in 1.5 s");
 }
 
 #[test]
