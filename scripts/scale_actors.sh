@@ -69,7 +69,8 @@ pin_cmd() { # slot -> command prefix
 
 pids=()
 stop_all() {
-  for p in "${pids[@]}"; do kill -INT "$p" 2>/dev/null || true; done
+  # TERM, not INT: background children of a script ignore SIGINT unless they handle it.
+  for p in "${pids[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
   sleep 1
   for p in "${pids[@]}"; do kill -KILL "$p" 2>/dev/null || true; done
   wait 2>/dev/null || true

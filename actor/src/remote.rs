@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use shared::mlp::{Layout, Mlp};
-use shared::sys::{monotonic_ns, process_cpu_seconds, Latencies, LatencySummary};
+use shared::sys::{monotonic_ns, process_cpu_seconds, run_queue_wait_seconds, Latencies, LatencySummary};
 use shared::transition::Transition;
 use shared::transport::{ActorLink, ActorPorts, Names, TransportError, WeightPorts};
 use shared::wire::{WireConfig, BATCH_FINAL, MAX_SEND_BATCH};
@@ -90,6 +90,9 @@ pub struct ActorReport {
     pub wall_s: f64,
     /// CPU seconds this process used (user + system).
     pub cpu_s: f64,
+    /// Seconds it was runnable but waited for a CPU (run-queue delay; 0 if unknown):
+    /// what an oversubscribed machine costs it.
+    pub run_queue_wait_s: f64,
     /// Time from the learner's publish of a weights version to this actor having
     /// loaded it, over the versions it loaded (a version superseded before the actor
     /// looked is not counted).
@@ -328,5 +331,6 @@ pub fn run_remote(run_id: &str, index: u32, expect: &Expect, opts: &RemoteOption
     report.weight_latency = weights.latencies.summary();
     report.wall_s = start.elapsed().as_secs_f64();
     report.cpu_s = process_cpu_seconds();
+    report.run_queue_wait_s = run_queue_wait_seconds().unwrap_or(0.0);
     Ok(report)
 }

@@ -11,24 +11,33 @@ use plotters::style::{register_font, FontStyle};
 /// plots render on machines without system fonts.
 pub(crate) static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 
-/// Errors while plotting.
+/// Errors of the report commands (plots, sweep and study reports): reading what runs
+/// wrote, and writing figures and tables.
 #[derive(Debug, thiserror::Error)]
-pub enum PlotError {
-    /// The metrics file could not be read.
-    #[error("cannot read {path}: {source}")]
-    Read {
+pub enum ReportError {
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
         /// The file.
         path: PathBuf,
         /// Why.
         source: std::io::Error,
     },
-    /// The metrics file is not what a run writes.
+    /// A file is not what a run writes.
     #[error("{path}: {problem}")]
     Format {
         /// The file.
         path: PathBuf,
         /// What is wrong.
         problem: String,
+    },
+    /// The directory holds nothing to report on.
+    #[error("{path}: no {expected} found")]
+    Empty {
+        /// The directory.
+        path: PathBuf,
+        /// What was looked for.
+        expected: &'static str,
     },
     /// Drawing or encoding failed.
     #[error("cannot draw {path}: {problem}")]
@@ -40,10 +49,17 @@ pub enum PlotError {
     },
 }
 
+impl ReportError {
+    /// An I/O error on `path`, for `map_err`.
+    pub fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Self + '_ {
+        move |source| Self::Io { path: path.to_owned(), source }
+    }
+}
+
 /// Returns of every episode in `metrics.csv`, in file order (finish order).
-pub fn read_returns(path: &Path) -> Result<Vec<f64>, PlotError> {
-    let text = std::fs::read_to_string(path).map_err(|source| PlotError::Read { path: path.to_owned(), source })?;
-    let fmt = |problem: String| PlotError::Format { path: path.to_owned(), problem };
+pub fn read_returns(path: &Path) -> Result<Vec<f64>, ReportError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ReportError::Io { path: path.to_owned(), source })?;
+    let fmt = |problem: String| ReportError::Format { path: path.to_owned(), problem };
     let mut lines = text.lines();
     let header = lines.next().ok_or_else(|| fmt("empty file, expected a CSV header".into()))?;
     let col = header
@@ -77,10 +93,10 @@ pub fn running_stats(values: &[f64], window: usize) -> Vec<(f64, f64)> {
 }
 
 /// Draws `out` (PNG) from `metrics` with a running window of `window` episodes.
-pub fn learning_curve(metrics: &Path, out: &Path, title: &str, window: usize) -> Result<(), PlotError> {
+pub fn learning_curve(metrics: &Path, out: &Path, title: &str, window: usize) -> Result<(), ReportError> {
     let returns = read_returns(metrics)?;
     let stats = running_stats(&returns, window);
-    let draw_err = |e: String| PlotError::Draw { path: out.to_owned(), problem: e };
+    let draw_err = |e: String| ReportError::Draw { path: out.to_owned(), problem: e };
     // Registering twice is harmless; a failure only means text falls back to nothing.
     let _ = register_font("sans-serif", FontStyle::Normal, FONT);
     let root = BitMapBackend::new(out, (1000, 560)).into_drawing_area();
@@ -127,15 +143,23 @@ pub fn learning_curve(metrics: &Path, out: &Path, title: &str, window: usize) ->
         .map_err(|e| draw_err(e.to_string()))?
         .label(format!("running mean ({window} episodes)"))
         .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], BLUE.stroke_width(2)));
+    draw_legend(&mut chart, SeriesLabelPosition::UpperLeft).map_err(draw_err)?;
+    root.present().map_err(|e| draw_err(e.to_string()))
+}
+
+/// The legend every figure of the project uses, at `pos`.
+pub(crate) fn draw_legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    pos: SeriesLabelPosition,
+) -> Result<(), String> {
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
+        .position(pos)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font(("sans-serif", 14))
         .draw()
-        .map_err(|e| draw_err(e.to_string()))?;
-    root.present().map_err(|e| draw_err(e.to_string()))
+        .map_err(|e| e.to_string())
 }
 
 #[cfg(test)]

@@ -11,13 +11,14 @@
 //! cores (CPU seconds over wall seconds), summed over the actors.
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
 use serde_json::Value;
 
 use crate::output::atomic_write;
+use crate::plot::ReportError;
 
 /// The sweep's modes, in table order.
 pub const MODES: [&str; 3] = ["local", "collect", "train"];
@@ -26,38 +27,6 @@ pub const SCALING_HEADER: &str =
     "mode,actors,env_steps_per_s,transitions_per_s,updates_per_s,mean_policy_lag,learner_cpu,actors_cpu";
 /// Header of `broadcast.csv`.
 pub const BROADCAST_HEADER: &str = "actors,layout,weights_published,loads,p50_us,p99_us,max_us";
-
-/// Errors while building the report.
-#[derive(Debug, thiserror::Error)]
-pub enum ScalingError {
-    /// A file could not be read or written.
-    #[error("{path}: {source}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// Why.
-        source: std::io::Error,
-    },
-    /// A file is not what the sweep writes.
-    #[error("{path}: {problem}")]
-    Format {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong.
-        problem: String,
-    },
-    /// The directory holds no sweep results.
-    #[error("{0}: no <mode>-<actors> run directories (local-1, collect-1, train-1, ...) found")]
-    Empty(PathBuf),
-    /// Drawing failed.
-    #[error("cannot draw {path}: {problem}")]
-    Draw {
-        /// The image.
-        path: PathBuf,
-        /// What went wrong.
-        problem: String,
-    },
-}
 
 /// One mode at one actor count.
 #[derive(Debug, Clone, PartialEq)]
@@ -102,22 +71,22 @@ pub struct Broadcast {
     pub max_us: f64,
 }
 
-fn read_json(path: &Path) -> Result<Value, ScalingError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ScalingError::Io { path: path.to_owned(), source })?;
+fn read_json(path: &Path) -> Result<Value, ReportError> {
+    let text = std::fs::read_to_string(path).map_err(ReportError::io(path))?;
     // An actor's stdout may carry other lines; its report is the last JSON line.
     let line = text.lines().rev().find(|l| l.trim_start().starts_with('{')).unwrap_or(&text);
     let first = serde_json::from_str(line);
     first
         .or_else(|_| serde_json::from_str(&text))
-        .map_err(|e| ScalingError::Format { path: path.to_owned(), problem: format!("not a JSON report: {e}") })
+        .map_err(|e| ReportError::Format { path: path.to_owned(), problem: format!("not a JSON report: {e}") })
 }
 
-fn num(v: &Value, path: &Path, keys: &[&str]) -> Result<f64, ScalingError> {
+fn num(v: &Value, path: &Path, keys: &[&str]) -> Result<f64, ReportError> {
     let mut cur = v;
     for k in keys {
         cur = cur.get(k).unwrap_or(&Value::Null);
     }
-    cur.as_f64().ok_or_else(|| ScalingError::Format {
+    cur.as_f64().ok_or_else(|| ReportError::Format {
         path: path.to_owned(),
         problem: format!("no numeric field {:?}", keys.join(".")),
     })
@@ -130,7 +99,7 @@ struct ActorTotals {
     latency: Vec<(f64, f64, f64, f64)>,
 }
 
-fn actor_totals(run: &Path, actors: u32) -> Result<ActorTotals, ScalingError> {
+fn actor_totals(run: &Path, actors: u32) -> Result<ActorTotals, ReportError> {
     let mut t = ActorTotals { env_steps_per_s: 0.0, cpu: 0.0, latency: Vec::new() };
     for i in 0..actors {
         let path = run.join(format!("actor-{i}.json"));
@@ -147,7 +116,7 @@ fn actor_totals(run: &Path, actors: u32) -> Result<ActorTotals, ScalingError> {
 }
 
 /// Reads one `<mode>-<n>` directory.
-pub fn read_row(run: &Path, mode: &str, actors: u32) -> Result<Row, ScalingError> {
+pub fn read_row(run: &Path, mode: &str, actors: u32) -> Result<Row, ReportError> {
     let totals = actor_totals(run, actors)?;
     if mode == "local" {
         let path = run.join("actor-0.json");
@@ -212,11 +181,11 @@ pub fn read_row(run: &Path, mode: &str, actors: u32) -> Result<Row, ScalingError
 }
 
 /// Every `<mode>-<n>` directory of `dir`, ordered by actor count, then mode.
-pub fn read_sweep(dir: &Path) -> Result<Vec<Row>, ScalingError> {
-    let entries = std::fs::read_dir(dir).map_err(|source| ScalingError::Io { path: dir.to_owned(), source })?;
+pub fn read_sweep(dir: &Path) -> Result<Vec<Row>, ReportError> {
+    let entries = std::fs::read_dir(dir).map_err(ReportError::io(dir))?;
     let mut found = Vec::new();
     for e in entries {
-        let e = e.map_err(|source| ScalingError::Io { path: dir.to_owned(), source })?;
+        let e = e.map_err(ReportError::io(dir))?;
         let name = e.file_name().to_string_lossy().into_owned();
         let Some((mode, n)) = name.rsplit_once('-') else { continue };
         let (Some(m), Ok(n)) = (MODES.iter().position(|&x| x == mode), n.parse::<u32>()) else { continue };
@@ -225,7 +194,10 @@ pub fn read_sweep(dir: &Path) -> Result<Vec<Row>, ScalingError> {
         }
     }
     if found.is_empty() {
-        return Err(ScalingError::Empty(dir.to_owned()));
+        return Err(ReportError::Empty {
+            path: dir.to_owned(),
+            expected: "<mode>-<actors> run directories (local-1, collect-1, train-1, ...)",
+        });
     }
     found.sort();
     found.iter().map(|(n, m, p)| read_row(p, MODES[*m], *n)).collect()
@@ -330,8 +302,8 @@ pub fn scaling_md(rows: &[Row]) -> String {
 
 /// Draws env steps/s against actor count, one line per mode (log scale: the modes
 /// differ by orders of magnitude).
-pub fn scaling_png(rows: &[Row], out: &Path, title: &str) -> Result<(), ScalingError> {
-    let draw_err = |e: String| ScalingError::Draw { path: out.to_owned(), problem: e };
+pub fn scaling_png(rows: &[Row], out: &Path, title: &str) -> Result<(), ReportError> {
+    let draw_err = |e: String| ReportError::Draw { path: out.to_owned(), problem: e };
     let _ = register_font("sans-serif", FontStyle::Normal, crate::plot::FONT);
     let root = BitMapBackend::new(out, (900, 560)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| draw_err(e.to_string()))?;
@@ -374,23 +346,16 @@ pub fn scaling_png(rows: &[Row], out: &Path, title: &str) -> Result<(), ScalingE
             .draw_series(pts.into_iter().map(|p| Circle::new(p, 4, colour.filled())))
             .map_err(|e| draw_err(e.to_string()))?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .draw()
-        .map_err(|e| draw_err(e.to_string()))?;
+    crate::plot::draw_legend(&mut chart, SeriesLabelPosition::MiddleRight).map_err(draw_err)?;
     root.present().map_err(|e| draw_err(e.to_string()))
 }
 
 /// Reads the sweep in `dir` and writes its four report files; returns the markdown.
-pub fn write_report(dir: &Path) -> Result<String, ScalingError> {
+pub fn write_report(dir: &Path) -> Result<String, ReportError> {
     let rows = read_sweep(dir)?;
     let write = |name: &str, text: &str| {
         let path = dir.join(name);
-        atomic_write(&path, text.as_bytes()).map_err(|source| ScalingError::Io { path, source })
+        atomic_write(&path, text.as_bytes()).map_err(|source| ReportError::Io { path, source })
     };
     write("scaling.csv", &scaling_csv(&rows))?;
     write("broadcast.csv", &broadcast_csv(&rows))?;

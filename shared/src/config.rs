@@ -344,6 +344,11 @@ impl RunConfig {
     }
 }
 
+/// The fewest send batches an actor's credit window holds. With less, an oversubscribed
+/// actor blocks every few dozen steps and context switches eat the CPU (measured: 16
+/// actors on 2 cores collected 40% more with 4 batches each than with 2).
+pub const MIN_WINDOW_BATCHES: u64 = 4;
+
 /// The multi-process system: run identity, actor count and transport knobs.
 #[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
 pub struct DistributedConfig {
@@ -360,7 +365,7 @@ pub struct DistributedConfig {
     #[arg(long, default_value_t = 10, value_name = "N")]
     pub publish_every: u64,
     /// Transitions all actors together may have in flight beyond what the learner has
-    /// taken in; each actor gets an equal share, at least two `--send-batch`es. This bounds
+    /// taken in; each actor gets an equal share, at least four `--send-batch`es. This bounds
     /// the policy lag whatever the actor count.
     #[arg(long, default_value_t = 256, value_name = "N")]
     pub window: u64,
@@ -372,9 +377,9 @@ pub struct DistributedConfig {
 }
 
 impl DistributedConfig {
-    /// Each actor's share of `--window`: at least two send batches (one being written, one in flight).
+    /// Each actor's share of `--window`, at least [`MIN_WINDOW_BATCHES`] send batches.
     pub fn actor_window(&self) -> u64 {
-        (self.window / u64::from(self.actors.max(1))).max(2 * u64::from(self.send_batch))
+        (self.window / u64::from(self.actors.max(1))).max(MIN_WINDOW_BATCHES * u64::from(self.send_batch))
     }
 
     /// Checks every value, naming the first bad one.

@@ -22,6 +22,14 @@ pub fn process_cpu_seconds() -> f64 {
     secs(ru.ru_utime) + secs(ru.ru_stime)
 }
 
+/// Seconds this thread spent runnable but waiting for a CPU (the scheduler's run-queue
+/// delay, from `/proc/thread-self/schedstat`), or `None` where the kernel does not say.
+pub fn run_queue_wait_seconds() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: u64 = text.split_whitespace().nth(1)?.parse().ok()?;
+    Some(ns as f64 * 1e-9)
+}
+
 /// Latency samples in nanoseconds, kept exactly up to a cap and then as a uniform
 /// reservoir (Algorithm R), so percentiles stay unbiased in runs of any length while
 /// memory stays bounded.
@@ -101,6 +109,9 @@ mod tests {
         }
         assert!(monotonic_ns() > t0);
         assert!(process_cpu_seconds() >= c0 + 0.02);
+        if std::path::Path::new("/proc/thread-self/schedstat").exists() {
+            assert!(run_queue_wait_seconds().is_some_and(|w| w >= 0.0));
+        }
     }
 
     #[test]

@@ -168,13 +168,21 @@ fn ctrl_c_stops_every_process_of_the_sweep() {
     let before = iceoryx_files();
     let dir = TempDir::new("sweep-int");
     let out = dir.join("sweep");
-    let mut child = Command::new(root().join("scripts/scale_actors.sh"))
-        .args(["--actors", "2", "--seconds", "60", "--modes", "collect", "--out", &out])
+    let mut cmd = Command::new(root().join("scripts/scale_actors.sh"));
+    cmd.args(["--actors", "2", "--seconds", "60", "--modes", "collect", "--out", &out])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
-        .process_group(0)
-        .spawn()
-        .unwrap();
+        .process_group(0);
+    // As in a terminal: SIGINT handled by default, even if this test runner was started
+    // in the background (where the shell makes it ignored, and bash then cannot trap it).
+    // SAFETY: `signal` is async-signal-safe; nothing else runs between fork and exec.
+    unsafe {
+        cmd.pre_exec(|| {
+            libc::signal(libc::SIGINT, libc::SIG_DFL);
+            Ok(())
+        });
+    }
+    let mut child = cmd.spawn().unwrap();
     let pgid = child.id().to_string();
     // Wait until the collect mode is running (its learner writes config.json), then Ctrl-C.
     let config = Path::new(&out).join("collect-2/config.json");
