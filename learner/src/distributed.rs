@@ -393,7 +393,7 @@ pub fn run_learner(
         if let Some(p) = progress.as_mut() {
             p.update(&status);
         }
-        let done_episodes = cfg.run.episodes.is_some_and(|n| learner.episodes() >= n);
+        let done_episodes = cfg.run.episodes_done(learner.episodes(), env_steps);
         let done_steps = step_limit.is_some_and(|n| env_steps >= n);
         let done_time = cfg.run.max_seconds.is_some_and(|s| wall >= s);
         if done_episodes || done_steps || done_time {

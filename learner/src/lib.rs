@@ -10,6 +10,9 @@
 //! - [`distributed`]: [`distributed::run_learner`], the learner process over iceoryx2.
 //! - [`checkpoint`]: [`checkpoint::Checkpoint`], `checkpoint.bin` (networks, optimizer, counters).
 //! - [`scaling`]: the report of an actor-count sweep (`scripts/scale_actors.sh`).
+//! - [`stats`]: IQM, bootstrap confidence intervals, probability of improvement.
+//! - [`study`]: the report of the study reproduction (`scripts/experiments.sh`).
+//! - [`record`]: a greedy episode as an animated GIF.
 //! - [`output`]: run directory files (config, metrics, summary), written safely.
 //!
 //! Data flow: `Transition` → `Ingest` (stack) → `ReplayBuffer` → `DqnLearner::update`
@@ -23,6 +26,9 @@ pub mod inline;
 pub mod output;
 pub mod plot;
 pub mod progress;
+pub mod record;
 pub mod replay;
 pub mod scaling;
+pub mod stats;
+pub mod study;
 pub mod targets;

@@ -6,6 +6,8 @@
 //! learner eval --checkpoint FILE   # greedy mean return of a checkpoint
 //! learner plot --run DIR           # redraw a run's learning curve
 //! learner scaling --dir DIR        # report of scripts/scale_actors.sh
+//! learner study --dir DIR          # report of scripts/experiments.sh
+//! learner record --checkpoint FILE --out episode.gif   # a greedy episode as a GIF
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -37,6 +39,26 @@ enum Command {
     Plot(PlotArgs),
     /// Report of an actor-count sweep: DIR/scaling.{csv,md,png} and broadcast.csv from DIR/<mode>-<n>/.
     Scaling(ScalingArgs),
+    /// Report of the study reproduction: DIR/study.{csv,md} and DIR/<experiment>.png from DIR/<experiment>/<condition>/seed-<n>/.
+    Study(ScalingArgs),
+    /// Render one greedy episode of a checkpoint's policy as an animated GIF.
+    Record(RecordArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct RecordArgs {
+    /// A checkpoint.bin written by `learner train`.
+    #[arg(long, value_name = "FILE")]
+    checkpoint: PathBuf,
+    /// The GIF to write.
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+    /// Seed of the episode's initial state.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Draw every N-th step (the GIF still plays in real time).
+    #[arg(long, default_value_t = 2, value_name = "N")]
+    every: usize,
 }
 
 #[derive(Debug, clap::Args)]
@@ -149,6 +171,28 @@ fn run() -> Result<ExitCode> {
         Command::Scaling(args) => {
             let md = learner::scaling::write_report(&args.dir)?;
             print!("{md}");
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Study(args) => {
+            let md = learner::study::write_report(&args.dir)?;
+            print!("{md}");
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Record(args) => {
+            if args.every == 0 {
+                eprintln!("error: invalid value 0 for --every: N >= 1");
+                return Ok(ExitCode::from(2));
+            }
+            let ck = Checkpoint::load(&args.checkpoint)?;
+            let net = ck.policy_net().with_context(|| format!("checkpoint {}", args.checkpoint.display()))?;
+            let rec = learner::record::play(&net, ck.frames, args.seed);
+            learner::record::write_gif(&rec, &args.out, args.every)?;
+            println!(
+                "{{\"out\":{:?},\"steps\":{},\"return\":{}}}",
+                args.out.display().to_string(),
+                rec.states.len() - 1,
+                rec.ret
+            );
             Ok(ExitCode::SUCCESS)
         }
         Command::Plot(args) => {

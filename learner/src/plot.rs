@@ -56,6 +56,12 @@ impl ReportError {
     }
 }
 
+/// Writes the report file `dir/name` atomically.
+pub fn write_report_file(dir: &Path, name: &str, text: &str) -> Result<(), ReportError> {
+    let path = dir.join(name);
+    crate::output::atomic_write(&path, text.as_bytes()).map_err(|source| ReportError::Io { path, source })
+}
+
 /// Returns of every episode in `metrics.csv`, in file order (finish order).
 pub fn read_returns(path: &Path) -> Result<Vec<f64>, ReportError> {
     let text = std::fs::read_to_string(path).map_err(|source| ReportError::Io { path: path.to_owned(), source })?;

@@ -17,7 +17,6 @@ use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
 use serde_json::Value;
 
-use crate::output::atomic_write;
 use crate::plot::ReportError;
 
 /// The sweep's modes, in table order.
@@ -353,10 +352,7 @@ pub fn scaling_png(rows: &[Row], out: &Path, title: &str) -> Result<(), ReportEr
 /// Reads the sweep in `dir` and writes its four report files; returns the markdown.
 pub fn write_report(dir: &Path) -> Result<String, ReportError> {
     let rows = read_sweep(dir)?;
-    let write = |name: &str, text: &str| {
-        let path = dir.join(name);
-        atomic_write(&path, text.as_bytes()).map_err(|source| ReportError::Io { path, source })
-    };
+    let write = |name: &str, text: &str| crate::plot::write_report_file(dir, name, text);
     write("scaling.csv", &scaling_csv(&rows))?;
     write("broadcast.csv", &broadcast_csv(&rows))?;
     let md = scaling_md(&rows);

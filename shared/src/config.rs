@@ -195,8 +195,10 @@ pub struct DqnConfig {
     /// Ablation: no replay; each transition is trained on once, in consecutive batches of --batch.
     #[arg(long)]
     pub no_replay: bool,
-    /// Treat the 500-step truncation as terminal (no bootstrap), as the original did.
-    #[arg(long)]
+    /// Treat the 500-step truncation as terminal (no bootstrap), as the original did;
+    /// `--truncation-as-terminal=false` turns it off under `--preset original`.
+    #[arg(long, action = clap::ArgAction::Set, num_args = 0..=1, require_equals = true,
+          default_missing_value = "true", default_value_t = false, value_name = "BOOL")]
     pub truncation_as_terminal: bool,
     /// TD loss.
     #[arg(long, value_enum, default_value_t = LossKind::Huber)]
@@ -294,6 +296,11 @@ pub struct RunConfig {
     /// Stop after N env steps in total [default: 100000 if no other limit is given].
     #[arg(long, value_name = "N")]
     pub env_steps: Option<u64>,
+    /// Do not stop on --episodes before this many env steps (so a run gives both an
+    /// episode budget and an env-step budget).
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    #[serde(default)]
+    pub min_env_steps: u64,
     /// Stop at the first periodic greedy evaluation whose mean return reaches --solve-return.
     #[arg(long)]
     pub until_solved: bool,
@@ -315,6 +322,11 @@ pub struct RunConfig {
 }
 
 impl RunConfig {
+    /// Whether the `--episodes` limit is reached (respecting `--min-env-steps`).
+    pub fn episodes_done(&self, episodes: u64, env_steps: u64) -> bool {
+        self.episodes.is_some_and(|n| episodes >= n) && env_steps >= self.min_env_steps
+    }
+
     /// The env-step limit in force: the given one, or 100000 when no limit was given.
     pub fn env_step_limit(&self) -> Option<u64> {
         match (self.env_steps, self.episodes, self.max_seconds) {
@@ -545,6 +557,26 @@ mod tests {
         assert_eq!(c.dqn.algo, Algo::Ddqn);
         assert!(matches!(c.exploration.schedule().unwrap(), EpsilonSchedule::Exponential { .. }));
         assert_eq!(c.dqn.buffer, 5000);
+    }
+
+    #[test]
+    fn truncation_can_be_switched_off_under_the_preset() {
+        assert!(parse(&["--preset", "original", "--truncation-as-terminal"]).unwrap().dqn.truncation_as_terminal);
+        assert!(
+            !parse(&["--preset", "original", "--truncation-as-terminal=false"]).unwrap().dqn.truncation_as_terminal
+        );
+        assert!(parse(&["--truncation-as-terminal=true"]).unwrap().dqn.truncation_as_terminal);
+        assert!(!parse(&[]).unwrap().dqn.truncation_as_terminal);
+    }
+
+    #[test]
+    fn min_env_steps_holds_the_episode_limit_back() {
+        let c = parse(&["--episodes", "200", "--min-env-steps", "5000"]).unwrap();
+        assert!(!c.run.episodes_done(200, 4999));
+        assert!(!c.run.episodes_done(199, 9000));
+        assert!(c.run.episodes_done(200, 5000));
+        let plain = parse(&["--episodes", "200"]).unwrap();
+        assert!(plain.run.episodes_done(200, 10));
     }
 
     #[test]

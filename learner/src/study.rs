@@ -1,0 +1,557 @@
+//! The report of `scripts/experiments.sh`: `study.csv`, `study.md` and one figure per
+//! experiment, from the run directories `DIR/<experiment>/<condition>/seed-<n>/`.
+//!
+//! Two budgets are compared, because a condition whose episodes are long gets more
+//! env steps (and updates) out of the same number of episodes:
+//! - the **episode budget**: the first `episodes` episodes of each run (by finish
+//!   order in `metrics.csv`), scored by the mean return of the last 20 of them;
+//! - the **env-step budget**: the episodes finished within the first `env_steps` env
+//!   steps (cumulative episode length), scored the same way.
+//!
+//! Statistics follow [`crate::stats`]: IQM over runs with a 95% bootstrap CI, mean
+//! curves across seeds with a 95% bootstrap band, and the probability of improvement
+//! of each condition over the experiment's reference condition.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use plotters::prelude::*;
+use plotters::style::{register_font, FontStyle};
+use serde_json::Value;
+
+use crate::plot::{draw_legend, running_stats, ReportError};
+use crate::stats::{bootstrap, curve_band, iqm, mean, prob_improvement_ci, std, Estimate};
+
+/// Bootstrap resamples for every interval.
+pub const BOOTSTRAP_REPS: usize = 5000;
+/// Episodes in the score window and the curves' running mean.
+pub const WINDOW: usize = 20;
+/// Episodes over which oscillation is measured.
+pub const OSCILLATION_EPISODES: usize = 50;
+/// Running-mean return counted as "reaching a high return" (episodes-to-level column).
+pub const LEVEL: f64 = 100.0;
+/// Header of `study.csv`.
+pub const STUDY_HEADER: &str = "experiment,condition,seed,episodes,env_steps,mean_return_last_20,eval_mean_return,solved_at_env_steps,budget_env_steps,mean_return_last_20_at_budget,budget_episodes";
+/// Header of `curves.csv`: every episode the figures use, so they can be redrawn
+/// without the run directories.
+pub const CURVES_HEADER: &str = "experiment,condition,seed,return,length";
+
+/// One finished run.
+#[derive(Debug, Clone)]
+pub struct Run {
+    /// Experiment name.
+    pub experiment: String,
+    /// Condition name.
+    pub condition: String,
+    /// Seed.
+    pub seed: u64,
+    /// Episodes the run finished in all.
+    pub episodes: u64,
+    /// Env steps of the whole run.
+    pub env_steps: u64,
+    /// Return of each episode in finish order.
+    pub returns: Vec<f64>,
+    /// Length of each episode.
+    pub lengths: Vec<u64>,
+    /// Greedy evaluation at the end of the run.
+    pub eval_mean_return: f64,
+    /// First solving evaluation, if any.
+    pub solved_at_env_steps: Option<u64>,
+    /// The run's episode budget (`--episodes`).
+    pub episode_budget: usize,
+    /// The run's env-step budget (`--min-env-steps`).
+    pub step_budget: u64,
+}
+
+impl Run {
+    /// Mean return of the last [`WINDOW`] of the first `episode_budget` episodes.
+    pub fn score_episodes(&self) -> f64 {
+        let n = self.returns.len().min(self.episode_budget);
+        mean(&self.returns[n.saturating_sub(WINDOW)..n])
+    }
+
+    /// Oscillation: standard deviation of the per-episode return over the last
+    /// [`OSCILLATION_EPISODES`] episodes of the episode budget.
+    pub fn oscillation(&self) -> f64 {
+        let n = self.returns.len().min(self.episode_budget);
+        std(&self.returns[n.saturating_sub(OSCILLATION_EPISODES)..n])
+    }
+
+    /// Forgetting: the best [`WINDOW`]-episode running mean within the episode budget
+    /// minus the final one (0 for a run that ends at its best).
+    pub fn forgetting(&self) -> f64 {
+        let n = self.returns.len().min(self.episode_budget);
+        let means: Vec<f64> = running_stats(&self.returns[..n], WINDOW).into_iter().map(|(m, _)| m).collect();
+        let peak = means.iter().copied().fold(f64::NAN, f64::max);
+        means.last().map_or(f64::NAN, |last| peak - last)
+    }
+
+    /// First episode (1-based) whose [`WINDOW`]-episode running mean reaches `level`.
+    pub fn episodes_to(&self, level: f64) -> Option<usize> {
+        let n = self.returns.len().min(self.episode_budget);
+        running_stats(&self.returns[..n], WINDOW).iter().position(|(m, _)| *m >= level).map(|i| i + 1)
+    }
+
+    /// Mean return of the last [`WINDOW`] episodes finished within `step_budget` env
+    /// steps (NaN without a step budget, or if no episode finished within it).
+    pub fn score_steps(&self) -> f64 {
+        if self.step_budget == 0 {
+            return f64::NAN;
+        }
+        let mut total = 0u64;
+        let n = self
+            .lengths
+            .iter()
+            .take_while(|&&l| {
+                total += l;
+                total <= self.step_budget
+            })
+            .count();
+        mean(&self.returns[n.saturating_sub(WINDOW)..n])
+    }
+}
+
+fn read_json(path: &Path) -> Result<Value, ReportError> {
+    let text = std::fs::read_to_string(path).map_err(ReportError::io(path))?;
+    serde_json::from_str(&text).map_err(|e| ReportError::Format { path: path.to_owned(), problem: e.to_string() })
+}
+
+fn read_metrics(path: &Path) -> Result<(Vec<f64>, Vec<u64>), ReportError> {
+    let text = std::fs::read_to_string(path).map_err(ReportError::io(path))?;
+    let fmt = |problem: String| ReportError::Format { path: path.to_owned(), problem };
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().ok_or_else(|| fmt("empty".into()))?.split(',').collect();
+    let col = |name: &str| header.iter().position(|c| *c == name).ok_or_else(|| fmt(format!("no {name:?} column")));
+    let (rc, lc) = (col("return")?, col("length")?);
+    let (mut returns, mut lengths) = (Vec::new(), Vec::new());
+    for (i, l) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let f: Vec<&str> = l.split(',').collect();
+        let bad = || fmt(format!("line {}: {l:?}", i + 2));
+        returns.push(f.get(rc).and_then(|v| v.parse().ok()).ok_or_else(bad)?);
+        lengths.push(f.get(lc).and_then(|v| v.parse().ok()).ok_or_else(bad)?);
+    }
+    Ok((returns, lengths))
+}
+
+/// Reads one run directory.
+pub fn read_run(dir: &Path, experiment: &str, condition: &str, seed: u64) -> Result<Run, ReportError> {
+    let sp = dir.join("summary.json");
+    let s = read_json(&sp)?;
+    let cp = dir.join("config.json");
+    let c = read_json(&cp)?;
+    let (returns, lengths) = read_metrics(&dir.join("metrics.csv"))?;
+    let u = |v: &Value, path: &Path, k: &[&str]| {
+        let mut cur = v;
+        for key in k {
+            cur = cur.get(key).unwrap_or(&Value::Null);
+        }
+        cur.as_u64()
+            .ok_or_else(|| ReportError::Format { path: path.to_owned(), problem: format!("no {}", k.join(".")) })
+    };
+    Ok(Run {
+        experiment: experiment.into(),
+        condition: condition.into(),
+        seed,
+        episodes: u(&s, &sp, &["episodes"])?,
+        env_steps: u(&s, &sp, &["env_steps"])?,
+        returns,
+        lengths,
+        eval_mean_return: s.get("eval_mean_return").and_then(Value::as_f64).unwrap_or(f64::NAN),
+        solved_at_env_steps: s.get("solved_at_env_steps").and_then(Value::as_u64),
+        episode_budget: u(&c, &cp, &["train", "run", "episodes"]).unwrap_or(u64::MAX) as usize,
+        step_budget: u(&c, &cp, &["train", "run", "min_env_steps"]).unwrap_or(0),
+    })
+}
+
+/// Every finished run under `dir`, sorted by experiment, condition (numbers in
+/// numeric order), seed; without run directories, the runs of the report's own
+/// `study.csv` and `curves.csv` there.
+pub fn read_study(dir: &Path) -> Result<Vec<Run>, ReportError> {
+    let mut runs = Vec::new();
+    let subdirs = |p: &Path| -> Result<Vec<(String, PathBuf)>, ReportError> {
+        let mut v: Vec<(String, PathBuf)> = std::fs::read_dir(p)
+            .map_err(ReportError::io(p))?
+            .flatten()
+            .filter(|e| e.path().is_dir())
+            .map(|e| (e.file_name().to_string_lossy().into_owned(), e.path()))
+            .collect();
+        v.sort();
+        Ok(v)
+    };
+    for (e, ep) in subdirs(dir)? {
+        for (c, cp) in subdirs(&ep)? {
+            for (s, sp) in subdirs(&cp)? {
+                let Some(seed) = s.strip_prefix("seed-").and_then(|n| n.parse().ok()) else { continue };
+                if sp.join("summary.json").exists() {
+                    runs.push(read_run(&sp, &e, &c, seed)?);
+                }
+            }
+        }
+    }
+    if runs.is_empty() && dir.join("curves.csv").exists() {
+        runs = read_report_csvs(dir)?;
+    }
+    if runs.is_empty() {
+        return Err(ReportError::Empty {
+            path: dir.to_owned(),
+            expected: "finished runs (<experiment>/<condition>/seed-<n>/summary.json)",
+        });
+    }
+    runs.sort_by(|a, b| {
+        (&a.experiment, natural(&a.condition), a.seed).cmp(&(&b.experiment, natural(&b.condition), b.seed))
+    });
+    Ok(runs)
+}
+
+/// Sort key that orders `buf-300` before `buf-1300` and `eps-0.05` before `eps-0.2`.
+fn natural(s: &str) -> (String, u64) {
+    let num: String = s.chars().skip_while(|c| !c.is_ascii_digit()).collect();
+    let prefix: String = s.chars().take_while(|c| !c.is_ascii_digit()).collect();
+    let v = num.parse::<f64>().map_or(u64::MAX, |x| (x * 1e6) as u64);
+    (prefix, v)
+}
+
+/// `study.csv`.
+pub fn study_csv(runs: &[Run]) -> String {
+    let mut s = format!("{STUDY_HEADER}\n");
+    for r in runs {
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{:.2},{:.2},{},{},{:.2},{}",
+            r.experiment,
+            r.condition,
+            r.seed,
+            r.episodes,
+            r.env_steps,
+            r.score_episodes(),
+            r.eval_mean_return,
+            r.solved_at_env_steps.map_or(String::new(), |v| v.to_string()),
+            r.step_budget,
+            r.score_steps(),
+            r.episode_budget
+        );
+    }
+    s
+}
+
+/// Episodes a run's scores and curves use: the episode budget, or more if the
+/// env-step budget spans more.
+fn episodes_used(r: &Run) -> usize {
+    let mut total = 0u64;
+    let within = r.lengths.iter().take_while(|&&l| {
+        total += l;
+        total <= r.step_budget
+    });
+    within.count().max(r.episode_budget).min(r.returns.len())
+}
+
+/// `curves.csv`: the episodes of every run that the scores and figures use.
+pub fn curves_csv(runs: &[Run]) -> String {
+    let mut s = format!("{CURVES_HEADER}\n");
+    for r in runs {
+        for (ret, len) in r.returns.iter().zip(&r.lengths).take(episodes_used(r)) {
+            let _ = writeln!(s, "{},{},{},{},{}", r.experiment, r.condition, r.seed, ret, len);
+        }
+    }
+    s
+}
+
+/// Rebuilds the runs from a report's own `study.csv` and `curves.csv` (when the run
+/// directories are not there, e.g. in `docs/study/`).
+pub fn read_report_csvs(dir: &Path) -> Result<Vec<Run>, ReportError> {
+    let read = |name: &str| {
+        let path = dir.join(name);
+        std::fs::read_to_string(&path).map_err(ReportError::io(&path)).map(|t| (path, t))
+    };
+    let (sp, study) = read("study.csv")?;
+    let (cp, curves) = read("curves.csv")?;
+    let bad = |path: &Path, line: usize, text: &str| ReportError::Format {
+        path: path.to_owned(),
+        problem: format!("line {line}: {text:?}"),
+    };
+    let mut runs = Vec::new();
+    for (i, l) in study.lines().enumerate().skip(1).filter(|(_, l)| !l.is_empty()) {
+        let f: Vec<&str> = l.split(',').collect();
+        let num = |k: usize| f.get(k).and_then(|v| v.parse::<u64>().ok());
+        let (Some(seed), Some(episodes), Some(env_steps), Some(step_budget), Some(episode_budget)) =
+            (num(2), num(3), num(4), num(8), num(10))
+        else {
+            return Err(bad(&sp, i + 1, l));
+        };
+        runs.push(Run {
+            experiment: f[0].into(),
+            condition: f[1].into(),
+            seed,
+            episodes,
+            env_steps,
+            returns: Vec::new(),
+            lengths: Vec::new(),
+            eval_mean_return: f.get(6).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN),
+            solved_at_env_steps: num(7),
+            episode_budget: episode_budget as usize,
+            step_budget,
+        });
+    }
+    for (i, l) in curves.lines().enumerate().skip(1).filter(|(_, l)| !l.is_empty()) {
+        let f: Vec<&str> = l.split(',').collect();
+        let (Some(seed), Some(ret), Some(len)) = (
+            f.get(2).and_then(|v| v.parse::<u64>().ok()),
+            f.get(3).and_then(|v| v.parse::<f64>().ok()),
+            f.get(4).and_then(|v| v.parse::<u64>().ok()),
+        ) else {
+            return Err(bad(&cp, i + 1, l));
+        };
+        let run = runs
+            .iter_mut()
+            .find(|r| r.experiment == f[0] && r.condition == f[1] && r.seed == seed)
+            .ok_or_else(|| bad(&cp, i + 1, l))?;
+        run.returns.push(ret);
+        run.lengths.push(len);
+    }
+    Ok(runs)
+}
+
+/// The runs of `experiment` by condition, the reference condition first.
+fn by_condition<'a>(runs: &'a [Run], experiment: &str) -> Vec<(String, Vec<&'a Run>)> {
+    let mut m: Vec<(String, Vec<&Run>)> = Vec::new();
+    for r in runs.iter().filter(|r| r.experiment == experiment) {
+        match m.iter_mut().find(|(c, _)| *c == r.condition) {
+            Some((_, v)) => v.push(r),
+            None => m.push((r.condition.clone(), vec![r])),
+        }
+    }
+    if let Some(i) = m.iter().position(|(c, _)| c == reference(experiment)) {
+        let r = m.remove(i);
+        m.insert(0, r);
+    }
+    m
+}
+
+fn fmt_est(e: Estimate) -> String {
+    if e.value.is_nan() {
+        return "–".into();
+    }
+    format!("{:.1} [{:.1}, {:.1}]", e.value, e.lo, e.hi)
+}
+
+/// The reference condition of an experiment (the original study's setting), if present.
+pub fn reference(experiment: &str) -> &'static str {
+    match experiment {
+        "epsilon" => "eps-0.09",
+        "buffer" => "buf-10000",
+        "frames" => "k-4",
+        "algo" | "inline" => "dqn",
+        "target" => "target",
+        "replay" => "replay",
+        "faithful" => "faithful",
+        _ => "",
+    }
+}
+
+/// `study.md`: per experiment, IQM with CIs under both budgets and P(improvement).
+pub fn study_md(runs: &[Run]) -> String {
+    let mut experiments: Vec<&str> = runs.iter().map(|r| r.experiment.as_str()).collect();
+    experiments.dedup();
+    let mut s = String::from(
+        "Scores are the mean return of a run's last 20 episodes within the budget; IQM over runs with a 95% \
+         bootstrap CI (runs resampled within each condition); P(>ref) is the probability that a run of the \
+         condition scores higher than a run of the reference condition, with a 95% bootstrap CI. Oscillation: \
+         std of the return over the last 50 episodes of the episode budget; forgetting: best 20-episode running \
+         mean minus the final one; both IQM over runs. Reached: runs whose 20-episode running mean reached the \
+         level within the episode budget.\n",
+    );
+    for (k, e) in experiments.iter().enumerate() {
+        let groups = by_condition(runs, e);
+        let ep_budget = groups.first().and_then(|g| g.1.first()).map_or(0, |r| r.episode_budget);
+        let st_budget = groups.first().and_then(|g| g.1.first()).map_or(0, |r| r.step_budget);
+        let refc = reference(e);
+        let ref_scores: Option<(Vec<f64>, Vec<f64>)> = groups.iter().find(|(c, _)| c == refc).map(|(_, rs)| {
+            (rs.iter().map(|r| r.score_episodes()).collect(), rs.iter().map(|r| r.score_steps()).collect())
+        });
+        let _ = write!(
+            s,
+            "\n### {e}\n\n| condition | runs | IQM, {ep_budget} episodes | P(>{refc}) | IQM, {st_budget} env steps | \
+             P(>{refc}) | oscillation (IQM) | forgetting (IQM) | reached {LEVEL:.0} | mean env steps in \
+             {ep_budget} episodes | final greedy eval (mean ± std) | solved |\n\
+             |---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        );
+        for (i, (c, rs)) in groups.iter().enumerate() {
+            let seed = 1000 * k as u64 + i as u64;
+            let ep: Vec<f64> = rs.iter().map(|r| r.score_episodes()).collect();
+            let st: Vec<f64> = rs.iter().map(|r| r.score_steps()).collect();
+            let pi = |mine: &[f64], theirs: Option<&Vec<f64>>| match theirs {
+                Some(t) if c != refc => fmt_pi(prob_improvement_ci(mine, t, BOOTSTRAP_REPS, seed + 7)),
+                _ => "–".into(),
+            };
+            let steps_in_budget: Vec<f64> =
+                rs.iter().map(|r| r.lengths.iter().take(r.episode_budget).sum::<u64>() as f64).collect();
+            let evals: Vec<f64> = rs.iter().map(|r| r.eval_mean_return).collect();
+            let osc: Vec<f64> = rs.iter().map(|r| r.oscillation()).collect();
+            let forget: Vec<f64> = rs.iter().map(|r| r.forgetting()).collect();
+            let reached: Vec<usize> = rs.iter().filter_map(|r| r.episodes_to(LEVEL)).collect();
+            let reached = if reached.is_empty() {
+                format!("0/{}", rs.len())
+            } else {
+                let mut v = reached.clone();
+                v.sort_unstable();
+                format!("{}/{} (median episode {})", v.len(), rs.len(), v[(v.len() - 1) / 2])
+            };
+            let _ = writeln!(
+                s,
+                "| {c} | {} | {} | {} | {} | {} | {:.1} | {:.1} | {reached} | {:.0} | {:.1} ± {:.1} | {}/{} |",
+                rs.len(),
+                fmt_est(bootstrap(&ep, iqm, BOOTSTRAP_REPS, seed)),
+                pi(&ep, ref_scores.as_ref().map(|r| &r.0)),
+                fmt_est(bootstrap(&st, iqm, BOOTSTRAP_REPS, seed + 1)),
+                pi(&st, ref_scores.as_ref().map(|r| &r.1)),
+                iqm(&osc),
+                iqm(&forget),
+                mean(&steps_in_budget),
+                mean(&evals),
+                std(&evals),
+                rs.iter().filter(|r| r.solved_at_env_steps.is_some()).count(),
+                rs.len()
+            );
+        }
+    }
+    s
+}
+
+fn fmt_pi(e: Estimate) -> String {
+    if e.value.is_nan() {
+        return "–".into();
+    }
+    format!("{:.2} [{:.2}, {:.2}]", e.value, e.lo, e.hi)
+}
+
+const COLOURS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+];
+
+/// Draws `out`: per condition, the mean across seeds of the 20-episode running mean of
+/// return, with a 95% bootstrap band; for `buffer` also the final mean and std of
+/// return against buffer size (the original's Figure 5).
+pub fn experiment_png(runs: &[Run], experiment: &str, out: &Path) -> Result<(), ReportError> {
+    let draw_err = |e: String| ReportError::Draw { path: out.to_owned(), problem: e };
+    let _ = register_font("sans-serif", FontStyle::Normal, crate::plot::FONT);
+    let groups = by_condition(runs, experiment);
+    let wide = experiment == "buffer";
+    let root = BitMapBackend::new(out, (if wide { 1500 } else { 1000 }, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| draw_err(e.to_string()))?;
+    let (left, right) = if wide { root.split_horizontally(1000) } else { (root.clone(), root.clone()) };
+    let budget =
+        groups.iter().flat_map(|g| g.1.iter()).map(|r| r.episode_budget.min(r.returns.len())).max().unwrap_or(2);
+    // Curves first, so the y range can fit them (the study's returns often stay far below 500).
+    let curves: Vec<(String, usize, Vec<Estimate>)> = groups
+        .iter()
+        .enumerate()
+        .map(|(i, (c, rs))| {
+            let per_seed: Vec<Vec<f64>> = rs
+                .iter()
+                .map(|r| {
+                    let n = r.returns.len().min(r.episode_budget);
+                    running_stats(&r.returns[..n], WINDOW).into_iter().map(|(m, _)| m).collect()
+                })
+                .collect();
+            (c.clone(), rs.len(), curve_band(&per_seed, 1000, 17 + i as u64))
+        })
+        .collect();
+    let top = curves.iter().flat_map(|c| c.2.iter().map(|e| e.hi)).fold(50.0f64, f64::max);
+    let ymax = ((top * 1.15 / 50.0).ceil() * 50.0).min(520.0);
+    let mut chart = ChartBuilder::on(&left)
+        .caption(format!("{experiment}: return per episode (mean of seeds, 95% CI)"), ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(56)
+        .build_cartesian_2d(1f64..budget.max(2) as f64, 0f64..ymax)
+        .map_err(|e| draw_err(e.to_string()))?;
+    chart
+        .configure_mesh()
+        .x_desc("episode")
+        .y_desc(format!("return, running mean of {WINDOW}"))
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .y_label_formatter(&|y| format!("{y:.0}"))
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| draw_err(e.to_string()))?;
+    for (i, (c, n_seeds, band)) in curves.iter().enumerate() {
+        let colour = COLOURS[i % COLOURS.len()];
+        let poly: Vec<(f64, f64)> = band
+            .iter()
+            .enumerate()
+            .map(|(j, e)| ((j + 1) as f64, e.hi))
+            .chain(band.iter().enumerate().rev().map(|(j, e)| ((j + 1) as f64, e.lo)))
+            .collect();
+        chart
+            .draw_series(std::iter::once(Polygon::new(poly, colour.mix(0.18).filled())))
+            .map_err(|e| draw_err(e.to_string()))?;
+        chart
+            .draw_series(LineSeries::new(
+                band.iter().enumerate().map(|(j, e)| ((j + 1) as f64, e.value)),
+                colour.stroke_width(2),
+            ))
+            .map_err(|e| draw_err(e.to_string()))?
+            .label(format!("{c} ({n_seeds} seeds)"))
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 18, y)], colour.stroke_width(2)));
+    }
+    draw_legend(&mut chart, SeriesLabelPosition::UpperLeft).map_err(draw_err)?;
+    if wide {
+        // Final mean and std of return (the last 20 of the budget's episodes, pooled over seeds) per size.
+        let pts: Vec<(f64, f64, f64)> = groups
+            .iter()
+            .filter_map(|(c, rs)| {
+                let size: f64 = c.trim_start_matches("buf-").parse().ok()?;
+                let pooled: Vec<f64> = rs
+                    .iter()
+                    .flat_map(|r| {
+                        let n = r.returns.len().min(r.episode_budget);
+                        r.returns[n.saturating_sub(WINDOW)..n].to_vec()
+                    })
+                    .collect();
+                Some((size, mean(&pooled), std(&pooled)))
+            })
+            .collect();
+        let xmax = pts.iter().map(|p| p.0).fold(1.0, f64::max) * 1.1;
+        let mut c2 = ChartBuilder::on(&right)
+            .caption("final return vs buffer size", ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(56)
+            .build_cartesian_2d(0f64..xmax, 0f64..520f64)
+            .map_err(|e| draw_err(e.to_string()))?;
+        c2.configure_mesh()
+            .x_desc("replay capacity")
+            .y_desc("mean ± std, last 20 episodes")
+            .label_style(("sans-serif", 14))
+            .draw()
+            .map_err(|e| draw_err(e.to_string()))?;
+        c2.draw_series(pts.iter().map(|&(x, m, s)| {
+            ErrorBar::new_vertical(x, (m - s).max(0.0), m, (m + s).min(520.0), BLUE.stroke_width(2), 10)
+        }))
+        .map_err(|e| draw_err(e.to_string()))?;
+        c2.draw_series(LineSeries::new(pts.iter().map(|p| (p.0, p.1)), BLUE)).map_err(|e| draw_err(e.to_string()))?;
+    }
+    root.present().map_err(|e| draw_err(e.to_string()))
+}
+
+/// Reads the study in `dir` and writes `study.csv`, `curves.csv`, `study.md` and
+/// `<experiment>.png`; returns the markdown.
+pub fn write_report(dir: &Path) -> Result<String, ReportError> {
+    let runs = read_study(dir)?;
+    let write = |name: &str, text: &str| crate::plot::write_report_file(dir, name, text);
+    write("study.csv", &study_csv(&runs))?;
+    write("curves.csv", &curves_csv(&runs))?;
+    let md = study_md(&runs);
+    write("study.md", &md)?;
+    let experiments: BTreeMap<&str, ()> = runs.iter().map(|r| (r.experiment.as_str(), ())).collect();
+    for e in experiments.keys() {
+        experiment_png(&runs, e, &dir.join(format!("{e}.png")))?;
+    }
+    Ok(md)
+}
