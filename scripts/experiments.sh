@@ -15,7 +15,7 @@
 #   replay     replay no-replay
 #   faithful   faithful (truncation terminal) fixed (truncation bootstraps)
 #   inline     dqn ddqn, in one process (`learner train --inline`), to compare with `algo`
-# Each run trains N episodes (default 200) and at least E env steps (default 20000), so
+# Each run trains N episodes (default 200) and at least E env steps (default 5000), so
 # both an episode budget and an env-step budget can be compared; all but `inline` run
 # through the actor–learner system with A actor processes (default 2).
 #
@@ -29,7 +29,7 @@ out=""
 seeds=5
 only=""
 episodes=200
-env_steps=20000
+env_steps=5000
 jobs=$(( $(nproc) / 2 ))
 (( jobs >= 1 )) || jobs=1
 actors=2

@@ -518,21 +518,25 @@ pub fn experiment_png(runs: &[Run], experiment: &str, out: &Path) -> Result<(), 
             })
             .collect();
         let xmax = pts.iter().map(|p| p.0).fold(1.0, f64::max) * 1.1;
+        let top = pts.iter().map(|p| p.1 + p.2).fold(50.0f64, f64::max);
+        let ymax2 = ((top * 1.15 / 50.0).ceil() * 50.0).min(520.0);
         let mut c2 = ChartBuilder::on(&right)
-            .caption("final return vs buffer size", ("sans-serif", 20))
+            .caption("return of the last 20 of 200 episodes vs buffer size (all seeds pooled)", ("sans-serif", 16))
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(56)
-            .build_cartesian_2d(0f64..xmax, 0f64..520f64)
+            .build_cartesian_2d(0f64..xmax, 0f64..ymax2)
             .map_err(|e| draw_err(e.to_string()))?;
         c2.configure_mesh()
             .x_desc("replay capacity")
             .y_desc("mean ± std, last 20 episodes")
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .y_label_formatter(&|y| format!("{y:.0}"))
             .label_style(("sans-serif", 14))
             .draw()
             .map_err(|e| draw_err(e.to_string()))?;
         c2.draw_series(pts.iter().map(|&(x, m, s)| {
-            ErrorBar::new_vertical(x, (m - s).max(0.0), m, (m + s).min(520.0), BLUE.stroke_width(2), 10)
+            ErrorBar::new_vertical(x, (m - s).max(0.0), m, (m + s).min(ymax2), BLUE.stroke_width(2), 10)
         }))
         .map_err(|e| draw_err(e.to_string()))?;
         c2.draw_series(LineSeries::new(pts.iter().map(|p| (p.0, p.1)), BLUE)).map_err(|e| draw_err(e.to_string()))?;
