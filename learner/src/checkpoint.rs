@@ -216,3 +216,43 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
+
+/// Checkpoints during training: every `every` seconds. A failed write (a full disk)
+/// leaves the previous checkpoint in place (writes are atomic) and is reported on
+/// stderr, not fatal: training goes on and the next period tries again.
+#[derive(Debug)]
+pub struct Periodic {
+    every: Option<std::time::Duration>,
+    last: std::time::Instant,
+    path: PathBuf,
+    config_json: String,
+    /// Periodic writes that failed.
+    pub failures: u64,
+    /// Periodic writes that succeeded.
+    pub written: u64,
+}
+
+impl Periodic {
+    /// Every `every_s` seconds (0: never) into `path`, recording `config_json`.
+    pub fn new(every_s: f64, path: PathBuf, config_json: String) -> Self {
+        let every = (every_s > 0.0).then(|| std::time::Duration::from_secs_f64(every_s));
+        Self { every, last: std::time::Instant::now(), path, config_json, failures: 0, written: 0 }
+    }
+
+    /// Writes a checkpoint of `learner` (its online network as the policy) if one is due.
+    pub fn maybe_save(&mut self, learner: &crate::dqn::DqnLearner, frames: usize) {
+        let Some(every) = self.every else { return };
+        if self.last.elapsed() < every {
+            return;
+        }
+        let ck = Checkpoint::of(learner, learner.online().params(), frames, self.config_json.clone());
+        match ck.save(&self.path) {
+            Ok(()) => self.written += 1,
+            Err(e) => {
+                self.failures += 1;
+                eprintln!("learner: warning: periodic checkpoint failed ({e}); the previous one is kept");
+            }
+        }
+        self.last = std::time::Instant::now();
+    }
+}

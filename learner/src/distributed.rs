@@ -282,6 +282,11 @@ pub fn run_learner(
     ports.publish_control(&control)?;
     let mut evaluator = Evaluator::spawn(layout.clone(), frames, cfg.run.eval_episodes, seed);
 
+    let mut periodic = crate::checkpoint::Periodic::new(
+        cfg.run.checkpoint_every,
+        out.join("checkpoint.bin"),
+        std::fs::read_to_string(&config_path).unwrap_or_default(),
+    );
     let step_limit = cfg.run.env_step_limit();
     let mut progress = show_progress.then(|| Progress::new(step_limit));
     let start = Instant::now();
@@ -393,6 +398,7 @@ pub fn run_learner(
         if let Some(p) = progress.as_mut() {
             p.update(&status);
         }
+        periodic.maybe_save(&learner, frames);
         let done_episodes = cfg.run.episodes_done(learner.episodes(), env_steps);
         let done_steps = step_limit.is_some_and(|n| env_steps >= n);
         let done_time = cfg.run.max_seconds.is_some_and(|s| wall >= s);

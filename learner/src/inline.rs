@@ -156,6 +156,11 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
     let mut actor = Actor::new(0, seed, frames, online.clone(), schedule);
     let mut learner = DqnLearner::new(&cfg.dqn, frames, online, derive_seed(seed, LEARNER_STREAM + 7));
 
+    let mut periodic = crate::checkpoint::Periodic::new(
+        cfg.run.checkpoint_every,
+        out.join("checkpoint.bin"),
+        std::fs::read_to_string(&config_path).unwrap_or_default(),
+    );
     let step_limit = cfg.run.env_step_limit();
     let mut progress = show_progress.then(|| Progress::new(step_limit));
     let start = Instant::now();
@@ -213,6 +218,7 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
                 break;
             }
         }
+        periodic.maybe_save(&learner, frames);
         let done_episodes = cfg.run.episodes_done(learner.episodes(), env_steps);
         let done_steps = step_limit.is_some_and(|n| env_steps >= n);
         let done_time = cfg.run.max_seconds.is_some_and(|s| wall >= s);

@@ -121,6 +121,15 @@ fn run() -> Result<ExitCode> {
                 eprintln!("error: {e}");
                 return Ok(ExitCode::from(2));
             }
+            if let Some(out) = &args.config.run.out {
+                if let Err(e) = writable_dir(out) {
+                    eprintln!(
+                        "error: invalid value '{}' for --out: cannot write a run directory there ({e})",
+                        out.display()
+                    );
+                    return Ok(ExitCode::from(2));
+                }
+            }
             let (summary, out) = if args.inline {
                 let out = args.config.run.out.clone().unwrap_or_else(|| default_out_dir(&args.config));
                 let summary = run_inline(&args.config, &out, !args.quiet)
@@ -201,6 +210,14 @@ fn run() -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+/// Creates `dir` if needed and checks a file can be written in it.
+fn writable_dir(dir: &Path) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    let probe = dir.join(format!(".write-test-{}", std::process::id()));
+    std::fs::write(&probe, b"")?;
+    std::fs::remove_file(&probe)
 }
 
 fn plot_run(dir: &Path, window: usize) -> Result<PathBuf> {

@@ -168,3 +168,43 @@ fn eval_reads_the_final_checkpoint_and_refuses_bad_files() {
     let res = learner(&["eval", "--checkpoint", "/nonexistent/checkpoint.bin"]);
     assert!(!res.status.success() && String::from_utf8_lossy(&res.stderr).contains("checkpoint"));
 }
+
+#[test]
+fn checkpoints_are_written_during_training_and_load_while_it_runs() {
+    let dir = Dir::new("periodic");
+    let out = format!("{}/run", dir.s());
+    let mut child = Command::new(env!("CARGO_BIN_EXE_learner"))
+        .args(["train", "--inline", "--quiet", "--max-seconds", "4", "--eval-every", "0"])
+        .args(["--checkpoint-every", "0.3", "--out", &out])
+        .spawn()
+        .expect("spawn learner");
+    let ck = Path::new(&out).join("checkpoint.bin");
+    let start = std::time::Instant::now();
+    while !ck.exists() {
+        assert!(child.try_wait().unwrap().is_none(), "training ended before a periodic checkpoint");
+        assert!(start.elapsed() < std::time::Duration::from_secs(3), "no checkpoint after 3 s");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    // Written while training runs, atomically: it loads at once.
+    assert!(child.try_wait().unwrap().is_none(), "the checkpoint should predate the end of training");
+    let eval = learner(&["eval", "--checkpoint", ck.to_str().unwrap(), "--episodes", "2"]);
+    assert!(eval.status.success(), "{}", String::from_utf8_lossy(&eval.stderr));
+    assert!(child.wait().unwrap().success());
+    let bad = learner(&["train", "--inline", "--checkpoint-every=-1", "--out", &out]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--checkpoint-every"));
+}
+
+#[test]
+fn an_out_directory_that_cannot_be_written_is_refused_up_front() {
+    let dir = Dir::new("unwritable");
+    std::fs::create_dir_all(&dir.0).unwrap();
+    let file = dir.0.join("a-file");
+    std::fs::write(&file, b"x").unwrap();
+    let out = file.join("run");
+    let r = learner(&["train", "--inline", "--env-steps", "10", "--out", out.to_str().unwrap()]);
+    assert_eq!(r.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    assert!(stderr.contains("--out") && stderr.contains("a-file"), "{stderr}");
+    assert_eq!(std::fs::read(&file).unwrap(), b"x", "nothing already there is touched");
+}

@@ -296,6 +296,10 @@ pub struct RunConfig {
     /// Stop after N env steps in total [default: 100000 if no other limit is given].
     #[arg(long, value_name = "N")]
     pub env_steps: Option<u64>,
+    /// Write DIR/checkpoint.bin every S seconds during training (0: only at the end).
+    #[arg(long, default_value_t = 60.0, value_name = "S")]
+    #[serde(default = "default_checkpoint_every")]
+    pub checkpoint_every: f64,
     /// Do not stop on --episodes before this many env steps (so a run gives both an
     /// episode budget and an env-step budget).
     #[arg(long, default_value_t = 0, value_name = "N")]
@@ -319,6 +323,10 @@ pub struct RunConfig {
     /// Output directory [default: runs/cartpole__<algo>__<seed>__<unix time>].
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+}
+
+fn default_checkpoint_every() -> f64 {
+    60.0
 }
 
 impl RunConfig {
@@ -351,6 +359,9 @@ impl RunConfig {
         }
         if self.eval_episodes == 0 {
             return Err(invalid("--eval-episodes", 0, "N >= 1"));
+        }
+        if !(self.checkpoint_every >= 0.0 && self.checkpoint_every.is_finite()) {
+            return Err(invalid("--checkpoint-every", self.checkpoint_every, "seconds >= 0 (0: only at the end)"));
         }
         Ok(())
     }
