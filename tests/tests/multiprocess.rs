@@ -258,3 +258,47 @@ fn train_script_solves_cartpole() {
     let v: serde_json::Value = serde_json::from_slice(&res.stdout).unwrap();
     assert!(v["mean_return"].as_f64().unwrap() >= 200.0, "{v}");
 }
+
+#[test]
+fn two_runs_at_once_never_see_each_others_data() {
+    // Same actor indices, same seed, one machine: only the run id tells them apart.
+    let dir = TempDir::new("iso");
+    let runs: Vec<(String, String)> =
+        (0..2).map(|k| (unique_run_id(&format!("iso{k}")), dir.join(&format!("run{k}")))).collect();
+    let steps = ["3000", "5000"];
+    let learners: Vec<Proc> = runs
+        .iter()
+        .zip(steps)
+        .map(|((id, out), n)| {
+            Proc::spawn("learner", &learner_args(id, out, "2", &["--env-steps", n, "--eval-every", "0"]))
+        })
+        .collect();
+    let actors: Vec<Vec<Proc>> = runs
+        .iter()
+        .map(|(id, _)| (0..2).map(|i| Proc::spawn("actor", &["--run-id", id, "--index", &i.to_string()])).collect())
+        .collect();
+    for l in learners {
+        assert!(l.wait(T).0.success(), "learner failed");
+    }
+    for ((id, out), group) in runs.iter().zip(actors) {
+        let sent: u64 = group
+            .into_iter()
+            .map(|a| {
+                let (status, stdout) = a.wait(Duration::from_secs(10));
+                assert!(status.success(), "actor of {id} failed");
+                let r: serde_json::Value = serde_json::from_str(stdout.trim()).expect("actor report");
+                r["transitions_sent"].as_u64().unwrap()
+            })
+            .sum();
+        let summary = read_json(&Path::new(out).join("summary.json"));
+        // Every transition a run's learner took in came from its own two actors, and none was lost.
+        assert_eq!(summary["transitions_received"].as_u64(), Some(sent), "{id}: {summary}");
+        assert_eq!(summary["transitions_dropped"], 0, "{id}");
+        assert_eq!(summary["malformed_batches"], 0, "{id}");
+        assert_eq!(summary["actors"], 2, "{id}");
+    }
+    // The two runs stopped at their own budgets.
+    let r0 = read_json(&Path::new(&runs[0].1).join("summary.json"))["env_steps"].as_u64().unwrap();
+    let r1 = read_json(&Path::new(&runs[1].1).join("summary.json"))["env_steps"].as_u64().unwrap();
+    assert!((3000..4000).contains(&r0) && (5000..6000).contains(&r1), "{r0} {r1}");
+}
