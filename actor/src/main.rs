@@ -33,7 +33,7 @@ struct Cli {
     #[arg(long, default_value_t = 10.0, value_name = "S")]
     connect_timeout: f64,
     /// Seconds without a learner heartbeat after which the actor exits.
-    #[arg(long, default_value_t = 3.0, value_name = "S")]
+    #[arg(long, default_value_t = 1.5, value_name = "S")]
     learner_timeout: f64,
     /// Expected stacked frames; the actor refuses a learner that runs another value.
     #[arg(long, value_name = "K")]

@@ -302,3 +302,44 @@ fn two_runs_at_once_never_see_each_others_data() {
     let r1 = read_json(&Path::new(&runs[1].1).join("summary.json"))["env_steps"].as_u64().unwrap();
     assert!((3000..4000).contains(&r0) && (5000..6000).contains(&r1), "{r0} {r1}");
 }
+
+#[test]
+fn actors_notice_a_killed_learner_and_exit_saying_so() {
+    let dir = TempDir::new("gone");
+    let run_id = unique_run_id("gone");
+    let out = dir.join("run");
+    let mut learner =
+        Proc::spawn("learner", &learner_args(&run_id, &out, "1", &["--env-steps", "10000000", "--eval-every", "0"]));
+    let actor = std::process::Command::new(integration_tests::bin("actor"))
+        .args(["--run-id", &run_id, "--index", "0"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the actor's episodes reach the learner, then SIGKILL the learner.
+    let metrics = Path::new(&out).join("metrics.csv");
+    let start = Instant::now();
+    while std::fs::read_to_string(&metrics).map_or(0, |m| m.lines().count()) < 5 {
+        assert!(start.elapsed() < Duration::from_secs(60), "no episodes arrived");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    learner.child.kill().unwrap();
+    let _ = learner.child.wait();
+    let killed = Instant::now();
+    let mut actor = actor;
+    let status = loop {
+        if let Some(s) = actor.try_wait().unwrap() {
+            break s;
+        }
+        // The heartbeat timeout is 1.5 s; allow for a loaded machine.
+        assert!(killed.elapsed() < Duration::from_secs(6), "the actor did not notice the learner was gone");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut actor.stderr.take().unwrap(), &mut err).unwrap();
+    assert!(!status.success());
+    assert!(err.contains("learner stopped answering") && !err.contains("panicked"), "{err}");
+    // The killed learner's shared memory is removed by the next cleanup.
+    let cleanup = integration_tests::run("actor", &["--cleanup"]);
+    assert!(cleanup.status.success());
+}
