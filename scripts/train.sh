@@ -48,10 +48,13 @@ pids=()
 stop_all() {
   for p in "${pids[@]}"; do kill -INT "$p" 2>/dev/null || true; done
 }
+# Files of processes that died without cleaning up (SIGKILL, OOM) go with the run.
+cleanup_shm() { "$bin/actor" --cleanup >/dev/null 2>&1 || true; }
 on_signal() {
   echo "train.sh: stopping ${#pids[@]} process(es)" >&2
   stop_all
   wait || true
+  cleanup_shm
   exit 130
 }
 trap on_signal INT TERM
@@ -79,4 +82,5 @@ for p in "${pids[@]:1}"; do
     (( status == 0 )) && status=$s
   fi
 done
+cleanup_shm
 exit "$status"

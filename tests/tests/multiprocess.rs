@@ -343,3 +343,33 @@ fn actors_notice_a_killed_learner_and_exit_saying_so() {
     let cleanup = integration_tests::run("actor", &["--cleanup"]);
     assert!(cleanup.status.success());
 }
+
+#[test]
+fn a_run_id_left_behind_by_killed_processes_can_be_used_again() {
+    let dir = TempDir::new("stale");
+    let run_id = unique_run_id("stale");
+    let out = dir.join("first");
+    let mut learner =
+        Proc::spawn("learner", &learner_args(&run_id, &out, "1", &["--env-steps", "10000000", "--eval-every", "0"]));
+    let mut actor = Proc::spawn("actor", &["--run-id", &run_id, "--index", "0"]);
+    let metrics = Path::new(&out).join("metrics.csv");
+    let start = Instant::now();
+    while std::fs::read_to_string(&metrics).map_or(0, |m| m.lines().count()) < 5 {
+        assert!(start.elapsed() < Duration::from_secs(60), "no episodes arrived");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // Both die without a chance to clean up (SIGKILL), leaving their shared memory.
+    actor.child.kill().unwrap();
+    learner.child.kill().unwrap();
+    let _ = (actor.child.wait(), learner.child.wait());
+    // A new run with the same id starts normally: creating its nodes removes the dead ones' files.
+    let again = dir.join("second");
+    let learner =
+        Proc::spawn("learner", &learner_args(&run_id, &again, "1", &["--env-steps", "3000", "--eval-every", "0"]));
+    let actor = Proc::spawn("actor", &["--run-id", &run_id, "--index", "0"]);
+    assert!(learner.wait(T).0.success(), "the second learner failed on the stale run id");
+    assert!(actor.wait(Duration::from_secs(10)).0.success());
+    let summary = read_json(&Path::new(&again).join("summary.json"));
+    assert!(summary["transitions_received"].as_u64().unwrap() >= 3000, "{summary}");
+    assert_eq!(summary["transitions_dropped"], 0);
+}
