@@ -232,6 +232,19 @@ pub struct Periodic {
     pub written: u64,
 }
 
+/// Writes the checkpoint at the end of a run. A failure is reported on stderr, not
+/// fatal: the run's other results still get written, and the previous checkpoint (if
+/// any) stays in place. Returns whether it was written.
+pub fn save_final(ck: &Checkpoint, path: &Path) -> bool {
+    match ck.save(path) {
+        Ok(()) => true,
+        Err(e) => {
+            eprintln!("learner: warning: the final checkpoint could not be written ({e}); the previous one is kept");
+            false
+        }
+    }
+}
+
 impl Periodic {
     /// Every `every_s` seconds (0: never) into `path`, recording `config_json`.
     pub fn new(every_s: f64, path: PathBuf, config_json: String) -> Self {

@@ -493,10 +493,12 @@ pub fn run_learner(
         run_id: Some(run_id.to_string()),
         cpu_s: train_cpu,
         weights_published,
+        checkpoint_written: false,
     };
     let config_text = std::fs::read_to_string(&config_path).unwrap_or_default();
-    crate::checkpoint::Checkpoint::of(&learner, policy.params(), frames, config_text)
-        .save(&out.join("checkpoint.bin"))?;
+    let ck = crate::checkpoint::Checkpoint::of(&learner, policy.params(), frames, config_text);
+    let summary =
+        Summary { checkpoint_written: crate::checkpoint::save_final(&ck, &out.join("checkpoint.bin")), ..summary };
     let summary_path = out.join("summary.json");
     write_json(&summary_path, &summary).map_err(io_err(&summary_path))?;
     if let Some(p) = progress.as_mut() {

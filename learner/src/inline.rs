@@ -120,6 +120,8 @@ pub struct Summary {
     pub cpu_s: f64,
     /// Weight versions published to actors (multi-process runs).
     pub weights_published: u64,
+    /// Whether `checkpoint.bin` was written at the end (a failed write is reported, not fatal).
+    pub checkpoint_written: bool,
 }
 
 /// The default run directory name: `runs/cartpole__<algo>__<seed>__<unix time>`.
@@ -258,10 +260,12 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
         run_id: None,
         cpu_s: shared::sys::process_cpu_seconds(),
         weights_published: 0,
+        checkpoint_written: false,
     };
     let config_text = std::fs::read_to_string(&config_path).unwrap_or_default();
-    crate::checkpoint::Checkpoint::of(&learner, learner.online().params(), frames, config_text)
-        .save(&out.join("checkpoint.bin"))?;
+    let ck = crate::checkpoint::Checkpoint::of(&learner, learner.online().params(), frames, config_text);
+    let summary =
+        Summary { checkpoint_written: crate::checkpoint::save_final(&ck, &out.join("checkpoint.bin")), ..summary };
     let summary_path = out.join("summary.json");
     write_json(&summary_path, &summary).map_err(io_err(&summary_path))?;
     if let Some(p) = progress.as_mut() {

@@ -208,3 +208,43 @@ fn an_out_directory_that_cannot_be_written_is_refused_up_front() {
     assert!(stderr.contains("--out") && stderr.contains("a-file"), "{stderr}");
     assert_eq!(std::fs::read(&file).unwrap(), b"x", "nothing already there is touched");
 }
+
+#[test]
+fn a_checkpoint_that_cannot_be_written_is_reported_not_fatal() {
+    let dir = Dir::new("ckfail");
+    let out = format!("{}/run", dir.s());
+    // A directory where the checkpoint file should go: every write of it fails (like a full disk).
+    std::fs::create_dir_all(format!("{out}/checkpoint.bin/keep")).unwrap();
+    let r = learner(&[
+        "train",
+        "--inline",
+        "--quiet",
+        "--max-seconds",
+        "1",
+        "--eval-every",
+        "0",
+        "--checkpoint-every",
+        "0.2",
+        "--out",
+        &out,
+    ]);
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    assert!(r.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("periodic checkpoint failed") && stderr.contains("final checkpoint could not be written"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("panicked"));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(format!("{out}/summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["checkpoint_written"], false);
+    assert!(summary["env_steps"].as_u64().unwrap() > 0);
+    // What was there before is untouched.
+    assert!(Path::new(&format!("{out}/checkpoint.bin/keep")).is_dir());
+    // And a normal run says it wrote one.
+    let ok = format!("{}/ok", dir.s());
+    assert!(learner(&["train", "--inline", "--quiet", "--env-steps", "300", "--out", &ok]).status.success());
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(format!("{ok}/summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["checkpoint_written"], true);
+}
