@@ -180,14 +180,13 @@ impl TransitionSink for ShmSink<'_> {
 }
 
 /// The shared-memory [`WeightSource`]: the newest weights sample, checked against
-/// this actor's layout and loaded with one copy. It looks only when the loop says a
-/// look is `due` (see [`POLL_INTERVAL`]).
+/// this actor's layout and loaded with one copy. The loop refreshes it at each of its
+/// polls (see [`POLL_INTERVAL`]), not every step.
 struct ShmWeights<'a> {
     ports: &'a mut WeightPorts,
     layout: Layout,
     fingerprint: u64,
     latencies: Latencies,
-    due: bool,
 }
 
 impl ShmWeights<'_> {
@@ -216,9 +215,6 @@ impl ShmWeights<'_> {
 impl WeightSource for ShmWeights<'_> {
     type Error = ActorError;
     fn refresh(&mut self, actor: &mut Actor) -> Result<bool, ActorError> {
-        if !std::mem::take(&mut self.due) {
-            return Ok(false);
-        }
         let current = actor.policy_version();
         Ok(self.load(actor, Some(current))?.is_some())
     }
@@ -243,8 +239,7 @@ pub fn run_remote(run_id: &str, index: u32, expect: &Expect, opts: &RemoteOption
         Actor::new(index, cfg.seed, frames, Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(0)), schedule);
     let mut report = ActorReport { index, ..Default::default() };
     let fingerprint = layout.fingerprint();
-    let mut weights =
-        ShmWeights { ports: &mut weight_ports, layout, fingerprint, latencies: Latencies::default(), due: false };
+    let mut weights = ShmWeights { ports: &mut weight_ports, layout, fingerprint, latencies: Latencies::default() };
 
     // Weights: the learner keeps the newest as history, so they are there at once.
     let start = Instant::now();
@@ -279,7 +274,6 @@ pub fn run_remote(run_id: &str, index: u32, expect: &Expect, opts: &RemoteOption
         if sink.just_sent || sink.out_of_credit() || now.duration_since(last_poll) >= POLL_INTERVAL {
             sink.just_sent = false;
             last_poll = now;
-            weights.due = true;
             if let Some(c) = sink.link.control()? {
                 if c.stop != 0 {
                     break;
@@ -318,8 +312,10 @@ pub fn run_remote(run_id: &str, index: u32, expect: &Expect, opts: &RemoteOption
             report.blocked_s += t0.elapsed().as_secs_f64();
             continue;
         }
-        // Weights were looked at above; `act`'s own look is a no-op until due again.
-        let end = actor.act::<_, _, ActorError>(&mut sink, &mut weights)?;
+        // One step; the weights were refreshed at the poll above (`Actor::act` would
+        // look on every step).
+        let (t, end) = actor.step()?;
+        sink.push(&t, end.is_some())?;
         report.episodes += u64::from(end.is_some());
     }
     // The final batch carries what is left and the total, so the learner's accounting is exact.

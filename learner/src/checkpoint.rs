@@ -217,9 +217,10 @@ mod tests {
     }
 }
 
-/// Checkpoints during training: every `every` seconds. A failed write (a full disk)
-/// leaves the previous checkpoint in place (writes are atomic) and is reported on
-/// stderr, not fatal: training goes on and the next period tries again.
+/// A run's `checkpoint.bin`: written every `every` seconds during training and once
+/// at the end. A failed write (a full disk) leaves the previous checkpoint in place
+/// (writes are atomic) and is reported on stderr, not fatal: training goes on, the
+/// next period tries again, and at the end the run's other results are still written.
 #[derive(Debug)]
 pub struct Periodic {
     every: Option<std::time::Duration>,
@@ -232,24 +233,19 @@ pub struct Periodic {
     pub written: u64,
 }
 
-/// Writes the checkpoint at the end of a run. A failure is reported on stderr, not
-/// fatal: the run's other results still get written, and the previous checkpoint (if
-/// any) stays in place. Returns whether it was written.
-pub fn save_final(ck: &Checkpoint, path: &Path) -> bool {
-    match ck.save(path) {
-        Ok(()) => true,
-        Err(e) => {
-            eprintln!("learner: warning: the final checkpoint could not be written ({e}); the previous one is kept");
-            false
-        }
-    }
-}
-
 impl Periodic {
-    /// Every `every_s` seconds (0: never) into `path`, recording `config_json`.
-    pub fn new(every_s: f64, path: PathBuf, config_json: String) -> Self {
-        let every = (every_s > 0.0).then(|| std::time::Duration::from_secs_f64(every_s));
-        Self { every, last: std::time::Instant::now(), path, config_json, failures: 0, written: 0 }
+    /// The checkpoints of the run in `out` (after its `config.json` is written, which
+    /// each checkpoint records), every `--checkpoint-every` seconds (0: only at the end).
+    pub fn for_run(run: &shared::config::RunConfig, out: &Path) -> Self {
+        let every = (run.checkpoint_every > 0.0).then(|| std::time::Duration::from_secs_f64(run.checkpoint_every));
+        Self {
+            every,
+            last: std::time::Instant::now(),
+            path: out.join("checkpoint.bin"),
+            config_json: std::fs::read_to_string(out.join("config.json")).unwrap_or_default(),
+            failures: 0,
+            written: 0,
+        }
     }
 
     /// Writes a checkpoint of `learner` (its online network as the policy) if one is due.
@@ -258,14 +254,28 @@ impl Periodic {
         if self.last.elapsed() < every {
             return;
         }
-        let ck = Checkpoint::of(learner, learner.online().params(), frames, self.config_json.clone());
-        match ck.save(&self.path) {
-            Ok(()) => self.written += 1,
-            Err(e) => {
-                self.failures += 1;
-                eprintln!("learner: warning: periodic checkpoint failed ({e}); the previous one is kept");
-            }
+        if self.write(learner, learner.online().params(), frames, "periodic checkpoint failed") {
+            self.written += 1;
+        } else {
+            self.failures += 1;
         }
         self.last = std::time::Instant::now();
+    }
+
+    /// Writes the final checkpoint, with `policy` as the delivered policy; returns
+    /// whether it was written.
+    pub fn write_final(&self, learner: &crate::dqn::DqnLearner, policy: &[f32], frames: usize) -> bool {
+        self.write(learner, policy, frames, "the final checkpoint could not be written")
+    }
+
+    fn write(&self, learner: &crate::dqn::DqnLearner, policy: &[f32], frames: usize, failure: &str) -> bool {
+        let ck = Checkpoint::of(learner, policy, frames, self.config_json.clone());
+        match ck.save(&self.path) {
+            Ok(()) => true,
+            Err(e) => {
+                eprintln!("learner: warning: {failure} ({e}); the previous one is kept");
+                false
+            }
+        }
     }
 }

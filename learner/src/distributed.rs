@@ -49,9 +49,6 @@ pub enum LearnerError {
         /// Why.
         source: std::io::Error,
     },
-    /// The final checkpoint could not be written.
-    #[error(transparent)]
-    Checkpoint(#[from] crate::checkpoint::CheckpointError),
     /// The layout does not fit the wire config.
     #[error("--hidden gives {0} layer sizes; at most {MAX_LAYER_SIZES} fit the wire config")]
     TooManyLayers(usize),
@@ -282,11 +279,7 @@ pub fn run_learner(
     ports.publish_control(&control)?;
     let mut evaluator = Evaluator::spawn(layout.clone(), frames, cfg.run.eval_episodes, seed);
 
-    let mut periodic = crate::checkpoint::Periodic::new(
-        cfg.run.checkpoint_every,
-        out.join("checkpoint.bin"),
-        std::fs::read_to_string(&config_path).unwrap_or_default(),
-    );
+    let mut checkpoints = crate::checkpoint::Periodic::for_run(&cfg.run, out);
     let step_limit = cfg.run.env_step_limit();
     let mut progress = show_progress.then(|| Progress::new(step_limit));
     let start = Instant::now();
@@ -398,7 +391,7 @@ pub fn run_learner(
         if let Some(p) = progress.as_mut() {
             p.update(&status);
         }
-        periodic.maybe_save(&learner, frames);
+        checkpoints.maybe_save(&learner, frames);
         let done_episodes = cfg.run.episodes_done(learner.episodes(), env_steps);
         let done_steps = step_limit.is_some_and(|n| env_steps >= n);
         let done_time = cfg.run.max_seconds.is_some_and(|s| wall >= s);
@@ -495,10 +488,7 @@ pub fn run_learner(
         weights_published,
         checkpoint_written: false,
     };
-    let config_text = std::fs::read_to_string(&config_path).unwrap_or_default();
-    let ck = crate::checkpoint::Checkpoint::of(&learner, policy.params(), frames, config_text);
-    let summary =
-        Summary { checkpoint_written: crate::checkpoint::save_final(&ck, &out.join("checkpoint.bin")), ..summary };
+    let summary = Summary { checkpoint_written: checkpoints.write_final(&learner, policy.params(), frames), ..summary };
     let summary_path = out.join("summary.json");
     write_json(&summary_path, &summary).map_err(io_err(&summary_path))?;
     if let Some(p) = progress.as_mut() {

@@ -49,9 +49,6 @@ pub enum InlineError {
     /// The environment refused a step (a bug if it happens).
     #[error("environment: {0}")]
     Env(#[from] shared::cartpole::StepError),
-    /// The final checkpoint could not be written.
-    #[error(transparent)]
-    Checkpoint(#[from] crate::checkpoint::CheckpointError),
     /// Weights did not fit the actor's network (a bug if it happens).
     #[error("policy: {0}")]
     Policy(#[from] shared::mlp::MlpError),
@@ -158,11 +155,7 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
     let mut actor = Actor::new(0, seed, frames, online.clone(), schedule);
     let mut learner = DqnLearner::new(&cfg.dqn, frames, online, derive_seed(seed, LEARNER_STREAM + 7));
 
-    let mut periodic = crate::checkpoint::Periodic::new(
-        cfg.run.checkpoint_every,
-        out.join("checkpoint.bin"),
-        std::fs::read_to_string(&config_path).unwrap_or_default(),
-    );
+    let mut checkpoints = crate::checkpoint::Periodic::for_run(&cfg.run, out);
     let step_limit = cfg.run.env_step_limit();
     let mut progress = show_progress.then(|| Progress::new(step_limit));
     let start = Instant::now();
@@ -220,7 +213,7 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
                 break;
             }
         }
-        periodic.maybe_save(&learner, frames);
+        checkpoints.maybe_save(&learner, frames);
         let done_episodes = cfg.run.episodes_done(learner.episodes(), env_steps);
         let done_steps = step_limit.is_some_and(|n| env_steps >= n);
         let done_time = cfg.run.max_seconds.is_some_and(|s| wall >= s);
@@ -262,10 +255,8 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
         weights_published: 0,
         checkpoint_written: false,
     };
-    let config_text = std::fs::read_to_string(&config_path).unwrap_or_default();
-    let ck = crate::checkpoint::Checkpoint::of(&learner, learner.online().params(), frames, config_text);
     let summary =
-        Summary { checkpoint_written: crate::checkpoint::save_final(&ck, &out.join("checkpoint.bin")), ..summary };
+        Summary { checkpoint_written: checkpoints.write_final(&learner, learner.online().params(), frames), ..summary };
     let summary_path = out.join("summary.json");
     write_json(&summary_path, &summary).map_err(io_err(&summary_path))?;
     if let Some(p) = progress.as_mut() {
