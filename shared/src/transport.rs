@@ -198,7 +198,25 @@ impl std::fmt::Debug for LearnerPorts {
 
 impl LearnerPorts {
     /// Creates every service of the run. Fails if a live learner already serves this run id.
+    ///
+    /// Services that processes killed a moment ago still hold are removed by the
+    /// dead-node cleanup each new node runs; when another process is cleaning the same
+    /// dead nodes concurrently, creation can fail while their files are half gone, so
+    /// it is tried a few times (about a second in all) before giving up.
     pub fn create(names: &Names, cap: Capacity) -> Result<Self, TransportError> {
+        const ATTEMPTS: u32 = 5;
+        let mut attempt = 1;
+        loop {
+            match Self::try_create(names, cap) {
+                Ok(ports) => return Ok(ports),
+                Err(e) if attempt >= ATTEMPTS => return Err(e),
+                Err(_) => std::thread::sleep(Duration::from_millis(200)),
+            }
+            attempt += 1;
+        }
+    }
+
+    fn try_create(names: &Names, cap: Capacity) -> Result<Self, TransportError> {
         let (node, term) = node("learner")?;
         let ports = cap.ports();
         // One transitions service per actor index, read round-robin, so a busy actor
