@@ -114,6 +114,8 @@ pub struct Actor {
     policy_version: u64,
     ws: Workspace,
     rng: StdRng,
+    /// Seed of this actor's RNG stream.
+    stream_seed: u64,
     schedule: EpsilonSchedule,
     steps: u64,
     episode: u64,
@@ -126,7 +128,8 @@ impl Actor {
     /// An actor with its own RNG stream (`seed`, `index`), acting with `policy`
     /// (version 0) until new weights arrive. Starts its first episode at once.
     pub fn new(index: u32, seed: u64, frames: usize, policy: Mlp, schedule: EpsilonSchedule) -> Self {
-        let mut rng = StdRng::seed_from_u64(derive_seed(seed, 1 + u64::from(index)));
+        let stream_seed = derive_seed(seed, 1 + u64::from(index));
+        let mut rng = StdRng::seed_from_u64(stream_seed);
         let mut env = CartPole::new();
         let state = env.reset(&mut rng);
         let mut stack = FrameStack::new(frames);
@@ -139,6 +142,7 @@ impl Actor {
             policy_version: 0,
             ws: Workspace::default(),
             rng,
+            stream_seed,
             schedule,
             steps: 0,
             episode: 0,
@@ -146,6 +150,21 @@ impl Actor {
             ret: 0.0,
             state,
         }
+    }
+
+    /// Goes on as the actor that already took `steps` steps (a restarted actor, or one
+    /// that rejoins a resumed learner): the ε schedule continues from there, a fresh
+    /// episode starts, and the RNG moves to a stream of its own for that position, so
+    /// a restart does not replay its predecessor's episodes.
+    pub fn rejoin(&mut self, steps: u64) {
+        self.steps = steps;
+        self.rng = StdRng::seed_from_u64(derive_seed(self.stream_seed, steps));
+        // An episode cut short keeps its number; the fresh one gets the next.
+        self.episode += u64::from(self.step_in_episode > 0);
+        self.step_in_episode = 0;
+        self.ret = 0.0;
+        self.state = self.env.reset(&mut self.rng);
+        self.frames.reset(&self.state);
     }
 
     /// Loads new policy weights (one copy) and records their version.

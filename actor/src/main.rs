@@ -35,6 +35,10 @@ struct Cli {
     /// Seconds without a learner heartbeat after which the actor exits.
     #[arg(long, default_value_t = 1.5, value_name = "S")]
     learner_timeout: f64,
+    /// When the learner stops answering, wait up to S seconds for a learner of the same
+    /// run to return (e.g. `learner train --resume DIR`) and go on with it, instead of exiting.
+    #[arg(long, value_name = "S")]
+    wait_for_learner: Option<f64>,
     /// Expected stacked frames; the actor refuses a learner that runs another value.
     #[arg(long, value_name = "K")]
     frames: Option<usize>,
@@ -85,8 +89,14 @@ fn run() -> Result<ExitCode> {
     if cli.local {
         return local(&cli);
     }
-    if !(cli.connect_timeout > 0.0 && cli.learner_timeout > 0.0) {
-        return usage_error("--connect-timeout and --learner-timeout must be > 0 seconds");
+    for (flag, v) in [
+        ("--connect-timeout", Some(cli.connect_timeout)),
+        ("--learner-timeout", Some(cli.learner_timeout)),
+        ("--wait-for-learner", cli.wait_for_learner),
+    ] {
+        if let Some(v) = v.filter(|v| !(*v > 0.0 && v.is_finite())) {
+            return usage_error(format!("invalid value {v} for {flag}: seconds > 0"));
+        }
     }
     let run_id = cli.run_id.clone().unwrap_or_default();
     // A layout is only checked when both --frames and --hidden were given (the input width needs frames).
@@ -94,6 +104,7 @@ fn run() -> Result<ExitCode> {
     let opts = RemoteOptions {
         connect_timeout: Duration::from_secs_f64(cli.connect_timeout),
         learner_timeout: Duration::from_secs_f64(cli.learner_timeout),
+        wait_for_learner: cli.wait_for_learner.map(Duration::from_secs_f64),
     };
     match run_remote(&run_id, cli.index, &expect, &opts) {
         Ok(report) => {

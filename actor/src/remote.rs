@@ -15,7 +15,7 @@ use rand::SeedableRng;
 use shared::mlp::{Layout, Mlp};
 use shared::sys::{monotonic_ns, process_cpu_seconds, run_queue_wait_seconds, Latencies, LatencySummary};
 use shared::transition::Transition;
-use shared::transport::{ActorLink, ActorPorts, Names, TransportError, WeightPorts};
+use shared::transport::{ActorLink, ActorPorts, BatchHeader, Names, TransportError, WeightPorts};
 use shared::wire::{WireConfig, BATCH_FINAL, MAX_SEND_BATCH};
 
 use crate::{Actor, TransitionSink, WeightSource};
@@ -42,6 +42,9 @@ pub enum ActorError {
     /// No heartbeat from the learner.
     #[error("the learner stopped answering (no heartbeat for {0:.1?}); exiting")]
     LearnerGone(Duration),
+    /// Another learner process took over the run (a resumed one).
+    #[error("another learner process took over the run (a resumed learner); exiting (--wait-for-learner S joins it)")]
+    LearnerReplaced,
     /// The environment refused a step (a bug if it happens).
     #[error("environment: {0}")]
     Env(#[from] shared::cartpole::StepError),
@@ -63,6 +66,8 @@ pub struct RemoteOptions {
     pub connect_timeout: Duration,
     /// Declare the learner gone after this long without a heartbeat.
     pub learner_timeout: Duration,
+    /// Then wait this long for a learner of the same run to return (`None`: exit).
+    pub wait_for_learner: Option<Duration>,
 }
 
 /// What one actor did.
@@ -70,7 +75,7 @@ pub struct RemoteOptions {
 pub struct ActorReport {
     /// Actor index.
     pub index: u32,
-    /// Env steps taken.
+    /// Env steps this process took.
     pub env_steps: u64,
     /// Episodes finished.
     pub episodes: u64,
@@ -82,6 +87,12 @@ pub struct ActorReport {
     pub weight_updates: u64,
     /// Policy version of the weights loaded at start (the learner's newest then).
     pub first_policy_version: u64,
+    /// This index's ε-schedule position at start: env steps earlier incarnations of
+    /// it had taken (0 on a fresh run).
+    pub first_step: u64,
+    /// Times the learner stopped answering and a returned one was joined
+    /// (`--wait-for-learner`).
+    pub learner_reconnects: u64,
     /// Last policy version.
     pub policy_version: u64,
     /// Seconds spent blocked waiting for credit.
@@ -128,6 +139,7 @@ fn check(cfg: &WireConfig, expect: &Expect) -> Result<Layout, ActorError> {
 struct ShmSink<'a> {
     link: &'a mut ActorLink,
     index: u32,
+    incarnation: u64,
     send_batch: usize,
     window: u64,
     seq: u64,
@@ -145,7 +157,14 @@ struct ShmSink<'a> {
 impl ShmSink<'_> {
     fn send(&mut self, flags: u32) -> Result<(), TransportError> {
         self.sent_total += self.in_batch as u64;
-        self.undelivered += u64::from(!self.link.send(self.index, self.seq, self.sent_total, flags)?);
+        let header = BatchHeader {
+            actor: self.index,
+            incarnation: self.incarnation,
+            seq: self.seq,
+            sent_total: self.sent_total,
+            flags,
+        };
+        self.undelivered += u64::from(!self.link.send(header)?);
         self.seq += 1;
         self.in_batch = 0;
         self.just_sent = true;
@@ -226,35 +245,118 @@ impl WeightSource for ShmWeights<'_> {
 /// more than the step.
 pub const POLL_INTERVAL: Duration = Duration::from_micros(50);
 
-/// Runs actor `index` of run `run_id` until the learner stops it.
+/// Runs actor `index` of run `run_id` until the learner stops it. With
+/// `wait_for_learner`, a learner that stops answering is waited for (up to that long)
+/// and the actor goes on with the one that returns under the same run id (a resumed
+/// learner), as a new incarnation with fresh credit books.
 pub fn run_remote(run_id: &str, index: u32, expect: &Expect, opts: &RemoteOptions) -> Result<ActorReport, ActorError> {
     let names = Names::new(run_id)?;
-    let (ports, cfg) = ActorPorts::open(&names, index, opts.connect_timeout)?;
+    let mut report = ActorReport { index, ..Default::default() };
+    let mut state = Persist { actor: None, latencies: Latencies::default(), first_join: true };
+    let start = Instant::now();
+    let mut connect_timeout = opts.connect_timeout;
+    loop {
+        match session(&names, index, expect, opts, connect_timeout, &mut state, &mut report) {
+            Ok(()) => break,
+            Err(e @ (ActorError::LearnerGone(_) | ActorError::LearnerReplaced)) if opts.wait_for_learner.is_some() => {
+                let wait = opts.wait_for_learner.unwrap_or_default();
+                let what = match e {
+                    ActorError::LearnerGone(silent) => {
+                        format!("the learner stopped answering ({silent:.1?} without a heartbeat)")
+                    }
+                    _ => "another learner process took over the run".to_string(),
+                };
+                eprintln!(
+                    "actor {index}: {what}; joining the learner of run {run_id} (waiting up to {wait:.1?} for it)"
+                );
+                report.learner_reconnects += 1;
+                connect_timeout = wait;
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    report.weight_latency = state.latencies.summary();
+    report.wall_s = start.elapsed().as_secs_f64();
+    report.cpu_s = process_cpu_seconds();
+    report.run_queue_wait_s = run_queue_wait_seconds().unwrap_or(0.0);
+    Ok(report)
+}
+
+/// What outlives one connection to a learner.
+struct Persist {
+    actor: Option<(Actor, Layout)>,
+    latencies: Latencies,
+    first_join: bool,
+}
+
+/// A fresh incarnation id: random, never 0.
+fn new_incarnation() -> u64 {
+    rand::random::<u64>() | 1
+}
+
+/// One connection to a learner: join, act until stopped, send the final batch.
+fn session(
+    names: &Names,
+    index: u32,
+    expect: &Expect,
+    opts: &RemoteOptions,
+    connect_timeout: Duration,
+    state: &mut Persist,
+    report: &mut ActorReport,
+) -> Result<(), ActorError> {
+    let run_id = names.run_id();
+    let (ports, cfg) = ActorPorts::open(names, index, connect_timeout)?;
     let ActorPorts { mut link, weights: mut weight_ports } = ports;
     let layout = check(&cfg, expect)?;
+    if let Some((_, old)) = &state.actor {
+        if *old != layout {
+            let (ours, theirs) = (old.to_string(), layout.to_string());
+            return Err(ActorError::Mismatch { what: "layout of the returned learner", ours, theirs });
+        }
+    }
     let schedule =
         cfg.schedule_for(index).ok_or_else(|| ActorError::Malformed(format!("schedule kind {}", cfg.schedule_kind)))?;
-    let frames = cfg.frames as usize;
-    let mut actor =
-        Actor::new(index, cfg.seed, frames, Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(0)), schedule);
-    let mut report = ActorReport { index, ..Default::default() };
+    let (actor, _) = state.actor.get_or_insert_with(|| {
+        let policy = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(0));
+        (Actor::new(index, cfg.seed, cfg.frames as usize, policy, schedule), layout.clone())
+    });
     let fingerprint = layout.fingerprint();
-    let mut weights = ShmWeights { ports: &mut weight_ports, layout, fingerprint, latencies: Latencies::default() };
+    let latencies = std::mem::take(&mut state.latencies);
+    let mut weights = ShmWeights { ports: &mut weight_ports, layout, fingerprint, latencies };
 
-    // Weights: the learner keeps the newest as history, so they are there at once.
+    // Weights and control: the learner keeps the newest of each as history, so they
+    // are there at once (after its next round of serving late joiners).
     let start = Instant::now();
-    while weights.load(&mut actor, None)?.is_none() {
-        if start.elapsed() > opts.connect_timeout {
-            let last = "config arrived but no weights".into();
+    let mut loaded = false;
+    let joined = loop {
+        loaded = loaded || weights.load(actor, None)?.is_some();
+        match link.control()? {
+            Some(c) if loaded => break c,
+            _ => {}
+        }
+        if start.elapsed() > connect_timeout {
+            let last = "config arrived but no weights or control".into();
             return Err(TransportError::NoLearner { run_id: run_id.into(), waited: start.elapsed(), last }.into());
         }
         link.wait_for_control(Duration::from_millis(10))?;
+    };
+    if state.first_join {
+        report.first_policy_version = actor.policy_version();
+        report.first_step = joined.steps.get(index as usize).copied().unwrap_or(0);
     }
-    report.first_policy_version = actor.policy_version();
+    // Go on with this index's ε schedule where the run left it (a restart, a resumed
+    // learner), on a fresh episode; a first start of a fresh run changes nothing.
+    let position = joined.steps.get(index as usize).copied().unwrap_or(0);
+    if position > 0 || !state.first_join {
+        actor.rejoin(position);
+    }
+    state.first_join = false;
+    let steps_before = actor.steps();
 
     let mut sink = ShmSink {
         link: &mut link,
         index,
+        incarnation: new_incarnation(),
         send_batch: cfg.send_batch as usize,
         window: cfg.window,
         seq: 0,
@@ -265,6 +367,26 @@ pub fn run_remote(run_id: &str, index: u32, expect: &Expect, opts: &RemoteOption
         woken_at: None,
         just_sent: true,
     };
+    let result = act(actor, &mut sink, &mut weights, report, opts, joined.learner);
+    report.env_steps += actor.steps() - steps_before;
+    report.transitions_sent += sink.sent_total;
+    report.batches_undelivered += sink.undelivered;
+    report.policy_version = actor.policy_version();
+    state.latencies = std::mem::take(&mut weights.latencies);
+    result
+}
+
+/// The acting loop of one session, until the learner says stop (then the final
+/// batch goes out), a signal arrives, or the learner stops answering.
+fn act(
+    actor: &mut Actor,
+    sink: &mut ShmSink<'_>,
+    weights: &mut ShmWeights<'_>,
+    report: &mut ActorReport,
+    opts: &RemoteOptions,
+    learner: u64,
+) -> Result<(), ActorError> {
+    let index = sink.index;
     let mut heartbeat = (0u64, Instant::now());
     let mut last_poll = Instant::now();
     loop {
@@ -275,13 +397,19 @@ pub fn run_remote(run_id: &str, index: u32, expect: &Expect, opts: &RemoteOption
             sink.just_sent = false;
             last_poll = now;
             if let Some(c) = sink.link.control()? {
+                if c.learner != learner {
+                    return Err(ActorError::LearnerReplaced);
+                }
                 if c.stop != 0 {
                     break;
                 }
                 if c.heartbeat != heartbeat.0 {
                     heartbeat = (c.heartbeat, now);
                 }
-                let acked = c.acked.get(index as usize).copied().unwrap_or(0);
+                // Credit counts only if it was returned to this incarnation.
+                let i = index as usize;
+                let mine = c.incarnation.get(i) == Some(&sink.incarnation);
+                let acked = if mine { c.acked.get(i).copied().unwrap_or(0) } else { 0 };
                 if acked != sink.acked {
                     sink.acked = acked;
                     sink.woken_at = None;
@@ -295,7 +423,7 @@ pub fn run_remote(run_id: &str, index: u32, expect: &Expect, opts: &RemoteOption
             }
             // Also while out of credit, so a blocked actor still takes new weights.
             let version = actor.policy_version();
-            weights.refresh(&mut actor)?;
+            weights.refresh(actor)?;
             report.weight_updates += u64::from(actor.policy_version() != version);
         }
         if sink.out_of_credit() {
@@ -320,13 +448,5 @@ pub fn run_remote(run_id: &str, index: u32, expect: &Expect, opts: &RemoteOption
     }
     // The final batch carries what is left and the total, so the learner's accounting is exact.
     sink.send(BATCH_FINAL)?;
-    report.env_steps = actor.steps();
-    report.transitions_sent = sink.sent_total;
-    report.batches_undelivered = sink.undelivered;
-    report.policy_version = actor.policy_version();
-    report.weight_latency = weights.latencies.summary();
-    report.wall_s = start.elapsed().as_secs_f64();
-    report.cpu_s = process_cpu_seconds();
-    report.run_queue_wait_s = run_queue_wait_seconds().unwrap_or(0.0);
-    Ok(report)
+    Ok(())
 }

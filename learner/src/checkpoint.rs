@@ -9,13 +9,13 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use shared::mlp::{Layout, Mlp};
-use shared::optim::Optimizer;
 
+use crate::dqn::LearnerState;
 use crate::output::atomic_write;
 
 const MAGIC: &[u8; 8] = b"ZCDQNCKP";
 /// Format version written by this build.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 const HEADER: usize = 8 + 4 + 8 + 8;
 
 /// What a checkpoint holds.
@@ -27,22 +27,59 @@ pub struct Checkpoint {
     pub fingerprint: u64,
     /// Stacked frames the network expects.
     pub frames: usize,
-    /// Online network parameters.
-    pub online: Vec<f32>,
-    /// Target network parameters.
-    pub target: Vec<f32>,
     /// The delivered policy (what `learner eval` evaluates): the online network, or
     /// the weights that passed the solving evaluation of an `--until-solved` run.
     pub policy: Vec<f32>,
-    /// Optimizer state.
-    pub optimizer: Optimizer,
-    /// Learner updates.
-    pub updates: u64,
-    /// Env steps taken in.
-    pub env_steps: u64,
-    /// Episodes finished.
-    pub episodes: u64,
+    /// The learner: networks, optimizer, RNG, counters (and the replay buffer with
+    /// `--checkpoint-replay`).
+    pub learner: LearnerState,
+    /// Where the run stood: what `--resume` continues from.
+    pub progress: RunProgress,
     /// The run's config.json, verbatim.
+    pub config_json: String,
+}
+
+/// Where a run stood at a checkpoint, beyond the learner itself: totals over every
+/// part of a resumed run, so its summary covers the whole run.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunProgress {
+    /// Wall-clock seconds of training so far, over all parts.
+    pub wall_s: f64,
+    /// Per actor index: env steps taken in from it (its ε-schedule position).
+    pub actor_steps: Vec<u64>,
+    /// Transitions actors sent, as far as the learner knows (see `Summary`).
+    pub transitions_sent: u64,
+    /// Transitions taken in.
+    pub transitions_received: u64,
+    /// Of the sent ones not taken in, those of actor processes that died.
+    pub transitions_dropped_by_death: u64,
+    /// Actor processes that replaced one of the same index.
+    pub actor_restarts: u64,
+    /// Actor processes found dead.
+    pub actor_deaths: u64,
+    /// Transitions refused because they were the rest of an actor's time with a
+    /// learner that a resumed one replaced.
+    pub stale_transitions: u64,
+    /// Times the run was resumed.
+    pub learner_resumes: u64,
+    /// Episodes logged after the checkpoint a resume went back to (removed from metrics.csv).
+    pub episodes_rolled_back: u64,
+    /// Greedy evaluations done (the next one's seed stream follows).
+    pub evals_done: u64,
+    /// Best periodic evaluation so far.
+    pub best_eval: Option<f64>,
+    /// (wall s, env steps, episodes) of the first solving evaluation.
+    pub solved: Option<(f64, u64, u64)>,
+    /// Weight versions published.
+    pub weights_published: u64,
+}
+
+/// What a checkpoint records besides the learner.
+#[derive(Debug, Clone, Default)]
+pub struct Meta {
+    /// Where the run stood.
+    pub progress: RunProgress,
+    /// The run's config.json.
     pub config_json: String,
 }
 
@@ -86,21 +123,17 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 }
 
 impl Checkpoint {
-    /// A checkpoint of `learner`'s current state.
-    pub fn of(learner: &crate::dqn::DqnLearner, policy: &[f32], frames: usize, config_json: String) -> Self {
+    /// A checkpoint of `learner`'s current state (its replay buffer too if `replay`).
+    pub fn of(learner: &crate::dqn::DqnLearner, policy: &[f32], frames: usize, replay: bool, meta: Meta) -> Self {
         let layout = learner.online().layout();
         Self {
             sizes: layout.sizes().to_vec(),
             fingerprint: layout.fingerprint(),
             frames,
-            online: learner.online().params().to_vec(),
-            target: learner.target().params().to_vec(),
             policy: policy.to_vec(),
-            optimizer: learner.optimizer().clone(),
-            updates: learner.updates(),
-            env_steps: learner.transitions(),
-            episodes: learner.episodes(),
-            config_json,
+            learner: learner.state(replay),
+            progress: meta.progress,
+            config_json: meta.config_json,
         }
     }
 
@@ -151,8 +184,25 @@ impl Checkpoint {
             return Err(corrupt(format!("layout {layout} does not match its fingerprint")));
         }
         let n = layout.num_params();
-        if ck.online.len() != n || ck.target.len() != n || ck.policy.len() != n {
+        let l = &ck.learner;
+        if l.online.len() != n || l.target.len() != n || ck.policy.len() != n {
             return Err(corrupt(format!("parameter count does not match layout {layout}")));
+        }
+        if !l.optimizer.fits(n) {
+            return Err(corrupt(format!("optimizer state does not match layout {layout}")));
+        }
+        if let Some(r) = &l.replay {
+            r.check(layout.input()).map_err(corrupt)?;
+        }
+        if ck.frames == 0 || ck.frames * 4 != layout.input() {
+            return Err(corrupt(format!("{} frames do not match the input width of {layout}", ck.frames)));
+        }
+        if ck.progress.actor_steps.len() > shared::wire::MAX_ACTORS {
+            return Err(corrupt(format!(
+                "{} actors, at most {}",
+                ck.progress.actor_steps.len(),
+                shared::wire::MAX_ACTORS
+            )));
         }
         Ok(ck)
     }
@@ -166,25 +216,22 @@ impl Checkpoint {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use clap::Parser;
     use rand::{rngs::StdRng, SeedableRng};
-    use shared::optim::OptimizerSpec;
 
     fn sample() -> Checkpoint {
         let layout = Layout::new(4, &[8], 2).unwrap();
         let net = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(1));
-        Checkpoint {
-            sizes: layout.sizes().to_vec(),
-            fingerprint: layout.fingerprint(),
-            frames: 1,
-            online: net.params().to_vec(),
-            target: net.params().to_vec(),
-            policy: net.params().to_vec(),
-            optimizer: Optimizer::new(OptimizerSpec::adam(1e-3), layout.num_params()),
-            updates: 7,
-            env_steps: 9,
-            episodes: 1,
-            config_json: "{}".into(),
+        #[derive(Parser)]
+        struct Cli {
+            #[command(flatten)]
+            dqn: shared::config::DqnConfig,
         }
+        let cfg = Cli::parse_from(["x", "--batch", "4", "--buffer", "8"]).dqn;
+        let learner = crate::dqn::DqnLearner::new(&cfg, 1, net.clone(), 3);
+        let meta =
+            Meta { progress: RunProgress { actor_steps: vec![5, 6], ..Default::default() }, config_json: "{}".into() };
+        Checkpoint::of(&learner, net.params(), 1, true, meta)
     }
 
     #[test]
@@ -207,9 +254,9 @@ mod tests {
         assert!(e.contains("checkpoint") && e.contains("checksum"), "{e}");
         // Another version.
         let mut v2 = bytes.clone();
-        v2[8] = 2;
+        v2[8] = 9;
         std::fs::write(&p, &v2).unwrap();
-        assert!(matches!(Checkpoint::load(&p), Err(CheckpointError::Version { found: 2, .. })));
+        assert!(matches!(Checkpoint::load(&p), Err(CheckpointError::Version { found: 9, .. })));
         // Not a checkpoint.
         std::fs::write(&p, b"hello").unwrap();
         assert!(matches!(Checkpoint::load(&p), Err(CheckpointError::NotACheckpoint { .. })));
@@ -227,6 +274,7 @@ pub struct Periodic {
     last: std::time::Instant,
     path: PathBuf,
     config_json: String,
+    replay: bool,
     /// Periodic writes that failed.
     pub failures: u64,
     /// Periodic writes that succeeded.
@@ -235,7 +283,8 @@ pub struct Periodic {
 
 impl Periodic {
     /// The checkpoints of the run in `out` (after its `config.json` is written, which
-    /// each checkpoint records), every `--checkpoint-every` seconds (0: only at the end).
+    /// each checkpoint records), every `--checkpoint-every` seconds (0: only at the
+    /// end), with the replay buffer under `--checkpoint-replay`.
     pub fn for_run(run: &shared::config::RunConfig, out: &Path) -> Self {
         let every = (run.checkpoint_every > 0.0).then(|| std::time::Duration::from_secs_f64(run.checkpoint_every));
         Self {
@@ -243,18 +292,21 @@ impl Periodic {
             last: std::time::Instant::now(),
             path: out.join("checkpoint.bin"),
             config_json: std::fs::read_to_string(out.join("config.json")).unwrap_or_default(),
+            replay: run.checkpoint_replay,
             failures: 0,
             written: 0,
         }
     }
 
-    /// Writes a checkpoint of `learner` (its online network as the policy) if one is due.
-    pub fn maybe_save(&mut self, learner: &crate::dqn::DqnLearner, frames: usize) {
-        let Some(every) = self.every else { return };
-        if self.last.elapsed() < every {
-            return;
-        }
-        if self.write(learner, learner.online().params(), frames, "periodic checkpoint failed") {
+    /// Whether a periodic checkpoint is due.
+    pub fn due(&self) -> bool {
+        self.every.is_some_and(|every| self.last.elapsed() >= every)
+    }
+
+    /// Writes a periodic checkpoint of `learner` (its online network as the policy)
+    /// now; `progress` says where the run stands.
+    pub fn save(&mut self, learner: &crate::dqn::DqnLearner, frames: usize, progress: RunProgress) {
+        if self.write(learner, learner.online().params(), frames, progress, "periodic checkpoint failed") {
             self.written += 1;
         } else {
             self.failures += 1;
@@ -262,14 +314,40 @@ impl Periodic {
         self.last = std::time::Instant::now();
     }
 
-    /// Writes the final checkpoint, with `policy` as the delivered policy; returns
-    /// whether it was written.
-    pub fn write_final(&self, learner: &crate::dqn::DqnLearner, policy: &[f32], frames: usize) -> bool {
-        self.write(learner, policy, frames, "the final checkpoint could not be written")
+    /// Writes a checkpoint if one is due.
+    pub fn maybe_save(
+        &mut self,
+        learner: &crate::dqn::DqnLearner,
+        frames: usize,
+        progress: impl FnOnce() -> RunProgress,
+    ) {
+        if self.due() {
+            self.save(learner, frames, progress());
+        }
     }
 
-    fn write(&self, learner: &crate::dqn::DqnLearner, policy: &[f32], frames: usize, failure: &str) -> bool {
-        let ck = Checkpoint::of(learner, policy, frames, self.config_json.clone());
+    /// Writes the final checkpoint, with `policy` as the delivered policy; returns
+    /// whether it was written.
+    pub fn write_final(
+        &self,
+        learner: &crate::dqn::DqnLearner,
+        policy: &[f32],
+        frames: usize,
+        progress: RunProgress,
+    ) -> bool {
+        self.write(learner, policy, frames, progress, "the final checkpoint could not be written")
+    }
+
+    fn write(
+        &self,
+        learner: &crate::dqn::DqnLearner,
+        policy: &[f32],
+        frames: usize,
+        progress: RunProgress,
+        failure: &str,
+    ) -> bool {
+        let meta = Meta { progress, config_json: self.config_json.clone() };
+        let ck = Checkpoint::of(learner, policy, frames, self.replay, meta);
         match ck.save(&self.path) {
             Ok(()) => true,
             Err(e) => {

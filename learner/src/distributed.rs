@@ -27,8 +27,9 @@ use shared::wire::{
     schedule_kind, Control, TransitionBatch, WireConfig, BATCH_FINAL, MAX_ACTORS, MAX_LAYER_SIZES, PROTOCOL_VERSION,
 };
 
+use crate::checkpoint::{Checkpoint, RunProgress};
 use crate::dqn::DqnLearner;
-use crate::inline::{Summary, EVAL_STREAM, LEARNER_STREAM};
+use crate::inline::{Faults, Summary, EVAL_STREAM, LEARNER_STREAM};
 use crate::output::{write_json, CsvLog, EvalLog, METRICS_HEADER};
 use crate::progress::{Progress, RecentReturns, Status};
 
@@ -49,6 +50,9 @@ pub enum LearnerError {
         /// Why.
         source: std::io::Error,
     },
+    /// The checkpoint to resume from does not fit the run.
+    #[error("cannot resume: {0}")]
+    Resume(String),
     /// The layout does not fit the wire config.
     #[error("--hidden gives {0} layer sizes; at most {MAX_LAYER_SIZES} fit the wire config")]
     TooManyLayers(usize),
@@ -104,9 +108,10 @@ const MAX_BATCHES_PER_ROUND: usize = 256;
 /// partly filled window waits.
 const POLL_INTERVAL: Duration = Duration::from_millis(1);
 
-/// Per-actor bookkeeping on the learner side.
+/// The learner's books of one actor process (one incarnation of an actor index).
 #[derive(Debug, Clone, Default)]
 struct ActorBook {
+    incarnation: u64,
     received: u64,
     /// Highest `sent_total` seen: the credit handed back.
     acked: u64,
@@ -118,10 +123,23 @@ struct ActorBook {
     lost_batches: u64,
 }
 
+impl ActorBook {
+    /// Transitions this process sent, as far as the learner knows.
+    fn sent(&self) -> u64 {
+        self.final_sent.unwrap_or(self.acked)
+    }
+}
+
 /// Takes batches in: validates them, stacks and stores their transitions, logs
-/// finished episodes, and books each actor's credit.
+/// finished episodes, and books each actor process's credit.
 struct Intake {
-    books: Vec<ActorBook>,
+    /// Per actor index, its processes in order of appearance; the last is current.
+    books: Vec<Vec<ActorBook>>,
+    /// Per actor index: env steps taken in over the whole run (its ε position).
+    steps: Vec<u64>,
+    restarts: u64,
+    /// Transitions refused as the rest of an actor's time with a replaced learner.
+    stale_transitions: u64,
     malformed: u64,
     last20: RecentReturns,
     metrics: CsvLog,
@@ -132,14 +150,36 @@ struct Intake {
 impl Intake {
     /// Returns false for a malformed batch (counted and dropped, never trusted).
     fn ingest(&mut self, b: &TransitionBatch, learner: &mut DqnLearner, wall: f64) -> bool {
-        let (Some(items), Some(book)) = (b.transitions(), self.books.get_mut(b.actor as usize)) else {
+        let index = b.actor as usize;
+        let (Some(items), Some(books)) = (b.transitions(), self.books.get_mut(index)) else {
             self.malformed += 1;
             return false;
         };
-        if b.protocol != PROTOCOL_VERSION {
+        if b.protocol != PROTOCOL_VERSION || b.incarnation == 0 {
             self.malformed += 1;
             return false;
         }
+        let at = match books.iter().rposition(|k| k.incarnation == b.incarnation) {
+            Some(at) => at,
+            None if b.seq > 0 => {
+                // Not the start of an actor process's time with this learner: the rest of
+                // its time with the learner this one replaced (a resume). Its counts
+                // belong to that learner's books, so it is refused until the actor sees
+                // the new learner id and starts over.
+                self.stale_transitions += u64::from(b.count);
+                return false;
+            }
+            None => {
+                if let Some(last) = books.last() {
+                    self.restarts += 1;
+                    let how = if last.final_sent.is_some() { "after its final batch" } else { "which died" };
+                    eprintln!("learner: actor {index} restarted: a new process took over from the one {how}");
+                }
+                books.push(ActorBook { incarnation: b.incarnation, ..Default::default() });
+                books.len() - 1
+            }
+        };
+        let book = &mut books[at];
         book.lost_batches += b.seq.saturating_sub(book.next_seq);
         book.next_seq = b.seq + 1;
         for t in items {
@@ -147,10 +187,11 @@ impl Intake {
             book.ret += f64::from(t.reward);
             if t.is_last() {
                 self.last20.push(book.ret);
+                // The run's episode number (0-based): unique over actors, restarts and resumes.
+                let episode = learner.episodes() - 1;
                 let row = self.metrics.row_fmt(format_args!(
-                    "{wall:.3},{},{},{},{},{:.5},{},{}",
+                    "{wall:.3},{},{episode},{},{},{:.5},{},{}",
                     b.actor,
-                    t.episode,
                     book.ret,
                     t.step + 1,
                     t.epsilon,
@@ -168,11 +209,54 @@ impl Intake {
         if b.flags & BATCH_FINAL != 0 {
             book.final_sent = Some(b.sent_total);
         }
+        self.steps[index] += u64::from(b.count);
         true
+    }
+
+    /// Reports the actors of this run among processes found dead (the books count a
+    /// death when a new process replaces the dead one, or at the end).
+    fn note_dead(&self, dead: &[shared::transport::DeadProcess], names: &Names) {
+        for d in dead {
+            if let Some(i) = d.actor_of(names) {
+                eprintln!(
+                    "learner: actor {i} died (pid {}); its shared-memory resources were removed, training goes on",
+                    d.pid
+                );
+            }
+        }
     }
 
     fn mean_return_20(&self) -> f64 {
         self.last20.mean()
+    }
+
+    /// Where the run stands: `prior` (the parts before a resume) plus this part. A
+    /// process that never sent its final batch is dead once a newer one replaced it
+    /// or, with `ended`, at the end.
+    fn progress(&self, prior: &RunProgress, ended: bool) -> RunProgress {
+        let (mut sent, mut received, mut dropped_by_death, mut deaths) = (0, 0, 0, 0);
+        for books in &self.books {
+            for (k, b) in books.iter().enumerate() {
+                sent += b.sent();
+                received += b.received;
+                let dead = b.final_sent.is_none() && (ended || k + 1 < books.len());
+                if dead {
+                    deaths += 1;
+                    dropped_by_death += b.sent().saturating_sub(b.received);
+                }
+            }
+        }
+        let used = self.steps.iter().rposition(|&s| s > 0).map_or(0, |i| i + 1).max(prior.actor_steps.len());
+        RunProgress {
+            actor_steps: self.steps[..used].to_vec(),
+            transitions_sent: prior.transitions_sent + sent,
+            transitions_received: prior.transitions_received + received,
+            transitions_dropped_by_death: prior.transitions_dropped_by_death + dropped_by_death,
+            actor_restarts: prior.actor_restarts + self.restarts,
+            actor_deaths: prior.actor_deaths + deaths,
+            stale_transitions: prior.stale_transitions + self.stale_transitions,
+            ..prior.clone()
+        }
     }
 }
 
@@ -184,15 +268,17 @@ struct Evaluator {
     tx: Option<Sender<(u64, Vec<f32>)>>,
     rx: Receiver<EvalResult>,
     busy: bool,
+    /// Evaluations finished, over the whole run (the seed stream of the next follows).
+    done: u64,
     handle: Option<std::thread::JoinHandle<()>>,
 }
 
 impl Evaluator {
-    fn spawn(layout: Layout, frames: usize, episodes: u32, seed: u64) -> Self {
+    fn spawn(layout: Layout, frames: usize, episodes: u32, seed: u64, done: u64) -> Self {
         let (tx, job_rx) = channel::bounded::<(u64, Vec<f32>)>(1);
         let (res_tx, rx) = channel::bounded::<EvalResult>(1);
         let handle = std::thread::spawn(move || {
-            let mut k = 0u64;
+            let mut k = done;
             while let Ok((steps, params)) = job_rx.recv() {
                 let Ok(net) = Mlp::from_params(layout.clone(), params) else { break };
                 let ev = evaluate(&net, frames, episodes, derive_seed(seed, EVAL_STREAM + k));
@@ -202,7 +288,7 @@ impl Evaluator {
                 }
             }
         });
-        Self { tx: Some(tx), rx, busy: false, handle: Some(handle) }
+        Self { tx: Some(tx), rx, busy: false, done, handle: Some(handle) }
     }
 
     fn submit(&mut self, env_steps: u64, params: &[f32]) {
@@ -217,6 +303,7 @@ impl Evaluator {
         match self.rx.try_recv() {
             Ok(r) => {
                 self.busy = false;
+                self.done += 1;
                 Some(r)
             }
             Err(TryRecvError::Empty | TryRecvError::Disconnected) => None,
@@ -233,13 +320,16 @@ impl Drop for Evaluator {
     }
 }
 
-/// Runs the learner process into `out` and returns the summary.
+/// Runs the learner process into `out` and returns the summary. With `resume` (the
+/// run's last checkpoint) it goes on where that checkpoint left the run: learner
+/// state, counters, ε positions, and metrics.csv / evals.csv cut back to it.
 pub fn run_learner(
     cfg: &TrainConfig,
     dist: &DistributedConfig,
     run_id: &str,
     out: &Path,
     show_progress: bool,
+    resume: Option<Checkpoint>,
 ) -> Result<Summary, LearnerError> {
     cfg.validate()?;
     dist.validate()?;
@@ -259,12 +349,49 @@ pub fn run_learner(
     )
     .map_err(io_err(&config_path))?;
     let metrics_path = out.join("metrics.csv");
-    let metrics = CsvLog::create(&metrics_path, METRICS_HEADER).map_err(io_err(&metrics_path))?;
     let evals_path = out.join("evals.csv");
-    let mut evals = EvalLog::create(&evals_path, cfg.run.solve_return).map_err(io_err(&evals_path))?;
 
     let online = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(derive_seed(seed, LEARNER_STREAM)));
     let mut learner = DqnLearner::new(&cfg.dqn, frames, online, derive_seed(seed, LEARNER_STREAM + 7));
+    // A resumed run: the learner as checkpointed, the logs cut back to the checkpoint.
+    let (metrics, mut evals, prior) = match resume {
+        None => (
+            CsvLog::create(&metrics_path, METRICS_HEADER).map_err(io_err(&metrics_path))?,
+            EvalLog::create(&evals_path, cfg.run.solve_return).map_err(io_err(&evals_path))?,
+            RunProgress::default(),
+        ),
+        Some(ck) => {
+            if ck.fingerprint != layout.fingerprint() {
+                return Err(LearnerError::Resume(format!(
+                    "the checkpoint's network is {:?}, the run's config gives {layout}",
+                    ck.sizes
+                )));
+            }
+            let episodes = ck.learner.episodes;
+            let env_steps = ck.learner.transitions;
+            learner.restore(ck.learner).map_err(|e| LearnerError::Resume(e.to_string()))?;
+            let mut kept = 0u64;
+            let (metrics, removed) = CsvLog::resume(&metrics_path, METRICS_HEADER, |_| {
+                kept += 1;
+                kept <= episodes
+            })
+            .map_err(io_err(&metrics_path))?;
+            let p = ck.progress;
+            let evals = EvalLog::resume(&evals_path, cfg.run.solve_return, env_steps, p.best_eval, p.solved)
+                .map_err(io_err(&evals_path))?;
+            let prior = RunProgress {
+                learner_resumes: p.learner_resumes + 1,
+                episodes_rolled_back: p.episodes_rolled_back + removed,
+                ..p
+            };
+            eprintln!(
+                "learner: resuming run {run_id} at {} updates, {env_steps} env steps, {episodes} episodes \
+                 ({removed} episode(s) logged after that checkpoint removed from metrics.csv)",
+                learner.updates()
+            );
+            (metrics, evals, prior)
+        }
+    };
     let names = Names::new(run_id)?;
     // An actor blocked for credit sends its partial batch, so a window can span more
     // samples than window / send batch; never more than one per transition.
@@ -274,17 +401,25 @@ pub fn run_learner(
         Capacity { actors: dist.actors as usize, num_params: layout.num_params(), batches_in_flight },
     )?;
     ports.publish_config(&wire)?;
-    ports.publish_weights(0, layout.fingerprint(), learner.online().params())?;
-    let mut control = Control::default();
+    ports.publish_weights(learner.updates(), layout.fingerprint(), learner.online().params())?;
+    let mut control = Control { updates: learner.updates(), learner: rand::random::<u64>() | 1, ..Control::default() };
+    for (d, s) in control.steps.iter_mut().zip(&prior.actor_steps) {
+        *d = *s;
+    }
     ports.publish_control(&control)?;
-    let mut evaluator = Evaluator::spawn(layout.clone(), frames, cfg.run.eval_episodes, seed);
+    let mut evaluator = Evaluator::spawn(layout.clone(), frames, cfg.run.eval_episodes, seed, prior.evals_done);
 
     let mut checkpoints = crate::checkpoint::Periodic::for_run(&cfg.run, out);
     let step_limit = cfg.run.env_step_limit();
     let mut progress = show_progress.then(|| Progress::new(step_limit));
     let start = Instant::now();
+    let mut steps = vec![0u64; MAX_ACTORS];
+    steps[..prior.actor_steps.len()].copy_from_slice(&prior.actor_steps);
     let mut intake = Intake {
-        books: vec![ActorBook::default(); MAX_ACTORS],
+        books: vec![Vec::new(); MAX_ACTORS],
+        steps,
+        restarts: 0,
+        stale_transitions: 0,
         malformed: 0,
         last20: RecentReturns::default(),
         metrics,
@@ -292,17 +427,29 @@ pub fn run_learner(
         io_error: None,
     };
     let mut status = Status::default();
-    let mut next_eval = cfg.run.eval_every;
-    let mut last_published = 0u64;
+    let mut next_eval = learner.transitions() + cfg.run.eval_every;
+    let mut last_published = learner.updates();
     let (mut last_control, mut last_cleanup) = (Instant::now(), Instant::now());
     let half_window = (dist.actor_window() / 2).max(1);
     let collect_only = dist.collect_only;
     let mut weights_published = 1u64;
+    // Wall-clock seconds in the logs go on from the earlier parts; --max-seconds
+    // counts from this start.
+    let wall0 = prior.wall_s;
+    let snapshot =
+        |intake: &Intake, wall: f64, published: u64, evaluator: &Evaluator, evals: &EvalLog, ended: bool| RunProgress {
+            wall_s: wall,
+            evals_done: evaluator.done,
+            best_eval: evals.best,
+            solved: evals.solved,
+            weights_published: prior.weights_published + published,
+            ..intake.progress(&prior, ended)
+        };
 
     let mut stop_reason = "limit";
     let mut solving_policy: Option<Vec<f32>> = None;
     loop {
-        let wall = start.elapsed().as_secs_f64();
+        let wall = wall0 + start.elapsed().as_secs_f64();
         // 1. Ingest while no update is owed (this is what holds the replay ratio), a
         //    bounded number of batches so credit and heartbeats keep flowing.
         let mut got = false;
@@ -328,19 +475,26 @@ pub fn run_learner(
         }
         // 4. Hand credit back (once an actor has half a window more) and show we are alive.
         let tick = last_control.elapsed() >= Duration::from_millis(100);
-        let credit_due = intake.books.iter().zip(&control.acked).any(|(b, &a)| b.acked >= a + half_window);
+        let current = |i: usize| intake.books[i].last();
+        let credit_due = (0..MAX_ACTORS).any(|i| {
+            current(i)
+                .is_some_and(|b| b.incarnation != control.incarnation[i] || b.acked >= control.acked[i] + half_window)
+        });
         if credit_due || tick {
-            let before = control.acked;
-            for (slot, book) in control.acked.iter_mut().zip(&intake.books) {
-                *slot = book.acked;
+            let before = (control.acked, control.incarnation);
+            for i in 0..MAX_ACTORS {
+                if let Some(b) = current(i) {
+                    (control.acked[i], control.incarnation[i]) = (b.acked, b.incarnation);
+                }
+                control.steps[i] = intake.steps[i];
             }
             control.heartbeat += 1;
             control.updates = learner.updates();
             ports.publish_control(&control)?;
             if !published {
                 // Wake only the actors that got credit.
-                for (i, (new, old)) in control.acked.iter().zip(&before).enumerate() {
-                    if new != old {
+                for i in 0..MAX_ACTORS {
+                    if (control.acked[i], control.incarnation[i]) != (before.0[i], before.1[i]) {
                         ports.wake_actor(i)?;
                     }
                 }
@@ -378,7 +532,7 @@ pub fn run_learner(
         if let Some(e) = intake.io_error.take() {
             return Err(e);
         }
-        // 6. Progress and limits.
+        // 6. Progress, checkpoints and limits.
         status = Status {
             env_steps,
             episodes: learner.episodes(),
@@ -391,10 +545,16 @@ pub fn run_learner(
         if let Some(p) = progress.as_mut() {
             p.update(&status);
         }
-        checkpoints.maybe_save(&learner, frames);
+        if checkpoints.due() {
+            // Every episode the checkpoint counts is on disk before it is written, so a
+            // resume from it finds metrics.csv complete up to there.
+            intake.metrics.flush().map_err(io_err(&intake.metrics_path))?;
+            let now = snapshot(&intake, wall, weights_published, &evaluator, &evals, false);
+            checkpoints.save(&learner, frames, now);
+        }
         let done_episodes = cfg.run.episodes_done(learner.episodes(), env_steps);
         let done_steps = step_limit.is_some_and(|n| env_steps >= n);
-        let done_time = cfg.run.max_seconds.is_some_and(|s| wall >= s);
+        let done_time = cfg.run.max_seconds.is_some_and(|s| start.elapsed().as_secs_f64() >= s);
         if done_episodes || done_steps || done_time {
             break;
         }
@@ -403,10 +563,9 @@ pub fn run_learner(
             break;
         }
         if last_cleanup.elapsed() >= Duration::from_secs(1) {
-            let cleaned = ports.cleanup_dead_nodes();
-            if cleaned > 0 {
-                eprintln!("learner: cleaned up {cleaned} dead process(es) (an actor died?)");
-            }
+            // A dead actor holds nothing the others need (credit is per actor), so
+            // training goes on; its shared-memory resources are removed here.
+            intake.note_dead(&ports.cleanup_dead_nodes(), &names);
             last_cleanup = Instant::now();
         }
         // 7. Nothing to do: sleep until an actor wakes us (half its window used) or
@@ -415,28 +574,29 @@ pub fn run_learner(
             ports.wait_for_data(POLL_INTERVAL)?;
         }
     }
-    let train_wall = start.elapsed().as_secs_f64();
-    // CPU over the same span as `train_wall` (not the final evaluation and writes).
+    let part_wall = start.elapsed().as_secs_f64();
+    // CPU over the same span as `part_wall` (not the final evaluation and writes).
     let train_cpu = process_cpu_seconds();
 
     // Stop the actors and take in what they still had in flight, until every actor
-    // that ever sent has sent its final batch (or 3 s passed).
+    // process that sent has sent its final batch (or 3 s passed).
     control.stop = 1;
     let drain_start = Instant::now();
     loop {
         control.heartbeat += 1;
         ports.publish_control(&control)?;
         ports.wake_actors()?;
-        let wall = start.elapsed().as_secs_f64();
+        let wall = wall0 + start.elapsed().as_secs_f64();
         while ports.receive(|b| {
             intake.ingest(b, &mut learner, wall);
         })? {}
-        let waiting = intake.books.iter().filter(|b| b.acked > 0 && b.final_sent.is_none()).count();
+        let waiting = intake.books.iter().filter_map(|b| b.last()).filter(|b| b.final_sent.is_none()).count();
         if waiting == 0 || drain_start.elapsed() >= Duration::from_secs(3) {
             break;
         }
         ports.wait_for_data(Duration::from_millis(20))?;
     }
+    intake.note_dead(&ports.cleanup_dead_nodes(), &names);
     // Pay the updates the drained transitions earned, so the replay ratio holds exactly.
     if !collect_only {
         learner.train_pending();
@@ -445,8 +605,9 @@ pub fn run_learner(
     if let Some(e) = intake.io_error.take() {
         return Err(e);
     }
+    let wall_s = wall0 + part_wall;
+    let run = snapshot(&intake, wall_s, weights_published, &evaluator, &evals, true);
     drop(evaluator);
-    let books = &intake.books;
 
     // The delivered policy: the online network, or under --until-solved the weights
     // that passed the solving evaluation (the learner went on training while it ran).
@@ -456,9 +617,7 @@ pub fn run_learner(
     };
     let final_eval =
         evaluate(&policy, frames, cfg.run.eval_episodes, derive_seed(seed, EVAL_STREAM + u64::from(u32::MAX)));
-    let actors_seen = books.iter().filter(|b| b.acked > 0 || b.final_sent.is_some()).count() as u32;
-    let sent: u64 = books.iter().map(|b| b.final_sent.unwrap_or(b.acked)).sum();
-    let received: u64 = books.iter().map(|b| b.received).sum();
+    let actors_seen = intake.books.iter().filter(|b| !b.is_empty()).count() as u32;
     let env_steps = learner.transitions();
     let summary = Summary {
         mode: "multiprocess",
@@ -468,12 +627,12 @@ pub fn run_learner(
         episodes: learner.episodes(),
         env_steps,
         updates: learner.updates(),
-        wall_s: train_wall,
-        env_steps_per_s: env_steps as f64 / train_wall.max(1e-9),
-        updates_per_s: learner.updates() as f64 / train_wall.max(1e-9),
-        transitions_sent: sent,
-        transitions_received: received,
-        transitions_dropped: sent.saturating_sub(received),
+        wall_s,
+        env_steps_per_s: env_steps as f64 / wall_s.max(1e-9),
+        updates_per_s: learner.updates() as f64 / wall_s.max(1e-9),
+        transitions_sent: run.transitions_sent,
+        transitions_received: run.transitions_received,
+        transitions_dropped: run.transitions_sent.saturating_sub(run.transitions_received),
         mean_policy_lag: learner.mean_policy_lag(),
         mean_return_last_20: intake.mean_return_20(),
         eval_mean_return: final_eval.mean(),
@@ -485,10 +644,19 @@ pub fn run_learner(
         stop_reason,
         run_id: Some(run_id.to_string()),
         cpu_s: train_cpu,
-        weights_published,
+        weights_published: run.weights_published,
         checkpoint_written: false,
+        faults: Faults {
+            actor_restarts: run.actor_restarts,
+            actor_deaths: run.actor_deaths,
+            transitions_dropped_by_death: run.transitions_dropped_by_death,
+            learner_resumes: run.learner_resumes,
+            stale_transitions: run.stale_transitions,
+            episodes_rolled_back: run.episodes_rolled_back,
+        },
     };
-    let summary = Summary { checkpoint_written: checkpoints.write_final(&learner, policy.params(), frames), ..summary };
+    let summary =
+        Summary { checkpoint_written: checkpoints.write_final(&learner, policy.params(), frames, run), ..summary };
     let summary_path = out.join("summary.json");
     write_json(&summary_path, &summary).map_err(io_err(&summary_path))?;
     if let Some(p) = progress.as_mut() {

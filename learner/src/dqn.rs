@@ -5,8 +5,9 @@
 //! frame stack and storing it), [`DqnLearner::train_pending`] runs the updates the
 //! replay ratio has earned, and [`DqnLearner::update`] is one gradient step.
 
-use rand::rngs::StdRng;
 use rand::SeedableRng;
+use rand_chacha::ChaCha12Rng;
+use serde::{Deserialize, Serialize};
 use shared::config::{Algo, DqnConfig, TargetUpdate};
 use shared::mlp::{Layout, Mlp, Workspace};
 use shared::optim::{clamp_gradients, Optimizer};
@@ -25,6 +26,40 @@ pub struct UpdateStats {
     pub mean_q: f32,
 }
 
+/// Everything of a learner that a resumed run needs to go on exactly where it
+/// stopped (a checkpoint holds it); the replay buffer only if asked for.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LearnerState {
+    /// Online network parameters.
+    pub online: Vec<f32>,
+    /// Target network parameters.
+    pub target: Vec<f32>,
+    /// Optimizer state.
+    pub optimizer: Optimizer,
+    /// Replay sampling RNG.
+    pub rng: ChaCha12Rng,
+    /// Updates done.
+    pub updates: u64,
+    /// Transitions taken in.
+    pub transitions: u64,
+    /// Episodes finished.
+    pub episodes: u64,
+    /// Replay-ratio credit not yet spent.
+    pub credit: f64,
+    /// Sum and count behind the mean policy lag.
+    pub lag: (f64, u64),
+    /// The replay buffer (`--checkpoint-replay`), else empty on resume.
+    pub replay: Option<ReplayBuffer>,
+}
+
+/// Why a saved [`LearnerState`] cannot be restored.
+#[derive(Debug, thiserror::Error)]
+#[error("learner state does not fit the network {layout}: {detail}")]
+pub struct RestoreError {
+    layout: String,
+    detail: String,
+}
+
 /// Learner state: everything a DQN update needs.
 #[derive(Debug)]
 pub struct DqnLearner {
@@ -35,7 +70,8 @@ pub struct DqnLearner {
     opt: Optimizer,
     replay: ReplayBuffer,
     ingest: Ingest,
-    rng: StdRng,
+    /// Replay sampling (ChaCha12, the algorithm behind `StdRng`, which can be saved).
+    rng: ChaCha12Rng,
     updates: u64,
     transitions: u64,
     episodes: u64,
@@ -131,7 +167,7 @@ impl DqnLearner {
             opt: Optimizer::new(cfg.optimizer_spec(), n),
             replay: ReplayBuffer::new(capacity, obs_dim),
             ingest: Ingest::new(frames),
-            rng: StdRng::seed_from_u64(seed),
+            rng: ChaCha12Rng::seed_from_u64(seed),
             updates: 0,
             transitions: 0,
             episodes: 0,
@@ -144,6 +180,65 @@ impl DqnLearner {
             shards: (0..cfg.learner_threads.max(1)).map(|_| Shard { grad: vec![0.0; n], ..Shard::default() }).collect(),
             online,
         }
+    }
+
+    /// A copy of the state a resumed run needs (with the replay buffer if `replay`).
+    pub fn state(&self, replay: bool) -> LearnerState {
+        LearnerState {
+            online: self.online.params().to_vec(),
+            target: self.target.params().to_vec(),
+            optimizer: self.opt.clone(),
+            rng: self.rng.clone(),
+            updates: self.updates,
+            transitions: self.transitions,
+            episodes: self.episodes,
+            credit: self.credit,
+            lag: (self.lag_sum, self.lag_count),
+            replay: replay.then(|| self.replay.clone()),
+        }
+    }
+
+    /// Goes on from a saved state (checked against this learner's network first).
+    /// Without a saved replay buffer the buffer starts empty, and updates are earned
+    /// again once it holds `--learning-starts` transitions.
+    pub fn restore(&mut self, state: LearnerState) -> Result<(), RestoreError> {
+        let layout = self.online.layout().clone();
+        let fail = |detail: &str| RestoreError { layout: layout.to_string(), detail: detail.to_string() };
+        let n = layout.num_params();
+        if state.online.len() != n || state.target.len() != n {
+            return Err(fail("parameter count differs"));
+        }
+        if !state.optimizer.fits(n) {
+            return Err(fail("optimizer state is for another parameter count"));
+        }
+        if !(state.credit.is_finite() && state.credit >= 0.0) {
+            return Err(fail("negative or non-finite replay credit"));
+        }
+        if let Some(r) = &state.replay {
+            r.check(layout.input()).map_err(|d| fail(&d))?;
+            if r.capacity() != self.replay.capacity() {
+                return Err(fail("the saved replay buffer has another capacity than --buffer"));
+            }
+        }
+        self.online.load(&state.online).map_err(|e| fail(&e.to_string()))?;
+        self.target.load(&state.target).map_err(|e| fail(&e.to_string()))?;
+        self.opt = state.optimizer;
+        self.rng = state.rng;
+        self.updates = state.updates;
+        self.transitions = state.transitions;
+        self.episodes = state.episodes;
+        (self.lag_sum, self.lag_count) = state.lag;
+        match state.replay {
+            Some(r) => {
+                self.replay = r;
+                self.credit = state.credit;
+            }
+            None => {
+                self.replay.clear();
+                self.credit = 0.0;
+            }
+        }
+        Ok(())
     }
 
     /// The online network (what actors act with).
@@ -323,6 +418,7 @@ impl DqnLearner {
 mod tests {
     use super::*;
     use clap::Parser;
+    use rand::rngs::StdRng;
     use shared::config::LossKind;
 
     #[derive(Parser)]
@@ -402,6 +498,47 @@ mod tests {
             l.train_pending();
         }
         assert_ne!(l.target().params(), l.online().params());
+    }
+
+    /// A learner restored from a saved state goes on exactly as the original does:
+    /// same sampled batches, same updates, same target refreshes.
+    #[test]
+    fn restored_state_continues_identically() {
+        let c = cfg(&["--batch", "8", "--learning-starts", "8", "--target-update-steps", "7", "--optimizer", "adam"]);
+        let mut a = DqnLearner::new(&c, 1, net(), 5);
+        for s in 0..40 {
+            a.observe(&transition(s, s % 13 == 12));
+            a.train_pending();
+        }
+        for replay in [true, false] {
+            let mut a = DqnLearner::new(&c, 1, net(), 5);
+            for s in 0..40 {
+                a.observe(&transition(s, s % 13 == 12));
+                a.train_pending();
+            }
+            // Another seed and fresh weights: everything must come from the state.
+            let mut b = DqnLearner::new(&c, 1, Mlp::new(net().layout().clone(), &mut StdRng::seed_from_u64(9)), 77);
+            b.restore(a.state(replay)).unwrap();
+            assert_eq!((b.updates(), b.transitions(), b.episodes()), (a.updates(), a.transitions(), a.episodes()));
+            if !replay {
+                // Without the buffer, the restored learner refills before it trains again.
+                assert!(!b.ready());
+                continue;
+            }
+            for s in 40..80 {
+                a.observe(&transition(s, s % 13 == 12));
+                b.observe(&transition(s, s % 13 == 12));
+                assert_eq!(a.train_pending().0, b.train_pending().0);
+            }
+            assert_eq!(a.online().params(), b.online().params());
+            assert_eq!(a.target().params(), b.target().params());
+            assert_eq!(a.optimizer(), b.optimizer());
+        }
+        // A state of another network is refused.
+        let other = Mlp::new(Layout::new(4, &[8], 2).unwrap(), &mut StdRng::seed_from_u64(0));
+        let mut wrong = DqnLearner::new(&c, 1, other, 0);
+        let e = wrong.restore(a.state(true)).unwrap_err().to_string();
+        assert!(e.contains("does not fit"), "{e}");
     }
 
     #[test]

@@ -23,6 +23,7 @@ use shared::config::{Algo, TrainConfig};
 use shared::mlp::Mlp;
 use shared::transition::Transition;
 
+use crate::checkpoint::RunProgress;
 use crate::dqn::DqnLearner;
 use crate::output::{write_json, CsvLog, EvalLog, METRICS_HEADER};
 use crate::progress::{Progress, RecentReturns, Status};
@@ -119,6 +120,32 @@ pub struct Summary {
     pub weights_published: u64,
     /// Whether `checkpoint.bin` was written at the end (a failed write is reported, not fatal).
     pub checkpoint_written: bool,
+    /// What crashes and restarts cost the run (all zero inline).
+    #[serde(flatten)]
+    pub faults: Faults,
+}
+
+/// Crashes, restarts and resumes of a multi-process run, over all its parts.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Faults {
+    /// Actor processes that took over an index from an earlier one that had sent to
+    /// the same learner process (a restart, as the learner saw it).
+    pub actor_restarts: u64,
+    /// Actor processes that ended without their final batch (killed, crashed): seen
+    /// when a new process takes over their index, or at the end.
+    pub actor_deaths: u64,
+    /// Of `transitions_dropped`, those sent by actor processes that died before their
+    /// final batch: the only drops the protocol allows.
+    pub transitions_dropped_by_death: u64,
+    /// Transitions a resumed learner refused because the actor had sent them before it
+    /// saw that the learner was replaced (they belong to the killed learner's books;
+    /// not counted as sent, received or dropped).
+    pub stale_transitions: u64,
+    /// Times the run was resumed from a checkpoint (`--resume`).
+    pub learner_resumes: u64,
+    /// Episodes a killed learner had logged after its last checkpoint, removed from
+    /// metrics.csv on resume (the resumed run goes on from the checkpoint).
+    pub episodes_rolled_back: u64,
 }
 
 /// The default run directory name: `runs/cartpole__<algo>__<seed>__<unix time>`.
@@ -213,7 +240,7 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
                 break;
             }
         }
-        checkpoints.maybe_save(&learner, frames);
+        checkpoints.maybe_save(&learner, frames, || RunProgress { wall_s: wall, ..Default::default() });
         let done_episodes = cfg.run.episodes_done(learner.episodes(), env_steps);
         let done_steps = step_limit.is_some_and(|n| env_steps >= n);
         let done_time = cfg.run.max_seconds.is_some_and(|s| wall >= s);
@@ -254,9 +281,17 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
         cpu_s: shared::sys::process_cpu_seconds(),
         weights_published: 0,
         checkpoint_written: false,
+        faults: Faults::default(),
     };
-    let summary =
-        Summary { checkpoint_written: checkpoints.write_final(&learner, learner.online().params(), frames), ..summary };
+    let summary = Summary {
+        checkpoint_written: checkpoints.write_final(
+            &learner,
+            learner.online().params(),
+            frames,
+            RunProgress { wall_s, ..Default::default() },
+        ),
+        ..summary
+    };
     let summary_path = out.join("summary.json");
     write_json(&summary_path, &summary).map_err(io_err(&summary_path))?;
     if let Some(p) = progress.as_mut() {

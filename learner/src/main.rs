@@ -99,6 +99,12 @@ struct TrainArgs {
     /// Hide the progress display.
     #[arg(long)]
     quiet: bool,
+    /// Continue the run in DIR from its checkpoint.bin, with the config in the checkpoint;
+    /// only --actors, --checkpoint-every, --checkpoint-replay and the stopping flags
+    /// (--episodes, --env-steps, --max-seconds, --until-solved; given, they replace the
+    /// saved ones, and --max-seconds counts from the resume) may be given with it.
+    #[arg(long, value_name = "DIR", conflicts_with = "inline")]
+    resume: Option<PathBuf>,
     #[command(flatten)]
     config: TrainConfig,
     #[command(flatten)]
@@ -110,7 +116,17 @@ fn run() -> Result<ExitCode> {
     let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
     match cli.command {
         Command::Train(mut args) => {
-            if let Some(("train", sub)) = matches.subcommand() {
+            let Some(("train", sub)) = matches.subcommand() else { unreachable!("the train subcommand") };
+            let mut resume = None;
+            if let Some(dir) = args.resume.clone() {
+                match resumed_config(&dir, sub, &mut args) {
+                    Ok(ck) => resume = Some(ck),
+                    Err(e) => {
+                        eprintln!("error: {e}");
+                        return Ok(ExitCode::from(2));
+                    }
+                }
+            } else {
                 args.config.apply_preset(sub);
             }
             if let Err(e) = args.config.validate() {
@@ -143,7 +159,7 @@ fn run() -> Result<ExitCode> {
                     args.distributed.actors,
                     out.display()
                 );
-                let summary = run_learner(&args.config, &args.distributed, &id, &out, !args.quiet)
+                let summary = run_learner(&args.config, &args.distributed, &id, &out, !args.quiet, resume)
                     .with_context(|| format!("learner of run {id} into {}", out.display()))?;
                 (summary, out)
             };
@@ -173,7 +189,7 @@ fn run() -> Result<ExitCode> {
                 args.checkpoint.display().to_string(),
                 args.episodes,
                 ev.mean(),
-                ck.updates
+                ck.learner.updates
             );
             Ok(ExitCode::SUCCESS)
         }
@@ -210,6 +226,75 @@ fn run() -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+/// Flags that may be given with `--resume` (the rest come from the checkpoint).
+const RESUMABLE: &[&str] = &[
+    "resume",
+    "quiet",
+    "actors",
+    "checkpoint_every",
+    "checkpoint_replay",
+    "episodes",
+    "env_steps",
+    "max_seconds",
+    "until_solved",
+];
+
+/// For `train --resume DIR`: loads DIR's checkpoint and puts the run's config (from
+/// the checkpoint, with the flags allowed on a resume applied) into `args`.
+fn resumed_config(dir: &Path, matches: &clap::ArgMatches, args: &mut TrainArgs) -> Result<Checkpoint, String> {
+    let given = |id: &str| matches.value_source(id) == Some(clap::parser::ValueSource::CommandLine);
+    let command = Cli::command();
+    let train = command.find_subcommand("train").expect("the train subcommand");
+    let flags: Vec<String> = train.get_arguments().map(|a| a.get_id().to_string()).collect();
+    if let Some(id) = flags.iter().find(|id| given(id) && !RESUMABLE.contains(&id.as_str())) {
+        return Err(format!(
+            "--{} cannot be given with --resume: the run's checkpoint fixes it (allowed: --actors, \
+             --checkpoint-every, --checkpoint-replay, --episodes, --env-steps, --max-seconds, --until-solved)",
+            id.replace('_', "-")
+        ));
+    }
+    let path = dir.join("checkpoint.bin");
+    if !path.is_file() {
+        return Err(format!(
+            "invalid value '{}' for --resume: no checkpoint.bin in it (expected the directory of a run that \
+             wrote one, every --checkpoint-every seconds and at the end)",
+            dir.display()
+        ));
+    }
+    let ck = Checkpoint::load(&path).map_err(|e| format!("--resume: {e}"))?;
+    let bad = |what: &str| format!("--resume: checkpoint {}: its config {what}", path.display());
+    let saved: serde_json::Value =
+        serde_json::from_str(&ck.config_json).map_err(|e| bad(&format!("is not JSON ({e})")))?;
+    if saved["mode"] != "multiprocess" {
+        return Err(bad("is not of a multi-process run (an --inline run cannot be resumed)"));
+    }
+    let mut config: TrainConfig =
+        serde_json::from_value(saved["train"].clone()).map_err(|e| bad(&format!("has no valid \"train\" ({e})")))?;
+    let mut distributed: DistributedConfig = serde_json::from_value(saved["distributed"].clone())
+        .map_err(|e| bad(&format!("has no valid \"distributed\" ({e})")))?;
+    distributed.run_id = saved["run_id"].as_str().map(str::to_string).or(distributed.run_id);
+    if ["episodes", "env_steps", "max_seconds", "until_solved"].iter().any(|id| given(id)) {
+        let r = &args.config.run;
+        config.run.episodes = r.episodes;
+        config.run.env_steps = r.env_steps;
+        config.run.max_seconds = r.max_seconds;
+        config.run.until_solved = r.until_solved;
+    }
+    if given("checkpoint_every") {
+        config.run.checkpoint_every = args.config.run.checkpoint_every;
+    }
+    if given("checkpoint_replay") {
+        config.run.checkpoint_replay = true;
+    }
+    if given("actors") {
+        distributed.actors = args.distributed.actors;
+    }
+    config.run.out = Some(dir.to_owned());
+    args.config = config;
+    args.distributed = distributed;
+    Ok(ck)
 }
 
 /// Creates `dir` if needed and checks a file can be written in it.

@@ -57,6 +57,30 @@ impl CsvLog {
         Ok(Self { path: path.to_owned(), out, last_flush: Instant::now() })
     }
 
+    /// Opens the log of a run being resumed to go on with it: checks its header,
+    /// keeps the rows up to the first for which `keep` is false (rows written after
+    /// the checkpoint the run goes back to), rewrites it atomically and appends from
+    /// there. Returns the log and the number of rows removed.
+    pub fn resume(path: &Path, header: &str, mut keep: impl FnMut(&str) -> bool) -> io::Result<(Self, u64)> {
+        let text = fs::read_to_string(path)?;
+        let mut lines = text.lines();
+        if lines.next() != Some(header) {
+            let msg = format!("{}: not a log with the header {header:?}", path.display());
+            return Err(io::Error::new(io::ErrorKind::InvalidData, msg));
+        }
+        let rows: Vec<&str> = lines.collect();
+        let kept = rows.iter().position(|r| !keep(r)).unwrap_or(rows.len());
+        let mut bytes = Vec::with_capacity(text.len());
+        for line in std::iter::once(header).chain(rows[..kept].iter().copied()) {
+            bytes.extend_from_slice(line.as_bytes());
+            bytes.push(b'\n');
+        }
+        atomic_write(path, &bytes)?;
+        let file = fs::OpenOptions::new().append(true).open(path)?;
+        let log = Self { path: path.to_owned(), out: BufWriter::new(file), last_flush: Instant::now() };
+        Ok((log, (rows.len() - kept) as u64))
+    }
+
     /// Appends one row (fields already formatted); flushes if the last flush is
     /// [`FLUSH_INTERVAL`] ago.
     pub fn row(&mut self, fields: &[&dyn std::fmt::Display]) -> io::Result<()> {
@@ -120,6 +144,22 @@ impl EvalLog {
         Ok(Self { log: CsvLog::create(path, EVALS_HEADER)?, solve_return, best: None, last: None, solved: None })
     }
 
+    /// Goes on with the `evals.csv` of a resumed run: keeps the evaluations made at
+    /// or before `env_steps` (the checkpoint's), with the best and solving ones as the
+    /// checkpoint recorded them.
+    pub fn resume(
+        path: &Path,
+        solve_return: f64,
+        env_steps: u64,
+        best: Option<f64>,
+        solved: Option<(f64, u64, u64)>,
+    ) -> io::Result<Self> {
+        let at_or_before =
+            |row: &str| row.split(',').nth(1).and_then(|v| v.parse::<u64>().ok()).is_some_and(|s| s <= env_steps);
+        let (log, _) = CsvLog::resume(path, EVALS_HEADER, at_or_before)?;
+        Ok(Self { log, solve_return, best, last: None, solved })
+    }
+
     /// Where the log is.
     pub fn path(&self) -> &Path {
         self.log.path()
@@ -163,6 +203,28 @@ mod tests {
         assert_eq!(fs::read_dir(&dir).unwrap().count(), 1);
         // A write into a missing directory fails and leaves the old file alone.
         assert!(atomic_write(&dir.join("missing/x.json"), b"z").is_err());
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn resume_keeps_rows_up_to_the_checkpoint_and_appends() {
+        let dir = std::env::temp_dir().join(format!("zc-dqn-resume-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("metrics.csv");
+        let mut log = CsvLog::create(&p, "a,b").unwrap();
+        for i in 0..5 {
+            log.row(&[&i, &(i * 10)]).unwrap();
+        }
+        drop(log);
+        let (mut log, removed) = CsvLog::resume(&p, "a,b", |r| r.split(',').next() < Some("3")).unwrap();
+        assert_eq!(removed, 2);
+        log.row(&[&3, &99]).unwrap();
+        drop(log);
+        assert_eq!(fs::read_to_string(&p).unwrap(), "a,b\n0,0\n1,10\n2,20\n3,99\n");
+        // Another header is refused, the file untouched.
+        let e = CsvLog::resume(&p, "x,y", |_| true).unwrap_err();
+        assert!(e.to_string().contains("metrics.csv"), "{e}");
+        assert_eq!(fs::read_to_string(&p).unwrap(), "a,b\n0,0\n1,10\n2,20\n3,99\n");
         fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -53,7 +53,7 @@ impl Batch {
 }
 
 /// Ring buffer of stacked transitions; the oldest is overwritten when full.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ReplayBuffer {
     capacity: usize,
     obs_dim: usize,
@@ -81,6 +81,26 @@ impl ReplayBuffer {
             actions: vec![0; capacity],
             rewards: vec![0.0; capacity],
             dones: vec![false; capacity],
+        }
+    }
+
+    /// Checks a restored buffer (a checkpoint's) holds together: sizes match its
+    /// capacity and `obs_dim`, and its cursors are in range.
+    pub fn check(&self, obs_dim: usize) -> Result<(), String> {
+        let c = self.capacity;
+        let ok = c >= 1
+            && self.obs_dim == obs_dim
+            && self.len <= c
+            && self.head < c
+            && c.checked_mul(obs_dim).is_some_and(|n| self.obs.len() == n && self.next_obs.len() == n)
+            && self.actions.len() == c
+            && self.rewards.len() == c
+            && self.dones.len() == c
+            && self.actions.iter().all(|&a| a < 2);
+        if ok {
+            Ok(())
+        } else {
+            Err(format!("replay buffer does not fit its capacity {c} and observation width {obs_dim}"))
         }
     }
 

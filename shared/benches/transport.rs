@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion, Throughput};
 use shared::transition::Transition;
-use shared::transport::{random_run_id, ActorPorts, Capacity, LearnerPorts, Names};
+use shared::transport::{random_run_id, ActorPorts, BatchHeader, Capacity, LearnerPorts, Names};
 use shared::wire::{Control, WireConfig, MAX_SEND_BATCH};
 
 /// The learner side, on its own thread: serves the actor's connection and drains.
@@ -65,7 +65,10 @@ fn loan_send(c: &mut Criterion) {
                     link.push(black_box(&t)).expect("push");
                 }
                 seq += 1;
-                black_box(link.send(0, seq, seq * n as u64, 0).expect("send"))
+                black_box(
+                    link.send(BatchHeader { actor: 0, incarnation: 1, seq, sent_total: seq * n as u64, flags: 0 })
+                        .expect("send"),
+                )
             })
         });
     }

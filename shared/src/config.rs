@@ -300,6 +300,10 @@ pub struct RunConfig {
     #[arg(long, default_value_t = 60.0, value_name = "S")]
     #[serde(default = "default_checkpoint_every")]
     pub checkpoint_every: f64,
+    /// Checkpoints also hold the replay buffer, so `--resume` goes on with it (bigger files).
+    #[arg(long)]
+    #[serde(default)]
+    pub checkpoint_replay: bool,
     /// Do not stop on --episodes before this many env steps (so a run gives both an
     /// episode budget and an env-step budget).
     #[arg(long, default_value_t = 0, value_name = "N")]

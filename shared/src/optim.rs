@@ -77,6 +77,16 @@ impl Optimizer {
         self.steps
     }
 
+    /// Whether this state is for `num_params` parameters (a restored state is checked
+    /// before use, so a damaged one is refused instead of panicking in [`Self::step`]).
+    pub fn fits(&self, num_params: usize) -> bool {
+        let m_len = match self.spec {
+            OptimizerSpec::Adam { .. } => num_params,
+            OptimizerSpec::Rmsprop { .. } => 0,
+        };
+        self.v.len() == num_params && self.m.len() == m_len
+    }
+
     /// One update of `params` with gradient `grad`.
     ///
     /// # Panics

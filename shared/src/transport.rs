@@ -11,6 +11,7 @@
 
 use std::time::{Duration, Instant};
 
+use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -55,6 +56,9 @@ pub enum TransportError {
     /// The run id cannot be part of a service name.
     #[error("invalid run id {0:?}: use 1 to 64 letters, digits, '-' or '_'")]
     RunId(String),
+    /// A live learner already serves the run id.
+    #[error("another learner is serving run id {0:?}: use another --run-id, or stop that learner")]
+    LearnerExists(String),
     /// SIGINT or SIGTERM arrived while waiting.
     #[error("interrupted by a termination signal")]
     Interrupted,
@@ -103,6 +107,11 @@ impl Names {
     /// The run id.
     pub fn run_id(&self) -> &str {
         &self.run_id
+    }
+
+    /// Prefix of this run's node names: `zcdqn/<run id>/`.
+    pub fn node_prefix(&self) -> String {
+        format!("zcdqn/{}/", self.run_id)
     }
 
     /// Full service name of `leaf`.
@@ -160,6 +169,41 @@ pub fn cleanup_dead_processes() -> Result<u64, TransportError> {
     Ok(node.try_cleanup_dead_nodes().cleanups)
 }
 
+/// A process of this machine's iceoryx2 world found dead and cleaned up.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DeadProcess {
+    /// Its node name (`zcdqn/<run id>/actor-<i>` for an actor of this project).
+    pub name: String,
+    /// Its process id.
+    pub pid: i32,
+}
+
+impl DeadProcess {
+    /// The actor index, if this was an actor of run `names`.
+    pub fn actor_of(&self, names: &Names) -> Option<u32> {
+        self.name.strip_prefix(&names.node_prefix())?.strip_prefix("actor-")?.parse().ok()
+    }
+}
+
+/// Lists the dead nodes, removes their resources and returns them (with the
+/// `cleanups` iceoryx2 counts, so failures are retried at the next call).
+fn cleanup_listing_dead() -> Vec<DeadProcess> {
+    let mut dead = Vec::new();
+    let _ = Node::<Svc>::list(Config::global_config(), |state| {
+        if let NodeState::Dead(view) = state {
+            let (name, pid) = view
+                .details()
+                .as_ref()
+                .map_or((String::new(), 0), |d| (d.name().as_str().to_string(), d.process_id().value()));
+            if view.try_remove_stale_resources().is_ok() {
+                dead.push(DeadProcess { name, pid });
+            }
+        }
+        CallbackProgression::Continue
+    });
+    dead
+}
+
 /// Sizes the learner creates services with.
 #[derive(Debug, Clone, Copy)]
 pub struct Capacity {
@@ -179,7 +223,8 @@ impl Capacity {
 
 /// The learner's ports.
 pub struct LearnerPorts {
-    node: Node<Svc>,
+    /// Owns the ports' lifetime in iceoryx2 (dropping it deregisters this process).
+    _node: Node<Svc>,
     term: TermFlag,
     transitions: Vec<Subscriber<Svc, TransitionBatch, ()>>,
     next: std::cell::Cell<usize>,
@@ -197,12 +242,16 @@ impl std::fmt::Debug for LearnerPorts {
 }
 
 impl LearnerPorts {
-    /// Creates every service of the run. Fails if a live learner already serves this run id.
+    /// Creates (or opens) every service of the run. Fails if a live learner already
+    /// serves this run id.
     ///
-    /// Services that processes killed a moment ago still hold are removed by the
-    /// dead-node cleanup each new node runs; when another process is cleaning the same
-    /// dead nodes concurrently, creation can fail while their files are half gone, so
-    /// it is tried a few times (about a second in all) before giving up.
+    /// The services may still exist: actors that wait for their learner to return
+    /// (`--wait-for-learner`) hold them after a learner was killed, and the dead-node
+    /// cleanup each new node runs has removed the dead learner's ports. So they are
+    /// opened or created, and a publisher already on the config service means a live
+    /// learner. When another process is cleaning the same dead nodes concurrently,
+    /// opening can fail while their files are half gone, so it is tried a few times
+    /// (about a second in all) before giving up.
     pub fn create(names: &Names, cap: Capacity) -> Result<Self, TransportError> {
         const ATTEMPTS: u32 = 5;
         let mut attempt = 1;
@@ -217,7 +266,7 @@ impl LearnerPorts {
     }
 
     fn try_create(names: &Names, cap: Capacity) -> Result<Self, TransportError> {
-        let (node, term) = node("learner")?;
+        let (node, term) = node(&format!("{}learner", names.node_prefix()))?;
         let ports = cap.ports();
         // One transitions service per actor index, read round-robin, so a busy actor
         // cannot starve the others (a subscriber drains its publishers in a fixed order).
@@ -230,8 +279,8 @@ impl LearnerPorts {
                     .max_publishers(2)
                     .max_subscribers(1)
                     .max_nodes(4)
-                    .create()
-                    .map_err(ipc("create transitions service (is another learner using this run id?)"))?
+                    .open_or_create()
+                    .map_err(ipc("open transitions service"))?
                     .subscriber_builder()
                     .buffer_size(cap.batches_in_flight)
                     .create()
@@ -242,22 +291,23 @@ impl LearnerPorts {
             .listener_builder()
             .create()
             .map_err(ipc("create transitions listener"))?;
+        let config = latest_value_service::<WireConfig>(&node, names, leaf::CONFIG, ports)?;
+        if config.dynamic_config().number_of_publishers() > 0 {
+            return Err(TransportError::LearnerExists(names.run_id().to_string()));
+        }
+        let config = config.publisher_builder().create().map_err(ipc("create config publisher"))?;
         let weights = latest_qos(
             node.service_builder(&names.service(leaf::WEIGHTS)?)
                 .publish_subscribe::<[f32]>()
                 .user_header::<WeightsHeader>(),
             ports,
         )
-        .create()
-        .map_err(ipc("create weights service"))?
+        .open_or_create()
+        .map_err(ipc("open weights service"))?
         .publisher_builder()
         .initial_max_slice_len(cap.num_params)
         .create()
         .map_err(ipc("create weights publisher"))?;
-        let config = latest_value_service::<WireConfig>(&node, names, leaf::CONFIG, ports)?
-            .publisher_builder()
-            .create()
-            .map_err(ipc("create config publisher"))?;
         let control = latest_value_service::<Control>(&node, names, leaf::CONTROL, ports)?
             .publisher_builder()
             .create()
@@ -271,7 +321,7 @@ impl LearnerPorts {
             })
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Self {
-            node,
+            _node: node,
             term,
             transitions,
             next: std::cell::Cell::new(0),
@@ -364,9 +414,9 @@ impl LearnerPorts {
         self.term.raised()
     }
 
-    /// Removes resources of dead processes; returns how many nodes were cleaned.
-    pub fn cleanup_dead_nodes(&self) -> u64 {
-        self.node.try_cleanup_dead_nodes().cleanups
+    /// Removes resources of dead processes (of any run: they are dead); returns them.
+    pub fn cleanup_dead_nodes(&self) -> Vec<DeadProcess> {
+        cleanup_listing_dead()
     }
 }
 
@@ -403,8 +453,8 @@ fn latest_value_service<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
     ports: usize,
 ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>, TransportError> {
     latest_qos(node.service_builder(&names.service(name)?).publish_subscribe::<T>(), ports)
-        .create()
-        .map_err(ipc(format!("create {name} service")))
+        .open_or_create()
+        .map_err(ipc(format!("open {name} service")))
 }
 
 /// An actor's ports, in two parts so the transition sink and the weight source
@@ -415,6 +465,21 @@ pub struct ActorPorts {
     pub link: ActorLink,
     /// Weights in.
     pub weights: WeightPorts,
+}
+
+/// What [`ActorLink::send`] writes into a batch's header.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BatchHeader {
+    /// The actor's index.
+    pub actor: u32,
+    /// The actor process's incarnation id.
+    pub incarnation: u64,
+    /// Batch sequence number within the incarnation.
+    pub seq: u64,
+    /// Transitions sent by the incarnation including this batch.
+    pub sent_total: u64,
+    /// `BATCH_*` flags.
+    pub flags: u32,
 }
 
 /// An actor's transition publisher and its view of the learner's control messages.
@@ -477,7 +542,7 @@ impl ActorPorts {
     /// Waits up to `timeout` for the learner of `names`' run, then opens every port
     /// and returns the learner's config.
     pub fn open(names: &Names, index: u32, timeout: Duration) -> Result<(Self, WireConfig), TransportError> {
-        let (node, term) = node(&format!("actor-{index}"))?;
+        let (node, term) = node(&format!("{}actor-{index}", names.node_prefix()))?;
         let start = Instant::now();
         let mut last;
         let no_learner = |last: &str| TransportError::NoLearner {
@@ -624,7 +689,8 @@ impl ActorLink {
 
     /// Sends the pending batch with this header; returns whether the learner got it
     /// (`false`: dropped). An empty final batch is loaned just to carry the header.
-    pub fn send(&mut self, actor: u32, seq: u64, sent_total: u64, flags: u32) -> Result<bool, TransportError> {
+    pub fn send(&mut self, header: BatchHeader) -> Result<bool, TransportError> {
+        let BatchHeader { actor, incarnation, seq, sent_total, flags } = header;
         let mut sample = match self.pending.take() {
             Some(s) => s,
             None => self.transitions.loan().map_err(ipc("loan transition batch"))?,
@@ -634,6 +700,7 @@ impl ActorLink {
         b.actor = actor;
         b.seq = seq;
         b.sent_total = sent_total;
+        b.incarnation = incarnation;
         b.flags = flags;
         let delivered = sample.send().map_err(ipc("send transition batch"))?;
         Ok(delivered > 0)

@@ -18,7 +18,7 @@ use crate::schedule::EpsilonSchedule;
 use crate::transition::Transition;
 
 /// Bumped on any change to these types; peers of another version are refused.
-pub const PROTOCOL_VERSION: u32 = 1;
+pub const PROTOCOL_VERSION: u32 = 2;
 /// Most transitions in one batch sample (`--send-batch` is at most this).
 pub const MAX_SEND_BATCH: usize = 64;
 /// Most layer sizes (input, hidden…, output) a config can describe.
@@ -45,6 +45,10 @@ pub struct TransitionBatch {
     pub seq: u64,
     /// Transitions this actor has sent including this batch.
     pub sent_total: u64,
+    /// Random id of the sending actor process (nonzero), new for every start and
+    /// every reconnect: `seq` and `sent_total` count from 0 within one incarnation,
+    /// so a restarted actor's books never mix with its dead predecessor's.
+    pub incarnation: u64,
     /// The transitions; only the first `count` are meaningful.
     pub items: [Transition; MAX_SEND_BATCH],
 }
@@ -58,6 +62,7 @@ impl Default for TransitionBatch {
             flags: 0,
             seq: 0,
             sent_total: 0,
+            incarnation: 0,
             items: [Transition::default(); MAX_SEND_BATCH],
         }
     }
@@ -164,21 +169,41 @@ pub struct Control {
     pub protocol: u32,
     /// 1: actors flush, send their final batch and exit.
     pub stop: u32,
+    /// Random id of the learner process (nonzero). When it changes, another learner
+    /// (a resumed one) has taken over the run: actors start over with it as new
+    /// incarnations, since its books do not know theirs.
+    pub learner: u64,
     /// Increases with every publish; actors that see it stall conclude the learner is gone.
     pub heartbeat: u64,
     /// Learner updates so far.
     pub updates: u64,
     /// Per actor: the highest `sent_total` the learner has taken in (credit returned).
     pub acked: [u64; MAX_ACTORS],
+    /// Per actor: the incarnation `acked` belongs to (0: none yet). An actor whose
+    /// incarnation is not here has had no credit returned yet.
+    pub incarnation: [u64; MAX_ACTORS],
+    /// Per actor index: env steps the run has taken in from it, over every
+    /// incarnation and resumed part, so a restarted actor goes on with its ε schedule
+    /// where its predecessor stopped.
+    pub steps: [u64; MAX_ACTORS],
 }
 
 impl Default for Control {
     fn default() -> Self {
-        Self { protocol: PROTOCOL_VERSION, stop: 0, heartbeat: 0, updates: 0, acked: [0; MAX_ACTORS] }
+        Self {
+            protocol: PROTOCOL_VERSION,
+            stop: 0,
+            learner: 0,
+            heartbeat: 0,
+            updates: 0,
+            acked: [0; MAX_ACTORS],
+            incarnation: [0; MAX_ACTORS],
+            steps: [0; MAX_ACTORS],
+        }
     }
 }
 
-const _: () = assert!(std::mem::size_of::<TransitionBatch>() == 32 + 72 * MAX_SEND_BATCH);
+const _: () = assert!(std::mem::size_of::<TransitionBatch>() == 40 + 72 * MAX_SEND_BATCH);
 
 #[cfg(test)]
 mod tests {
