@@ -7,6 +7,7 @@
 
 use std::path::{Path, PathBuf};
 
+use bincode::Options;
 use serde::{Deserialize, Serialize};
 use shared::mlp::{Layout, Mlp};
 
@@ -178,7 +179,14 @@ impl Checkpoint {
         if fnv1a(payload) != u64_at(20) {
             return Err(corrupt("checksum mismatch".into()));
         }
-        let ck: Checkpoint = bincode::deserialize(payload).map_err(|e| corrupt(e.to_string()))?;
+        // The payload's own length bounds every allocation, so a damaged length prefix
+        // inside it is an error, not an attempt to allocate terabytes.
+        let ck: Checkpoint = bincode::DefaultOptions::new()
+            .with_fixint_encoding()
+            .allow_trailing_bytes()
+            .with_limit(payload.len() as u64)
+            .deserialize(payload)
+            .map_err(|e| corrupt(e.to_string()))?;
         let layout = Layout::from_sizes(ck.sizes.clone()).map_err(|e| corrupt(e.to_string()))?;
         if layout.fingerprint() != ck.fingerprint {
             return Err(corrupt(format!("layout {layout} does not match its fingerprint")));

@@ -64,6 +64,12 @@ fn bad_flags_exit_2_naming_the_flag() {
         (&["--algo", "sarsa"][..], "--algo"),
         (&["--epsilon-decay", "0.9,0.05"][..], "--epsilon-decay"),
         (&["--updates-per-step", "0"][..], "--updates-per-step"),
+        (&["--buffer", "0"][..], "--buffer"),
+        (&["--batch", "0"][..], "--batch"),
+        (&["--batch=-4"][..], "--batch"),
+        (&["--lr=-0.1"][..], "--lr"),
+        (&["--epsilon=-0.1"][..], "--epsilon"),
+        (&["--env-steps", "0"][..], "--env-steps"),
     ] {
         let mut full = vec!["train", "--inline"];
         full.extend_from_slice(args);
@@ -247,4 +253,34 @@ fn a_checkpoint_that_cannot_be_written_is_reported_not_fatal() {
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(format!("{ok}/summary.json")).unwrap()).unwrap();
     assert_eq!(summary["checkpoint_written"], true);
+}
+
+#[test]
+fn resume_refuses_what_it_cannot_continue_exit_2() {
+    let dir = Dir::new("resume-refused");
+    std::fs::create_dir_all(&dir.0).unwrap();
+    let check = |args: &[&str], needles: &[&str]| {
+        let mut full = vec!["train", "--quiet"];
+        full.extend_from_slice(args);
+        let out = learner(&full);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        for n in needles {
+            assert!(err.contains(n), "{args:?}: expected {n:?} in {err}");
+        }
+        assert!(!err.contains("panicked"), "{err}");
+    };
+    // No checkpoint in the directory.
+    check(&["--resume", dir.s()], &["--resume", "no checkpoint.bin"]);
+    // An inline run has a checkpoint but no actors to go on with.
+    let run = dir.0.join("inline");
+    assert!(short_run(run.to_str().unwrap(), "3").status.success());
+    check(&["--resume", run.to_str().unwrap()], &["--resume", "inline"]);
+    // A flag the checkpoint fixes.
+    check(&["--resume", run.to_str().unwrap(), "--algo", "dqn"], &["--algo", "--resume"]);
+    // A damaged checkpoint.
+    let ck = run.join("checkpoint.bin");
+    let bytes = std::fs::read(&ck).unwrap();
+    std::fs::write(&ck, &bytes[..bytes.len() - 9]).unwrap();
+    check(&["--resume", run.to_str().unwrap()], &["checkpoint", "truncated"]);
 }

@@ -11,6 +11,7 @@
 //! - [`transition`]: [`transition::Transition`], what an actor emits per step.
 //! - [`sys`]: a machine-wide clock, process CPU time, latency percentiles.
 //! - [`config`]: [`config::TrainConfig`], the typed run configuration.
+//! - [`conformance`]: the reader and replayer of CartPole conformance fixtures.
 //!
 //! Data flow: an actor steps a `CartPole`, stacks frames, picks actions with its copy
 //! of the `Mlp` and emits `Transition`s; the learner rebuilds the stacks, trains its
@@ -19,6 +20,7 @@
 
 pub mod cartpole;
 pub mod config;
+pub mod conformance;
 pub mod frames;
 pub mod mlp;
 pub mod optim;

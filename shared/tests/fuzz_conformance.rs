@@ -1,0 +1,61 @@
+//! Fuzzing the conformance reader with proptest: whatever a fixture line holds, the
+//! reader returns a value or an error message, and the replayer takes any state
+//! (NaN and infinities included) without panicking.
+
+use proptest::prelude::*;
+use shared::conformance::{parse_line, replay};
+
+/// JSON-ish lines: fragments of the real format glued at random, so the parser sees
+/// near misses (wrong lengths, wrong types, numbers out of range) and not only noise.
+fn jsonish() -> impl Strategy<Value = String> {
+    let piece = prop_oneof![
+        Just("{".to_string()),
+        Just("}".to_string()),
+        Just("\"state\":".to_string()),
+        Just("\"actions\":".to_string()),
+        Just("[".to_string()),
+        Just("]".to_string()),
+        Just(",".to_string()),
+        Just("null".to_string()),
+        Just("1e309".to_string()),
+        Just("-0.0".to_string()),
+        any::<i64>().prop_map(|v| v.to_string()),
+        any::<f64>().prop_map(|v| format!("{v:e}")),
+        "[a-z\"\\\\]{0,4}",
+    ];
+    prop::collection::vec(piece, 0..24).prop_map(|v| v.concat())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 4000, ..ProptestConfig::default() })]
+
+    #[test]
+    fn arbitrary_text_never_panics(line in any::<String>()) {
+        let _ = parse_line(&line);
+    }
+
+    #[test]
+    fn near_miss_json_is_parsed_or_refused_with_a_message(line in jsonish()) {
+        match parse_line(&line) {
+            Ok((state, actions)) => {
+                prop_assert!(actions.iter().all(|&a| a < 2));
+                let t = replay(state, &actions);
+                prop_assert!(t.states.len() <= actions.len());
+            }
+            Err(e) => prop_assert!(!e.is_empty()),
+        }
+    }
+
+    #[test]
+    fn any_state_replays_without_panicking(
+        state in prop::array::uniform4(prop_oneof![any::<f64>(), Just(f64::NAN), Just(f64::INFINITY), -5.0..5.0f64]),
+        actions in prop::collection::vec(0u32..2, 0..600),
+    ) {
+        let t = replay(state, &actions);
+        // One entry per step taken, at most 500 (truncation), stopping at the end.
+        prop_assert!(t.states.len() <= actions.len().min(500));
+        prop_assert_eq!(t.states.len(), t.rewards.len());
+        let ends = t.terminated.iter().zip(&t.truncated).filter(|(a, b)| **a || **b).count();
+        prop_assert!(ends <= 1);
+    }
+}

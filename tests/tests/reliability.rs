@@ -1,0 +1,285 @@
+//! Faults with real processes: a killed actor, a killed learner, resuming a run,
+//! and the shared memory's permissions. The tests of this file run one at a time (they
+//! time the learner around a kill), each with its own run id and directory.
+
+use std::io::Read;
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use integration_tests::{read_json, unique_run_id, Proc, TempDir};
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn train_sh(args: &[&str]) -> Child {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    Command::new(root.join("scripts/train.sh")).args(args).stderr(Stdio::piped()).spawn().expect("spawn train.sh")
+}
+
+/// Collects a child's stderr on a thread (so it never blocks on a full pipe).
+fn stderr_of(child: &mut Child) -> std::thread::JoinHandle<String> {
+    let mut pipe = child.stderr.take().expect("stderr piped");
+    std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = pipe.read_to_string(&mut s);
+        s
+    })
+}
+
+fn wait_exit(child: &mut Child, timeout: Duration) -> std::process::ExitStatus {
+    let start = Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            return s;
+        }
+        if start.elapsed() > timeout {
+            let _ = child.kill();
+            panic!("still running after {timeout:?}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// Pids of `parent`'s children named `name` whose command line contains `arg`.
+fn children(parent: u32, name: &str, arg: &str) -> Vec<u32> {
+    let out = Command::new("pgrep").args(["-P", &parent.to_string(), "-x", name]).output().unwrap();
+    String::from_utf8_lossy(&out.stdout)
+        .split_whitespace()
+        .filter_map(|p| p.parse().ok())
+        .filter(|p| {
+            let cmd = std::fs::read(format!("/proc/{p}/cmdline")).unwrap_or_default();
+            String::from_utf8_lossy(&cmd).replace('\0', " ").contains(arg)
+        })
+        .collect()
+}
+
+fn sigkill(pid: u32) {
+    assert!(Command::new("kill").args(["-KILL", &pid.to_string()]).status().unwrap().success());
+}
+
+/// metrics.csv rows as (wall_s, episode).
+fn metrics(out: &str) -> Vec<(f64, u64)> {
+    let text = std::fs::read_to_string(Path::new(out).join("metrics.csv")).unwrap_or_default();
+    text.lines()
+        .skip(1)
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            Some((f.first()?.parse().ok()?, f.get(2)?.parse().ok()?))
+        })
+        .collect()
+}
+
+fn wait_for_rows(out: &str, rows: usize, at_least: Duration) {
+    let start = Instant::now();
+    while metrics(out).len() < rows || start.elapsed() < at_least {
+        assert!(start.elapsed() < Duration::from_secs(60), "training did not get going");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// Episode numbers 0, 1, 2, … with none missing or repeated.
+fn assert_episodes_continuous(out: &str) {
+    let eps: Vec<u64> = metrics(out).iter().map(|r| r.1).collect();
+    assert!(!eps.is_empty());
+    for (i, e) in eps.iter().enumerate() {
+        assert_eq!(*e, i as u64, "metrics.csv row {i} has episode {e}");
+    }
+}
+
+fn json_lines(path: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{}: {e}: {l}", path.display())))
+        .collect()
+}
+
+/// The learner's books add up, and every drop is of a process that died.
+fn assert_books_exact(summary: &serde_json::Value) {
+    let n = |k: &str| summary[k].as_u64().unwrap_or_else(|| panic!("{k} in {summary}"));
+    assert_eq!(n("transitions_sent"), n("transitions_received") + n("transitions_dropped"), "{summary}");
+    assert_eq!(n("transitions_dropped"), n("transitions_dropped_by_death"), "{summary}");
+    assert_eq!(n("transitions_received"), n("env_steps"), "{summary}");
+}
+
+#[test]
+fn a_killed_actor_is_restarted_and_rejoins_while_the_learner_trains_on() {
+    let _one = serial();
+    let dir = TempDir::new("actor-kill");
+    let out = dir.join("run");
+    let mut train =
+        train_sh(&["--actors", "2", "--max-seconds", "12", "--checkpoint-every", "0", "--quiet", "--out", &out]);
+    let err = stderr_of(&mut train);
+    wait_for_rows(&out, 30, Duration::from_secs(3));
+    let victim = children(train.id(), "actor", "--index 1");
+    assert_eq!(victim.len(), 1, "actor 1 of train.sh: {victim:?}");
+    let killed_at = metrics(&out).last().unwrap().0;
+    sigkill(victim[0]);
+    let status = wait_exit(&mut train, Duration::from_secs(60));
+    let err = err.join().unwrap();
+    assert!(status.success(), "train.sh failed: {err}");
+    // The supervisor restarted it and the learner noticed both the death and the restart.
+    assert!(err.contains("train.sh: actor 1 exited with status 137; restarting it"), "{err}");
+    assert!(err.contains("learner: actor 1 died") || err.contains("learner: actor 1 restarted"), "{err}");
+    let summary = read_json(&Path::new(&out).join("summary.json"));
+    assert!(summary["actor_restarts"].as_u64() >= Some(1), "{summary}");
+    assert!(summary["actor_deaths"].as_u64() >= Some(1), "{summary}");
+    assert_books_exact(&summary);
+    assert_episodes_continuous(&out);
+    // The learner kept training: no gap of a second between episodes logged around the kill.
+    let rows: Vec<f64> =
+        metrics(&out).iter().map(|r| r.0).filter(|w| (killed_at..killed_at + 3.0).contains(w)).collect();
+    assert!(rows.len() > 5, "few episodes after the kill: {rows:?}");
+    let gap = rows.windows(2).map(|w| w[1] - w[0]).fold(0.0, f64::max);
+    assert!(gap < 1.0, "the learner paused {gap:.2} s around the kill");
+    // The restarted actor joined with the learner's current weights and went on with
+    // its index's ε schedule (the killed one wrote no report).
+    let reports = json_lines(&Path::new(&out).join("actor-1.json"));
+    let last = reports.last().expect("a report of the restarted actor 1");
+    assert!(last["first_policy_version"].as_u64() > Some(0), "{last}");
+    assert!(last["first_step"].as_u64() > Some(0), "{last}");
+}
+
+#[test]
+fn a_killed_learner_is_resumed_and_its_waiting_actors_rejoin_it() {
+    let _one = serial();
+    let dir = TempDir::new("learner-kill");
+    let out = dir.join("run");
+    let mut train = train_sh(&[
+        "--actors",
+        "2",
+        "--wait-for-learner",
+        "30",
+        "--checkpoint-every",
+        "1",
+        "--max-seconds",
+        "8",
+        "--quiet",
+        "--out",
+        &out,
+    ]);
+    let err = stderr_of(&mut train);
+    wait_for_rows(&out, 30, Duration::from_secs(3));
+    let ck = Path::new(&out).join("checkpoint.bin");
+    let start = Instant::now();
+    while !ck.exists() {
+        assert!(start.elapsed() < Duration::from_secs(30), "no checkpoint");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let learner = children(train.id(), "learner", "train");
+    assert_eq!(learner.len(), 1);
+    sigkill(learner[0]);
+    let status = wait_exit(&mut train, Duration::from_secs(90));
+    let err = err.join().unwrap();
+    assert!(status.success(), "train.sh failed: {err}");
+    assert!(err.contains("the learner died (exit 137); resuming it"), "{err}");
+    assert!(err.contains("learner: resuming run"), "{err}");
+    // Both actors noticed and joined the resumed learner (one process each, no restart).
+    assert_eq!(err.matches("joining the learner of run").count(), 2, "{err}");
+    for i in 0..2 {
+        let reports = json_lines(&Path::new(&out).join(format!("actor-{i}.json")));
+        assert_eq!(reports.len(), 1, "actor {i}: {reports:?}");
+        assert_eq!(reports[0]["learner_reconnects"], 1, "{}", reports[0]);
+    }
+    let summary = read_json(&Path::new(&out).join("summary.json"));
+    assert_eq!(summary["learner_resumes"], 1, "{summary}");
+    assert_eq!(summary["transitions_dropped"], 0, "{summary}");
+    assert_eq!(summary["actor_restarts"], 0, "{summary}");
+    assert_books_exact(&summary);
+    // metrics.csv goes on from the checkpoint: every episode once, as many as the run counts.
+    assert_episodes_continuous(&out);
+    assert_eq!(metrics(&out).len() as u64, summary["episodes"].as_u64().unwrap());
+    // The logs' clock goes on too.
+    let walls: Vec<f64> = metrics(&out).iter().map(|r| r.0).collect();
+    assert!(walls.windows(2).all(|w| w[0] <= w[1] + 0.01), "wall clock went back in metrics.csv");
+}
+
+#[test]
+fn train_script_resumes_a_finished_run_and_the_summary_covers_both_parts() {
+    let _one = serial();
+    let dir = TempDir::new("resume");
+    let out = dir.join("run");
+    let mut first =
+        train_sh(&["--actors", "1", "--env-steps", "4000", "--eval-every", "1000", "--quiet", "--out", &out]);
+    let err = stderr_of(&mut first);
+    assert!(wait_exit(&mut first, Duration::from_secs(90)).success(), "{}", err.join().unwrap());
+    let before = read_json(&Path::new(&out).join("summary.json"));
+    // With another actor count and a time budget counted from the resume.
+    let mut second = train_sh(&["--resume", &out, "--actors", "2", "--max-seconds", "3", "--quiet"]);
+    let err = stderr_of(&mut second);
+    assert!(wait_exit(&mut second, Duration::from_secs(90)).success(), "{}", err.join().unwrap());
+    let after = read_json(&Path::new(&out).join("summary.json"));
+    let n = |s: &serde_json::Value, k: &str| s[k].as_u64().unwrap();
+    assert_eq!(n(&after, "learner_resumes"), 1);
+    assert!(n(&after, "updates") > n(&before, "updates"), "{before}\n{after}");
+    assert!(n(&after, "env_steps") > n(&before, "env_steps"));
+    assert!(n(&after, "episodes") > n(&before, "episodes"));
+    assert_eq!(n(&after, "actors"), 2);
+    let (w0, w1) = (before["wall_s"].as_f64().unwrap(), after["wall_s"].as_f64().unwrap());
+    assert!(w1 >= w0 + 2.9, "wall {w0} then {w1}");
+    assert_books_exact(&after);
+    assert_episodes_continuous(&out);
+    assert_eq!(metrics(&out).len() as u64, n(&after, "episodes"));
+    // evals.csv too: the evaluations of both parts, in order.
+    let evals = std::fs::read_to_string(Path::new(&out).join("evals.csv")).unwrap();
+    let steps: Vec<u64> = evals.lines().skip(1).map(|l| l.split(',').nth(1).unwrap().parse().unwrap()).collect();
+    assert!(steps.windows(2).all(|w| w[0] <= w[1]), "{steps:?}");
+    assert!(steps.last() > Some(&n(&before, "env_steps")), "{steps:?}");
+    // A directory without a checkpoint is refused before anything starts.
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let mut bad = train_sh(&["--resume", &empty]);
+    let err = stderr_of(&mut bad);
+    assert_eq!(wait_exit(&mut bad, Duration::from_secs(60)).code(), Some(2));
+    let err = err.join().unwrap();
+    assert!(err.contains("--resume") && err.contains("no checkpoint.bin"), "{err}");
+}
+
+#[test]
+fn shared_memory_of_a_run_is_private_to_its_user() {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    let _one = serial();
+    let dir = TempDir::new("perm");
+    let run_id = unique_run_id("perm");
+    let out = dir.join("run");
+    let since = std::time::SystemTime::now() - Duration::from_secs(1);
+    let learner = Proc::spawn(
+        "learner",
+        &["train", "--run-id", &run_id, "--actors", "1", "--out", &out, "--quiet", "--env-steps", "100000000"],
+    );
+    let actor = Proc::spawn("actor", &["--run-id", &run_id, "--index", "0"]);
+    wait_for_rows(&out, 5, Duration::ZERO);
+    let mut checked = 0;
+    for root in ["/dev/shm", "/tmp/iceoryx2"] {
+        let mut stack = vec![std::path::PathBuf::from(root)];
+        while let Some(p) = stack.pop() {
+            let Ok(entries) = std::fs::read_dir(&p) else { continue };
+            for e in entries.flatten() {
+                let (path, Ok(meta)) = (e.path(), e.metadata()) else { continue };
+                if meta.is_dir() {
+                    stack.push(path);
+                    continue;
+                }
+                let name = path.to_string_lossy().into_owned();
+                // The one machine-wide 16-byte counter iceoryx2 shares between all users.
+                let ours = meta.uid() == unsafe { libc::getuid() } && meta.modified().is_ok_and(|m| m >= since);
+                if !name.contains("iox2_") || name.ends_with(".global_mgmt") || !ours {
+                    continue;
+                }
+                let mode = meta.permissions().mode() & 0o777;
+                assert_eq!(mode & 0o066, 0, "{name} is readable or writable by others: {mode:o}");
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked >= 10, "only {checked} iceoryx2 files of the live run found");
+    learner.interrupt();
+    let (status, _) = learner.wait(Duration::from_secs(30));
+    assert!(status.success());
+    assert!(actor.wait(Duration::from_secs(10)).0.success());
+}
