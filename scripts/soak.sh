@@ -13,7 +13,7 @@
 # DIR/soak.md: kills, actor restarts, learner resumes, transitions sent / received /
 # dropped (and how many of the drops were of actor processes that died), episodes
 # rolled back by learner kills, the learner's RSS at start and end (DIR/rss.csv has
-# it every 5 s), and whether the run solved CartPole. Exits non-zero if the run
+# it every 5 s, drawn in DIR/rss.png), and whether the run solved CartPole. Exits non-zero if the run
 # failed or any transition was dropped other than by a process's death.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -89,7 +89,8 @@ while kill -0 "$train_pid" 2>/dev/null; do
     fi
     next_actor=$(( now + actor_ms ))
   fi
-  if (( now >= next_learner )); then
+  # No learner kill in the last 15 s: the resumed learner must be up to write the summary.
+  if (( now >= next_learner && now + 15000 < t0 + duration_ms )); then
     lp=$(child learner)
     [[ -z "$lp" ]] || { kill -KILL "$lp" 2>/dev/null && learner_kills=$(( learner_kills + 1 )); }
     next_learner=$(( now + learner_ms ))
@@ -173,6 +174,7 @@ EOF
   echo "| solved (first greedy eval >= 475) | $solved (at ${solved_at:-never} env steps) |"
   echo "| final greedy eval | $eval |"
 } >"$out/soak.md"
+target/release/learner plot --run "$out" >/dev/null || echo "soak.sh: could not draw the figures" >&2
 cat "$out/soak.md"
 (( train_status == 0 || train_status == 130 )) || { echo "soak.sh: train.sh failed (exit $train_status); see $log" >&2; exit 1; }
 (( other == 0 )) || { echo "soak.sh: $other transition(s) dropped other than by a process's death" >&2; exit 1; }

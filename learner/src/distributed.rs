@@ -148,10 +148,11 @@ struct Intake {
 }
 
 impl Intake {
-    /// Returns false for a malformed batch (counted and dropped, never trusted).
-    fn ingest(&mut self, b: &TransitionBatch, learner: &mut DqnLearner, wall: f64) -> bool {
+    /// Takes in batch `b`, which came on actor slot `slot`. Returns false for a
+    /// malformed batch (counted and dropped, never trusted).
+    fn ingest(&mut self, slot: usize, b: &TransitionBatch, learner: &mut DqnLearner, wall: f64) -> bool {
         let index = b.actor as usize;
-        let (Some(items), Some(books)) = (b.transitions(), self.books.get_mut(index)) else {
+        let (Some(items), Some(books), true) = (b.transitions(), self.books.get_mut(index), index == slot) else {
             self.malformed += 1;
             return false;
         };
@@ -320,41 +321,19 @@ impl Drop for Evaluator {
     }
 }
 
-/// Runs the learner process into `out` and returns the summary. With `resume` (the
-/// run's last checkpoint) it goes on where that checkpoint left the run: learner
-/// state, counters, ε positions, and metrics.csv / evals.csv cut back to it.
-pub fn run_learner(
+/// The run's logs and where the run stands: fresh ones, or for a resumed run the
+/// learner restored from the checkpoint and metrics.csv / evals.csv cut back to it.
+fn open_logs(
     cfg: &TrainConfig,
-    dist: &DistributedConfig,
-    run_id: &str,
     out: &Path,
-    show_progress: bool,
+    run_id: &str,
+    layout: &Layout,
+    learner: &mut DqnLearner,
     resume: Option<Checkpoint>,
-) -> Result<Summary, LearnerError> {
-    cfg.validate()?;
-    dist.validate()?;
-    let layout = cfg.network.layout()?;
-    let frames = cfg.network.frames;
-    let seed = cfg.run.seed;
-    let wire = wire_config(cfg, dist, &layout)?;
-    std::fs::create_dir_all(out).map_err(io_err(out))?;
-    let config_path = out.join("config.json");
-    write_json(
-        &config_path,
-        &serde_json::json!({
-            "train": cfg, "distributed": dist, "run_id": run_id, "layout": layout.sizes(),
-            "epsilon": if cfg.exploration.epsilon_apex { serde_json::json!({"kind": "apex", "base": APEX_BASE, "alpha": APEX_ALPHA}) } else { serde_json::to_value(cfg.exploration.schedule()?).unwrap_or_default() },
-            "mode": "multiprocess",
-        }),
-    )
-    .map_err(io_err(&config_path))?;
+) -> Result<(CsvLog, EvalLog, RunProgress), LearnerError> {
     let metrics_path = out.join("metrics.csv");
     let evals_path = out.join("evals.csv");
-
-    let online = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(derive_seed(seed, LEARNER_STREAM)));
-    let mut learner = DqnLearner::new(&cfg.dqn, frames, online, derive_seed(seed, LEARNER_STREAM + 7));
-    // A resumed run: the learner as checkpointed, the logs cut back to the checkpoint.
-    let (metrics, mut evals, prior) = match resume {
+    Ok(match resume {
         None => (
             CsvLog::create(&metrics_path, METRICS_HEADER).map_err(io_err(&metrics_path))?,
             EvalLog::create(&evals_path, cfg.run.solve_return).map_err(io_err(&evals_path))?,
@@ -386,12 +365,49 @@ pub fn run_learner(
             };
             eprintln!(
                 "learner: resuming run {run_id} at {} updates, {env_steps} env steps, {episodes} episodes \
-                 ({removed} episode(s) logged after that checkpoint removed from metrics.csv)",
+                     ({removed} episode(s) logged after that checkpoint removed from metrics.csv)",
                 learner.updates()
             );
             (metrics, evals, prior)
         }
-    };
+    })
+}
+
+/// Runs the learner process into `out` and returns the summary. With `resume` (the
+/// run's last checkpoint) it goes on where that checkpoint left the run: learner
+/// state, counters, ε positions, and metrics.csv / evals.csv cut back to it.
+pub fn run_learner(
+    cfg: &TrainConfig,
+    dist: &DistributedConfig,
+    run_id: &str,
+    out: &Path,
+    show_progress: bool,
+    resume: Option<Checkpoint>,
+) -> Result<Summary, LearnerError> {
+    cfg.validate()?;
+    dist.validate()?;
+    let layout = cfg.network.layout()?;
+    let frames = cfg.network.frames;
+    let seed = cfg.run.seed;
+    let wire = wire_config(cfg, dist, &layout)?;
+    std::fs::create_dir_all(out).map_err(io_err(out))?;
+    let config_path = out.join("config.json");
+    write_json(
+        &config_path,
+        &serde_json::json!({
+            "train": cfg, "distributed": dist, "run_id": run_id, "layout": layout.sizes(),
+            "epsilon": if cfg.exploration.epsilon_apex { serde_json::json!({"kind": "apex", "base": APEX_BASE, "alpha": APEX_ALPHA}) } else { serde_json::to_value(cfg.exploration.schedule()?).unwrap_or_default() },
+            "mode": "multiprocess",
+        }),
+    )
+    .map_err(io_err(&config_path))?;
+
+    let online = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(derive_seed(seed, LEARNER_STREAM)));
+    let mut learner = DqnLearner::new(&cfg.dqn, frames, online, derive_seed(seed, LEARNER_STREAM + 7));
+    // A resumed run: the learner as checkpointed, the logs cut back to the checkpoint.
+    let (metrics, mut evals, prior) = open_logs(cfg, out, run_id, &layout, &mut learner, resume)?;
+    let metrics_path = metrics.path().to_owned();
+    let evals_path = evals.path().to_owned();
     let names = Names::new(run_id)?;
     // An actor blocked for credit sends its partial batch, so a window can span more
     // samples than window / send batch; never more than one per transition.
@@ -458,7 +474,7 @@ pub fn run_learner(
                 break;
             }
             let mut any = false;
-            let received = ports.receive(|b| any = intake.ingest(b, &mut learner, wall))?;
+            let received = ports.receive(|slot, b| any = intake.ingest(slot, b, &mut learner, wall))?;
             if !received {
                 break;
             }
@@ -587,8 +603,8 @@ pub fn run_learner(
         ports.publish_control(&control)?;
         ports.wake_actors()?;
         let wall = wall0 + start.elapsed().as_secs_f64();
-        while ports.receive(|b| {
-            intake.ingest(b, &mut learner, wall);
+        while ports.receive(|slot, b| {
+            intake.ingest(slot, b, &mut learner, wall);
         })? {}
         let waiting = intake.books.iter().filter_map(|b| b.last()).filter(|b| b.final_sent.is_none()).count();
         if waiting == 0 || drain_start.elapsed() >= Duration::from_secs(3) {

@@ -35,7 +35,8 @@ enum Command {
     Train(Box<TrainArgs>),
     /// Greedy evaluation of a checkpoint: prints the mean return.
     Eval(EvalArgs),
-    /// Draw learning_curve.png (return per episode, running mean, mean ± std) from a run's metrics.csv.
+    /// Draw learning_curve.png (return per episode, running mean, mean ± std) from a run's metrics.csv
+    /// (and rss.png from a soak's rss.csv).
     Plot(PlotArgs),
     /// Report of an actor-count sweep: DIR/scaling.{csv,md,png} and broadcast.csv from DIR/<mode>-<n>/.
     Scaling(ScalingArgs),
@@ -223,6 +224,13 @@ fn run() -> Result<ExitCode> {
         Command::Plot(args) => {
             let png = plot_run(&args.run, args.window)?;
             println!("{}", png.display());
+            // A soak's memory record (scripts/soak.sh), if there is one.
+            let rss = args.run.join("rss.csv");
+            if rss.exists() {
+                let png = args.run.join("rss.png");
+                learner::plot::rss_curve(&rss, &png, "Learner memory during the soak")?;
+                println!("{}", png.display());
+            }
             Ok(ExitCode::SUCCESS)
         }
     }

@@ -168,6 +168,61 @@ pub(crate) fn draw_legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::Coor
         .map_err(|e| e.to_string())
 }
 
+/// Draws `out` (PNG) from a soak's `rss.csv` (`t_s,learner_pid,rss_kb`): the learner's
+/// resident memory over time, one colour per learner process (a resume starts a new one).
+pub fn rss_curve(csv: &Path, out: &Path, title: &str) -> Result<(), ReportError> {
+    let text = std::fs::read_to_string(csv).map_err(ReportError::io(csv))?;
+    let fmt = |problem: String| ReportError::Format { path: csv.to_owned(), problem };
+    let mut lines = text.lines();
+    if lines.next() != Some("t_s,learner_pid,rss_kb") {
+        return Err(fmt("expected the header t_s,learner_pid,rss_kb".into()));
+    }
+    // (pid, points) per learner process, in order.
+    let mut parts: Vec<(u64, Vec<(f64, f64)>)> = Vec::new();
+    for (i, l) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let f: Vec<&str> = l.split(',').collect();
+        let num = |k: usize| f.get(k).and_then(|v| v.parse::<f64>().ok());
+        let (Some(t), Some(pid)) = (num(0), num(1)) else {
+            return Err(fmt(format!("line {}: expected numbers in {l:?}", i + 2)));
+        };
+        // A sample taken as the process went away has no RSS; skip it.
+        let Some(kb) = num(2) else { continue };
+        match parts.last_mut() {
+            Some((p, pts)) if *p == pid as u64 => pts.push((t / 60.0, kb / 1024.0)),
+            _ => parts.push((pid as u64, vec![(t / 60.0, kb / 1024.0)])),
+        }
+    }
+    let all = parts.iter().flat_map(|(_, p)| p.iter());
+    let (t_max, mib_max) = all.fold((1.0f64, 1.0f64), |(t, m), &(x, y)| (t.max(x), m.max(y)));
+    let draw_err = |e: String| ReportError::Draw { path: out.to_owned(), problem: e };
+    let _ = register_font("sans-serif", FontStyle::Normal, FONT);
+    let root = BitMapBackend::new(out, (1000, 480)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| draw_err(e.to_string()))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(56)
+        .build_cartesian_2d(0f64..t_max, 0f64..mib_max * 1.2)
+        .map_err(|e| draw_err(e.to_string()))?;
+    chart
+        .configure_mesh()
+        .x_desc("minutes")
+        .y_desc("learner RSS (MiB)")
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| draw_err(e.to_string()))?;
+    for (k, (_, pts)) in parts.iter().enumerate() {
+        let color = Palette99::pick(k).stroke_width(2);
+        let series =
+            chart.draw_series(LineSeries::new(pts.iter().copied(), color)).map_err(|e| draw_err(e.to_string()))?;
+        let name = if k == 0 { "learner".to_string() } else { format!("learner after resume {k}") };
+        series.label(name).legend(move |(x, y)| PathElement::new([(x, y), (x + 18, y)], Palette99::pick(k)));
+    }
+    draw_legend(&mut chart, SeriesLabelPosition::LowerRight).map_err(draw_err)?;
+    root.present().map_err(|e| draw_err(e.to_string()))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -193,6 +248,23 @@ mod tests {
         assert!(e.contains("line 2"), "{e}");
         std::fs::write(&p, "a,b\n").unwrap();
         assert!(read_returns(&p).unwrap_err().to_string().contains("\"return\""));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn draws_a_soak_memory_record_and_refuses_other_files() {
+        let dir = std::env::temp_dir().join(format!("zc-dqn-rss-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("rss.csv");
+        // Two learner processes; a sample without RSS (process gone) is skipped.
+        std::fs::write(&p, "t_s,learner_pid,rss_kb\n5,10,12000\n10,10,12100\n15,11,\n20,11,11900\n").unwrap();
+        let png = dir.join("rss.png");
+        rss_curve(&p, &png, "test").unwrap();
+        assert!(std::fs::metadata(&png).unwrap().len() > 1000);
+        std::fs::write(&p, "t,pid\n1,2\n").unwrap();
+        assert!(matches!(rss_curve(&p, &png, "test"), Err(ReportError::Format { .. })));
+        std::fs::write(&p, "t_s,learner_pid,rss_kb\nx,1,2\n").unwrap();
+        assert!(rss_curve(&p, &png, "test").unwrap_err().to_string().contains("line 2"));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

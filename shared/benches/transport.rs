@@ -39,7 +39,7 @@ fn learner_thread(names: Names, stop: Arc<AtomicBool>, ready: mpsc::Sender<()>) 
         let mut got = 0u64;
         while !stop.load(Ordering::Relaxed) {
             learner.serve_late_joiners().expect("serve");
-            while learner.receive(|b| got += u64::from(b.count)).expect("receive") {}
+            while learner.receive(|_, b| got += u64::from(b.count)).expect("receive") {}
             learner.wait_for_data(Duration::from_micros(200)).expect("wait");
         }
         got

@@ -374,15 +374,16 @@ impl LearnerPorts {
         (0..self.control_ev.len()).try_for_each(|i| self.wake_actor(i))
     }
 
-    /// Hands the next batch sample, if any, to `f` (read in place from shared memory),
-    /// taking actors in turn. Returns whether there was one.
-    pub fn receive(&self, f: impl FnOnce(&TransitionBatch)) -> Result<bool, TransportError> {
+    /// Hands the next batch sample, if any, to `f` with the index of the actor slot
+    /// (`transitions/<i>`) it came on (read in place from shared memory), taking
+    /// actors in turn. Returns whether there was one.
+    pub fn receive(&self, f: impl FnOnce(usize, &TransitionBatch)) -> Result<bool, TransportError> {
         let n = self.transitions.len();
         for k in 0..n {
             let i = (self.next.get() + k) % n;
             if let Some(sample) = self.transitions[i].receive().map_err(ipc("receive transitions"))? {
                 self.next.set((i + 1) % n);
-                f(sample.payload());
+                f(i, sample.payload());
                 return Ok(true);
             }
         }

@@ -283,3 +283,66 @@ fn shared_memory_of_a_run_is_private_to_its_user() {
     assert!(status.success());
     assert!(actor.wait(Duration::from_secs(10)).0.success());
 }
+
+#[test]
+fn soak_script_reports_exact_books_under_kills() {
+    let _one = serial();
+    let dir = TempDir::new("soak");
+    let out = dir.join("soak");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    let res = Command::new(root.join("scripts/soak.sh"))
+        .args(["--minutes", "0.5", "--actor-kill-every", "4", "--learner-kill-every", "7", "--out", &out])
+        .args(["--", "--checkpoint-every", "2"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&res.stderr);
+    assert!(res.status.success(), "soak.sh failed: {err}");
+    let soak = read_json(&Path::new(&out).join("soak.json"));
+    let n = |k: &str| soak[k].as_u64().unwrap_or_else(|| panic!("{k} in {soak}"));
+    assert!(n("actor_kills") >= 3, "{soak}");
+    assert_eq!(n("actor_restarts"), n("actor_kills"), "every killed actor was restarted: {soak}");
+    assert_eq!(n("learner_kills"), 2, "{soak}");
+    assert_eq!(n("learner_resumes"), 2, "{soak}");
+    assert_eq!(n("transitions_dropped_otherwise"), 0, "{soak}");
+    assert_eq!(n("transitions_sent"), n("transitions_received") + n("transitions_dropped"), "{soak}");
+    assert!(n("learner_rss_kb_start") > 0 && n("learner_rss_kb_end") > 0, "{soak}");
+    assert_episodes_continuous(&out);
+    for f in ["soak.md", "rss.csv", "rss.png", "learning_curve.png"] {
+        assert!(Path::new(&out).join(f).exists(), "no {f}");
+    }
+}
+
+#[test]
+fn malformed_batches_on_the_wire_are_counted_and_dropped() {
+    use shared::transition::Transition;
+    use shared::transport::{ActorPorts, BatchHeader, Names};
+    let _one = serial();
+    let dir = TempDir::new("malformed");
+    let run_id = unique_run_id("malformed");
+    let out = dir.join("run");
+    let learner = Proc::spawn(
+        "learner",
+        &["train", "--run-id", &run_id, "--actors", "1", "--out", &out, "--quiet", "--env-steps", "3000"],
+    );
+    // A rogue writer on actor slot 1: a batch without an incarnation id, then one that
+    // claims to be from actor 40, whose slot the learner never made.
+    let names = Names::new(&run_id).unwrap();
+    let (ports, _) = ActorPorts::open(&names, 1, Duration::from_secs(30)).unwrap();
+    let mut link = ports.link;
+    let t = Transition { step: 0, ..Default::default() };
+    for (actor, incarnation) in [(1, 0), (40, 7)] {
+        link.push(&t).unwrap();
+        assert!(link.send(BatchHeader { actor, incarnation, seq: 0, sent_total: 1, flags: 0 }).unwrap());
+    }
+    let actor = Proc::spawn("actor", &["--run-id", &run_id, "--index", "0"]);
+    let (status, _) = learner.wait(Duration::from_secs(90));
+    assert!(status.success());
+    assert!(actor.wait(Duration::from_secs(10)).0.success());
+    drop(link);
+    let summary = read_json(&Path::new(&out).join("summary.json"));
+    assert_eq!(summary["malformed_batches"], 2, "{summary}");
+    // Neither was taken in or counted as sent: the books are the real actor's alone.
+    assert_eq!(summary["actors"], 1, "{summary}");
+    assert_books_exact(&summary);
+    assert_eq!(summary["transitions_dropped"], 0, "{summary}");
+}
