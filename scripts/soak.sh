@@ -13,8 +13,9 @@
 # DIR/soak.md: kills, actor restarts, learner resumes, transitions sent / received /
 # dropped (and how many of the drops were of actor processes that died), episodes
 # rolled back by learner kills, the learner's RSS at start and end (DIR/rss.csv has
-# it every 5 s, drawn in DIR/rss.png), and whether the run solved CartPole. Exits non-zero if the run
-# failed or any transition was dropped other than by a process's death.
+# it every 5 s, drawn in DIR/rss.png), and whether the run solved CartPole. Exits
+# non-zero if the run failed or any transition was dropped other than by a process's
+# death.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
