@@ -268,6 +268,12 @@ impl LearnerPorts {
     fn try_create(names: &Names, cap: Capacity) -> Result<Self, TransportError> {
         let (node, term) = node(&format!("{}learner", names.node_prefix()))?;
         let ports = cap.ports();
+        // A live learner publishes the config: check that first, before taking any port.
+        let config = latest_value_service::<WireConfig>(&node, names, leaf::CONFIG, ports)?;
+        if config.dynamic_config().number_of_publishers() > 0 {
+            return Err(TransportError::LearnerExists(names.run_id().to_string()));
+        }
+        let config = config.publisher_builder().create().map_err(ipc("create config publisher"))?;
         // One transitions service per actor index, read round-robin, so a busy actor
         // cannot starve the others (a subscriber drains its publishers in a fixed order).
         let transitions = (0..ports)
@@ -291,11 +297,6 @@ impl LearnerPorts {
             .listener_builder()
             .create()
             .map_err(ipc("create transitions listener"))?;
-        let config = latest_value_service::<WireConfig>(&node, names, leaf::CONFIG, ports)?;
-        if config.dynamic_config().number_of_publishers() > 0 {
-            return Err(TransportError::LearnerExists(names.run_id().to_string()));
-        }
-        let config = config.publisher_builder().create().map_err(ipc("create config publisher"))?;
         let weights = latest_qos(
             node.service_builder(&names.service(leaf::WEIGHTS)?)
                 .publish_subscribe::<[f32]>()

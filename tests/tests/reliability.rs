@@ -346,3 +346,35 @@ fn malformed_batches_on_the_wire_are_counted_and_dropped() {
     assert_books_exact(&summary);
     assert_eq!(summary["transitions_dropped"], 0, "{summary}");
 }
+
+#[test]
+fn a_second_learner_for_a_live_run_id_is_refused_and_the_first_is_untouched() {
+    let _one = serial();
+    let dir = TempDir::new("dup");
+    let run_id = unique_run_id("dup");
+    let (first, second) = (dir.join("first"), dir.join("second"));
+    let learner = Proc::spawn(
+        "learner",
+        &["train", "--run-id", &run_id, "--actors", "1", "--out", &first, "--quiet", "--env-steps", "4000"],
+    );
+    let start = Instant::now();
+    while !Path::new(&first).join("config.json").exists() {
+        assert!(start.elapsed() < Duration::from_secs(30), "the first learner did not start");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let res = integration_tests::run(
+        "learner",
+        &["train", "--run-id", &run_id, "--actors", "1", "--out", &second, "--quiet", "--env-steps", "4000"],
+    );
+    let err = String::from_utf8_lossy(&res.stderr);
+    assert!(!res.status.success(), "a second learner started for a live run id");
+    assert!(err.contains("another learner is serving run id") && !err.contains("panicked"), "{err}");
+    // The first one still serves its actor to the end.
+    let actor = Proc::spawn("actor", &["--run-id", &run_id, "--index", "0"]);
+    assert!(learner.wait(Duration::from_secs(90)).0.success());
+    assert!(actor.wait(Duration::from_secs(10)).0.success());
+    let summary = read_json(&Path::new(&first).join("summary.json"));
+    assert_eq!(summary["transitions_dropped"], 0, "{summary}");
+    assert!(summary["env_steps"].as_u64() >= Some(4000), "{summary}");
+}
