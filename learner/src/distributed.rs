@@ -391,6 +391,17 @@ pub fn run_learner(
     let seed = cfg.run.seed;
     let wire = wire_config(cfg, dist, &layout)?;
     std::fs::create_dir_all(out).map_err(io_err(out))?;
+
+    let online = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(derive_seed(seed, LEARNER_STREAM)));
+    let mut learner = DqnLearner::new(&cfg.dqn, frames, online, derive_seed(seed, LEARNER_STREAM + 7));
+    let names = Names::new(run_id)?;
+    // An actor blocked for credit sends its partial batch, so a window can span more
+    // samples than window / send batch; never more than one per transition.
+    let batches_in_flight = dist.actor_window() as usize + 2;
+    let ports = LearnerPorts::create(
+        &names,
+        Capacity { actors: dist.actors as usize, num_params: layout.num_params(), batches_in_flight },
+    )?;
     let config_path = out.join("config.json");
     write_json(
         &config_path,
@@ -401,21 +412,11 @@ pub fn run_learner(
         }),
     )
     .map_err(io_err(&config_path))?;
-
-    let online = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(derive_seed(seed, LEARNER_STREAM)));
-    let mut learner = DqnLearner::new(&cfg.dqn, frames, online, derive_seed(seed, LEARNER_STREAM + 7));
-    // A resumed run: the learner as checkpointed, the logs cut back to the checkpoint.
+    // A resumed run: the learner as checkpointed, the logs cut back to the checkpoint
+    // (only once the ports exist, so a run that cannot start leaves its logs alone).
     let (metrics, mut evals, prior) = open_logs(cfg, out, run_id, &layout, &mut learner, resume)?;
     let metrics_path = metrics.path().to_owned();
     let evals_path = evals.path().to_owned();
-    let names = Names::new(run_id)?;
-    // An actor blocked for credit sends its partial batch, so a window can span more
-    // samples than window / send batch; never more than one per transition.
-    let batches_in_flight = dist.actor_window() as usize + 2;
-    let ports = LearnerPorts::create(
-        &names,
-        Capacity { actors: dist.actors as usize, num_params: layout.num_params(), batches_in_flight },
-    )?;
     ports.publish_config(&wire)?;
     ports.publish_weights(learner.updates(), layout.fingerprint(), learner.online().params())?;
     let mut control = Control { updates: learner.updates(), learner: rand::random::<u64>() | 1, ..Control::default() };

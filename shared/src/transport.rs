@@ -204,6 +204,11 @@ fn cleanup_listing_dead() -> Vec<DeadProcess> {
     dead
 }
 
+/// What the learner adds when an existing service of its run id does not fit it.
+const EXISTING: &str = " (if this run id's services still exist, held by actors of an earlier learner that wait for \
+                        it with --wait-for-learner, they were made for that learner's --actors and --window: use \
+                        the same values, or stop those actors)";
+
 /// Sizes the learner creates services with.
 #[derive(Debug, Clone, Copy)]
 pub struct Capacity {
@@ -286,7 +291,7 @@ impl LearnerPorts {
                     .max_subscribers(1)
                     .max_nodes(4)
                     .open_or_create()
-                    .map_err(ipc("open transitions service"))?
+                    .map_err(ipc(format!("open transitions service{EXISTING}")))?
                     .subscriber_builder()
                     .buffer_size(cap.batches_in_flight)
                     .create()
@@ -304,7 +309,7 @@ impl LearnerPorts {
             ports,
         )
         .open_or_create()
-        .map_err(ipc("open weights service"))?
+        .map_err(ipc(format!("open weights service{EXISTING}")))?
         .publisher_builder()
         .initial_max_slice_len(cap.num_params)
         .create()
@@ -434,7 +439,7 @@ fn event(
         .max_listeners(ports)
         .max_nodes(ports + 4)
         .open_or_create()
-        .map_err(ipc(format!("open event service {name}")))
+        .map_err(ipc(format!("open event service {name}{EXISTING}")))
 }
 
 /// The QoS every latest-value service (config, control, weights) uses: history 1 so
@@ -456,7 +461,7 @@ fn latest_value_service<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
 ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>, TransportError> {
     latest_qos(node.service_builder(&names.service(name)?).publish_subscribe::<T>(), ports)
         .open_or_create()
-        .map_err(ipc(format!("open {name} service")))
+        .map_err(ipc(format!("open {name} service{EXISTING}")))
 }
 
 /// An actor's ports, in two parts so the transition sink and the weight source
