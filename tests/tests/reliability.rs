@@ -204,8 +204,18 @@ fn train_script_resumes_a_finished_run_and_the_summary_covers_both_parts() {
     let _one = serial();
     let dir = TempDir::new("resume");
     let out = dir.join("run");
-    let mut first =
-        train_sh(&["--actors", "1", "--env-steps", "4000", "--eval-every", "1000", "--quiet", "--out", &out]);
+    let mut first = train_sh(&[
+        "--actors",
+        "1",
+        "--env-steps",
+        "4000",
+        "--eval-every",
+        "1000",
+        "--checkpoint-replay",
+        "--quiet",
+        "--out",
+        &out,
+    ]);
     let err = stderr_of(&mut first);
     assert!(wait_exit(&mut first, Duration::from_secs(90)).success(), "{}", err.join().unwrap());
     let before = read_json(&Path::new(&out).join("summary.json"));
@@ -220,6 +230,13 @@ fn train_script_resumes_a_finished_run_and_the_summary_covers_both_parts() {
     assert!(n(&after, "env_steps") > n(&before, "env_steps"));
     assert!(n(&after, "episodes") > n(&before, "episodes"));
     assert_eq!(n(&after, "actors"), 2);
+    // The replay buffer came back with the checkpoint (--checkpoint-replay): the resumed
+    // learner trained on every new transition at once, with no refill before it.
+    assert_eq!(
+        n(&after, "updates") - n(&before, "updates"),
+        n(&after, "env_steps") - n(&before, "env_steps"),
+        "{before}\n{after}"
+    );
     let (w0, w1) = (before["wall_s"].as_f64().unwrap(), after["wall_s"].as_f64().unwrap());
     assert!(w1 >= w0 + 2.9, "wall {w0} then {w1}");
     assert_books_exact(&after);
@@ -377,4 +394,33 @@ fn a_second_learner_for_a_live_run_id_is_refused_and_the_first_is_untouched() {
     let summary = read_json(&Path::new(&first).join("summary.json"));
     assert_eq!(summary["transitions_dropped"], 0, "{summary}");
     assert!(summary["env_steps"].as_u64() >= Some(4000), "{summary}");
+}
+
+#[test]
+fn an_actor_waiting_for_a_learner_that_never_returns_gives_up_saying_so() {
+    let _one = serial();
+    let dir = TempDir::new("no-return");
+    let run_id = unique_run_id("no-return");
+    let out = dir.join("run");
+    let mut learner = Proc::spawn(
+        "learner",
+        &["train", "--run-id", &run_id, "--actors", "1", "--out", &out, "--quiet", "--env-steps", "100000000"],
+    );
+    let mut actor = Command::new(integration_tests::bin("actor"))
+        .args(["--run-id", &run_id, "--index", "0", "--wait-for-learner", "2"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let err = stderr_of(&mut actor);
+    wait_for_rows(&out, 5, Duration::ZERO);
+    learner.child.kill().unwrap();
+    let _ = learner.child.wait();
+    // 1.5 s to notice, 2 s of waiting, and slack for a loaded machine.
+    let status = wait_exit(&mut actor, Duration::from_secs(20));
+    let err = err.join().unwrap();
+    assert!(!status.success());
+    assert!(err.contains("waiting up to 2.0s"), "{err}");
+    assert!(err.contains("no learner for run id") && !err.contains("panicked"), "{err}");
+    assert!(integration_tests::run("actor", &["--cleanup"]).status.success());
 }
