@@ -174,6 +174,11 @@ impl Actor {
         Ok(())
     }
 
+    /// Layout of the policy network.
+    pub fn layout(&self) -> &shared::mlp::Layout {
+        self.policy.layout()
+    }
+
     /// Version of the weights in use.
     pub fn policy_version(&self) -> u64 {
         self.policy_version

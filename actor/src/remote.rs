@@ -284,7 +284,7 @@ pub fn run_remote(run_id: &str, index: u32, expect: &Expect, opts: &RemoteOption
 
 /// What outlives one connection to a learner.
 struct Persist {
-    actor: Option<(Actor, Layout)>,
+    actor: Option<Actor>,
     latencies: Latencies,
     first_join: bool,
 }
@@ -308,7 +308,7 @@ fn session(
     let (ports, cfg) = ActorPorts::open(names, index, connect_timeout)?;
     let ActorPorts { mut link, weights: mut weight_ports } = ports;
     let layout = check(&cfg, expect)?;
-    if let Some((_, old)) = &state.actor {
+    if let Some(old) = state.actor.as_ref().map(Actor::layout) {
         if *old != layout {
             let (ours, theirs) = (old.to_string(), layout.to_string());
             return Err(ActorError::Mismatch { what: "layout of the returned learner", ours, theirs });
@@ -316,9 +316,9 @@ fn session(
     }
     let schedule =
         cfg.schedule_for(index).ok_or_else(|| ActorError::Malformed(format!("schedule kind {}", cfg.schedule_kind)))?;
-    let (actor, _) = state.actor.get_or_insert_with(|| {
+    let actor = state.actor.get_or_insert_with(|| {
         let policy = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(0));
-        (Actor::new(index, cfg.seed, cfg.frames as usize, policy, schedule), layout.clone())
+        Actor::new(index, cfg.seed, cfg.frames as usize, policy, schedule)
     });
     let fingerprint = layout.fingerprint();
     let latencies = std::mem::take(&mut state.latencies);
@@ -340,13 +340,13 @@ fn session(
         }
         link.wait_for_control(Duration::from_millis(10))?;
     };
-    if state.first_join {
-        report.first_policy_version = actor.policy_version();
-        report.first_step = joined.steps.get(index as usize).copied().unwrap_or(0);
-    }
     // Go on with this index's ε schedule where the run left it (a restart, a resumed
     // learner), on a fresh episode; a first start of a fresh run changes nothing.
     let position = joined.steps.get(index as usize).copied().unwrap_or(0);
+    if state.first_join {
+        report.first_policy_version = actor.policy_version();
+        report.first_step = position;
+    }
     if position > 0 || !state.first_join {
         actor.rejoin(position);
     }

@@ -52,19 +52,9 @@ pub struct RunProgress {
     pub transitions_sent: u64,
     /// Transitions taken in.
     pub transitions_received: u64,
-    /// Of the sent ones not taken in, those of actor processes that died.
-    pub transitions_dropped_by_death: u64,
-    /// Actor processes that replaced one of the same index.
-    pub actor_restarts: u64,
-    /// Actor processes found dead.
-    pub actor_deaths: u64,
-    /// Transitions refused because they were the rest of an actor's time with a
-    /// learner that a resumed one replaced.
-    pub stale_transitions: u64,
-    /// Times the run was resumed.
-    pub learner_resumes: u64,
-    /// Episodes logged after the checkpoint a resume went back to (removed from metrics.csv).
-    pub episodes_rolled_back: u64,
+    /// Restarts, deaths, resumes and what they cost, over all parts (what
+    /// `summary.json` reports).
+    pub faults: crate::inline::Faults,
     /// Greedy evaluations done (the next one's seed stream follows).
     pub evals_done: u64,
     /// Best periodic evaluation so far.

@@ -214,19 +214,6 @@ impl Intake {
         true
     }
 
-    /// Reports the actors of this run among processes found dead (the books count a
-    /// death when a new process replaces the dead one, or at the end).
-    fn note_dead(&self, dead: &[shared::transport::DeadProcess], names: &Names) {
-        for d in dead {
-            if let Some(i) = d.actor_of(names) {
-                eprintln!(
-                    "learner: actor {i} died (pid {}); its shared-memory resources were removed, training goes on",
-                    d.pid
-                );
-            }
-        }
-    }
-
     fn mean_return_20(&self) -> f64 {
         self.last20.mean()
     }
@@ -252,11 +239,27 @@ impl Intake {
             actor_steps: self.steps[..used].to_vec(),
             transitions_sent: prior.transitions_sent + sent,
             transitions_received: prior.transitions_received + received,
-            transitions_dropped_by_death: prior.transitions_dropped_by_death + dropped_by_death,
-            actor_restarts: prior.actor_restarts + self.restarts,
-            actor_deaths: prior.actor_deaths + deaths,
-            stale_transitions: prior.stale_transitions + self.stale_transitions,
+            faults: Faults {
+                transitions_dropped_by_death: prior.faults.transitions_dropped_by_death + dropped_by_death,
+                actor_restarts: prior.faults.actor_restarts + self.restarts,
+                actor_deaths: prior.faults.actor_deaths + deaths,
+                stale_transitions: prior.faults.stale_transitions + self.stale_transitions,
+                ..prior.faults.clone()
+            },
             ..prior.clone()
+        }
+    }
+}
+
+/// Reports the actors of this run among processes found dead (the books count a death
+/// when a new process replaces the dead one, or at the end).
+fn report_dead(dead: &[shared::transport::DeadProcess], names: &Names) {
+    for d in dead {
+        if let Some(i) = d.actor_of(names) {
+            eprintln!(
+                "learner: actor {i} died (pid {}); its shared-memory resources were removed, training goes on",
+                d.pid
+            );
         }
     }
 }
@@ -358,11 +361,12 @@ fn open_logs(
             let p = ck.progress;
             let evals = EvalLog::resume(&evals_path, cfg.run.solve_return, env_steps, p.best_eval, p.solved)
                 .map_err(io_err(&evals_path))?;
-            let prior = RunProgress {
-                learner_resumes: p.learner_resumes + 1,
-                episodes_rolled_back: p.episodes_rolled_back + removed,
-                ..p
+            let faults = Faults {
+                learner_resumes: p.faults.learner_resumes + 1,
+                episodes_rolled_back: p.faults.episodes_rolled_back + removed,
+                ..p.faults.clone()
             };
+            let prior = RunProgress { faults, ..p };
             eprintln!(
                 "learner: resuming run {run_id} at {} updates, {env_steps} env steps, {episodes} episodes \
                      ({removed} episode(s) logged after that checkpoint removed from metrics.csv)",
@@ -582,7 +586,7 @@ pub fn run_learner(
         if last_cleanup.elapsed() >= Duration::from_secs(1) {
             // A dead actor holds nothing the others need (credit is per actor), so
             // training goes on; its shared-memory resources are removed here.
-            intake.note_dead(&ports.cleanup_dead_nodes(), &names);
+            report_dead(&ports.cleanup_dead_nodes(), &names);
             last_cleanup = Instant::now();
         }
         // 7. Nothing to do: sleep until an actor wakes us (half its window used) or
@@ -613,7 +617,7 @@ pub fn run_learner(
         }
         ports.wait_for_data(Duration::from_millis(20))?;
     }
-    intake.note_dead(&ports.cleanup_dead_nodes(), &names);
+    report_dead(&ports.cleanup_dead_nodes(), &names);
     // Pay the updates the drained transitions earned, so the replay ratio holds exactly.
     if !collect_only {
         learner.train_pending();
@@ -663,14 +667,7 @@ pub fn run_learner(
         cpu_s: train_cpu,
         weights_published: run.weights_published,
         checkpoint_written: false,
-        faults: Faults {
-            actor_restarts: run.actor_restarts,
-            actor_deaths: run.actor_deaths,
-            transitions_dropped_by_death: run.transitions_dropped_by_death,
-            learner_resumes: run.learner_resumes,
-            stale_transitions: run.stale_transitions,
-            episodes_rolled_back: run.episodes_rolled_back,
-        },
+        faults: run.faults.clone(),
     };
     let summary =
         Summary { checkpoint_written: checkpoints.write_final(&learner, policy.params(), frames, run), ..summary };

@@ -125,8 +125,9 @@ pub struct Summary {
     pub faults: Faults,
 }
 
-/// Crashes, restarts and resumes of a multi-process run, over all its parts.
-#[derive(Debug, Clone, Default, Serialize)]
+/// Crashes, restarts and resumes of a multi-process run, over all its parts (kept in
+/// each checkpoint, so a resumed run goes on counting).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, serde::Deserialize)]
 pub struct Faults {
     /// Actor processes that took over an index from an earlier one that had sent to
     /// the same learner process (a restart, as the learner saw it).
