@@ -185,8 +185,8 @@ impl DeadProcess {
     }
 }
 
-/// Lists the dead nodes, removes their resources and returns them (with the
-/// `cleanups` iceoryx2 counts, so failures are retried at the next call).
+/// Lists the dead nodes, removes their resources and returns those removed (one whose
+/// removal failed, e.g. while another process cleans it, is left for the next call).
 fn cleanup_listing_dead() -> Vec<DeadProcess> {
     let mut dead = Vec::new();
     let _ = Node::<Svc>::list(Config::global_config(), |state| {
