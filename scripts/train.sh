@@ -4,6 +4,7 @@
 #
 #   scripts/train.sh [--actors N] [--max-restarts N] [learner train flags...]
 #   scripts/train.sh --resume DIR [--actors N] [--max-seconds S] [...]
+#   scripts/train.sh --remote-actors R --listen tcp/0.0.0.0:PORT [--actors L] [...]
 #
 # Builds release binaries if needed, starts `learner train` (all flags but --actors,
 # --max-restarts and --wait-for-learner are passed to it) and N `actor --run-id ID
@@ -24,6 +25,12 @@
 # crashed) is resumed from its last checkpoint the same way (same backoff and limit)
 # while the actors wait for it. Exits non-zero if the learner failed or an actor
 # could not be kept running.
+# Remote actors: --remote-actors R --listen ENDPOINT runs L local actors (--actors,
+# default 0 then) and expects R more on other hosts: the learner serves L + R, and
+# `bridge --listen ENDPOINT` (built with the `remote` feature) hands actor hosts the
+# indices from L up. On each actor host run
+#   scripts/remote_actors.sh --connect tcp/THIS_HOST:PORT --actors N
+# (the counts of all hosts adding up to R). The bridge's report is DIR/bridge.json.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -33,6 +40,8 @@ out=""
 resume=""
 max_restarts=5
 stop_given=0
+remote=""
+listen=""
 args=()
 actor_args=()
 while [[ $# -gt 0 ]]; do
@@ -43,6 +52,10 @@ while [[ $# -gt 0 ]]; do
     --max-restarts=*) max_restarts=${1#*=}; shift ;;
     --wait-for-learner) actor_args+=(--wait-for-learner "${2:?--wait-for-learner needs seconds}"); shift 2 ;;
     --wait-for-learner=*) actor_args+=(--wait-for-learner "${1#*=}"); shift ;;
+    --remote-actors) remote=${2:?--remote-actors needs a number}; shift 2 ;;
+    --remote-actors=*) remote=${1#*=}; shift ;;
+    --listen) listen=${2:?--listen needs tcp/ADDRESS:PORT}; shift 2 ;;
+    --listen=*) listen=${1#*=}; shift ;;
     --resume) resume=${2:?--resume needs a run directory}; shift 2 ;;
     --resume=*) resume=${1#*=}; shift ;;
     --run-id) run_id=${2:?--run-id needs a value}; shift 2 ;;
@@ -59,7 +72,16 @@ while [[ $# -gt 0 ]]; do
   esac
 done
 usage_error() { echo "train.sh: $*" >&2; exit 2; }
-if [[ -n "$actors" ]] && { ! [[ "$actors" =~ ^[0-9]+$ ]] || (( actors < 1 )); }; then
+if [[ -n "$remote" ]]; then
+  [[ "$remote" =~ ^[0-9]+$ ]] && (( remote >= 1 )) ||
+    usage_error "invalid value '$remote' for --remote-actors: a whole number >= 1"
+  [[ -n "$listen" ]] || usage_error "--remote-actors needs --listen tcp/ADDRESS:PORT (where actor hosts connect)"
+  [[ -z "$resume" ]] || usage_error "--remote-actors cannot be combined with --resume yet"
+  actors=${actors:-0}
+  [[ "$actors" =~ ^[0-9]+$ ]] || usage_error "invalid value '$actors' for --actors: a whole number >= 0"
+elif [[ -n "$listen" ]]; then
+  usage_error "--listen needs --remote-actors R (how many actors run on other hosts)"
+elif [[ -n "$actors" ]] && { ! [[ "$actors" =~ ^[0-9]+$ ]] || (( actors < 1 )); }; then
   usage_error "invalid value '$actors' for --actors: a whole number >= 1"
 fi
 if ! [[ "$max_restarts" =~ ^[0-9]+$ ]]; then
@@ -87,18 +109,23 @@ else
   learner_args+=(--run-id "$run_id" --out "$out")
 fi
 actors=${actors:-2}
-[[ -n "$resume" ]] || learner_args+=(--actors "$actors")
+[[ -n "$resume" ]] || learner_args+=(--actors "$(( actors + ${remote:-0} ))")
 
-cargo build --release -q -p learner -p actor
+if [[ -n "$remote" ]]; then
+  cargo build --release -q -p learner -p actor -p bridge --features bridge/remote
+else
+  cargo build --release -q -p learner -p actor
+fi
 bin=target/release
 
 learner_pid=""
 declare -a apid=() restarts=() due=() started=()
 stable_ms=60000
 now_ms() { local t=${EPOCHREALTIME/./}; echo $(( t / 1000 )); }
+bridge_pid=""
 alive_pids() {
   local p
-  for p in "$learner_pid" "${apid[@]}"; do [[ -n "$p" ]] && kill -0 "$p" 2>/dev/null && echo "$p"; done
+  for p in "$learner_pid" "$bridge_pid" "${apid[@]}"; do [[ -n "$p" ]] && kill -0 "$p" 2>/dev/null && echo "$p"; done
   return 0
 }
 stop_all() {
@@ -126,6 +153,12 @@ start_actor() {
 
 "$bin/learner" train "${learner_args[@]}" "${args[@]}" &
 learner_pid=$!
+if [[ -n "$remote" ]]; then
+  "$bin/bridge" --listen "$listen" --run-id "$run_id" --first-index "$actors" --report "$out/bridge.json" &
+  bridge_pid=$!
+  echo "train.sh: waiting for $remote remote actor(s); on each actor host run:" \
+    "scripts/remote_actors.sh --connect tcp/THIS_HOST:${listen##*:} --actors N" >&2
+fi
 for ((i = 0; i < actors; i++)); do
   [[ -n "$resume" ]] || : >"$out/actor-$i.json"
   restarts[i]=0
@@ -169,6 +202,15 @@ while [[ -z "$fatal" ]]; do
     "$bin/learner" train --resume "$out" "${quiet[@]}" &
     learner_pid=$!
     learner_started=$(now_ms)
+  fi
+  if [[ -n "$bridge_pid" ]] && ! kill -0 "$bridge_pid" 2>/dev/null; then
+    s=0
+    wait "$bridge_pid" || s=$?
+    bridge_pid=""
+    if (( s != 0 )); then
+      fatal="the bridge for remote actors failed (exit $s); see its message above"
+      status=$s
+    fi
   fi
   for ((i = 0; i < actors; i++)); do
     p=${apid[i]}
@@ -222,6 +264,7 @@ stop_all
 for ((i = 0; i < actors; i++)); do
   [[ -n "${apid[i]}" ]] && { wait "${apid[i]}" || true; }
 done
+[[ -z "$bridge_pid" ]] || wait "$bridge_pid" || true
 (( total_restarts == 0 )) || echo "train.sh: restarted actors $total_restarts time(s)" >&2
 (( learner_restarts == 0 )) || echo "train.sh: resumed the learner $learner_restarts time(s)" >&2
 cleanup_shm

@@ -21,6 +21,7 @@
 pub mod cartpole;
 pub mod config;
 pub mod conformance;
+pub mod files;
 pub mod frames;
 pub mod mlp;
 pub mod optim;

@@ -347,8 +347,7 @@ impl LearnerPorts {
 
     /// Publishes the weights: one copy into shared memory.
     pub fn publish_weights(&self, version: u64, fingerprint: u64, params: &[f32]) -> Result<(), TransportError> {
-        let mut sample = self.weights.loan_slice_uninit(params.len()).map_err(ipc("loan weights"))?;
-        *sample.user_header_mut() = WeightsHeader {
+        let header = WeightsHeader {
             protocol: PROTOCOL_VERSION,
             _pad: 0,
             version,
@@ -356,6 +355,14 @@ impl LearnerPorts {
             len: params.len() as u64,
             publish_ns: crate::sys::monotonic_ns(),
         };
+        self.republish_weights(&header, params)
+    }
+
+    /// Publishes weights under a header made elsewhere (a bridge passes the learner's
+    /// on unchanged, publish time included).
+    pub fn republish_weights(&self, header: &WeightsHeader, params: &[f32]) -> Result<(), TransportError> {
+        let mut sample = self.weights.loan_slice_uninit(params.len()).map_err(ipc("loan weights"))?;
+        *sample.user_header_mut() = *header;
         let sample = sample.write_from_slice(params);
         sample.send().map_err(ipc("send weights"))?;
         Ok(())
@@ -550,64 +557,8 @@ impl ActorPorts {
     /// and returns the learner's config.
     pub fn open(names: &Names, index: u32, timeout: Duration) -> Result<(Self, WireConfig), TransportError> {
         let (node, term) = node(&format!("{}actor-{index}", names.node_prefix()))?;
-        let start = Instant::now();
-        let mut last;
-        let no_learner = |last: &str| TransportError::NoLearner {
-            run_id: names.run_id().to_string(),
-            waited: start.elapsed(),
-            last: last.to_string(),
-        };
-        // The learner creates the services; until then `open` fails.
-        let config_sub = loop {
-            let svc =
-                latest_qos(node.service_builder(&names.service(leaf::CONFIG)?).publish_subscribe::<WireConfig>(), 1)
-                    .open();
-            match svc {
-                Ok(svc) => break svc.subscriber_builder().create().map_err(ipc("create config subscriber"))?,
-                Err(e) => last = format!("{e:?}"),
-            }
-            if start.elapsed() >= timeout {
-                return Err(no_learner(&last));
-            }
-            if term.raised() {
-                return Err(TransportError::Interrupted);
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        };
-        let config = loop {
-            config_sub.update_connections().map_err(ipc("connect config"))?;
-            if let Some(s) = config_sub.receive().map_err(ipc("receive config"))? {
-                break *s.payload();
-            }
-            if start.elapsed() >= timeout {
-                return Err(no_learner("the config service exists but holds no config"));
-            }
-            if term.raised() {
-                return Err(TransportError::Interrupted);
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        };
-        if config.protocol != PROTOCOL_VERSION {
-            return Err(TransportError::Protocol { ours: PROTOCOL_VERSION, theirs: config.protocol });
-        }
-        let weights = latest_qos(
-            node.service_builder(&names.service(leaf::WEIGHTS)?)
-                .publish_subscribe::<[f32]>()
-                .user_header::<WeightsHeader>(),
-            1,
-        )
-        .open()
-        .map_err(ipc("open weights service"))?
-        .subscriber_builder()
-        .create()
-        .map_err(ipc("create weights subscriber"))?;
-        let control =
-            latest_qos(node.service_builder(&names.service(leaf::CONTROL)?).publish_subscribe::<Control>(), 1)
-                .open()
-                .map_err(ipc("open control service"))?
-                .subscriber_builder()
-                .create()
-                .map_err(ipc("create control subscriber"))?;
+        let (config_sub, config) = wait_for_config(&node, &term, names, timeout)?;
+        let (weights, control) = open_readers(&node, names)?;
         let control_ev = node
             .service_builder(&names.service(&format!("{}/{index}", leaf::CONTROL_EV))?)
             .event()
@@ -619,34 +570,8 @@ impl ActorPorts {
             .listener_builder()
             .create()
             .map_err(ipc("create control listener"))?;
-        let transitions = node
-            .service_builder(&names.service(&format!("{}/{index}", leaf::TRANSITIONS))?)
-            .publish_subscribe::<TransitionBatch>()
-            .enable_safe_overflow(false)
-            .subscriber_max_buffer_size(1)
-            .max_publishers(1)
-            .max_subscribers(1)
-            .max_nodes(1)
-            .open()
-            .map_err(ipc(format!(
-                "open transitions service of actor {index} (is --index below the learner's --actors + 4?)"
-            )))?
-            .publisher_builder()
-            .backpressure_strategy(BackpressureStrategy::DiscardData)
-            .create()
-            .map_err(ipc("create transitions publisher"))?;
-        transitions.update_connections().map_err(ipc("connect transitions"))?;
-        let transitions_ev = node
-            .service_builder(&names.service(leaf::TRANSITIONS_EV)?)
-            .event()
-            .max_notifiers(1)
-            .max_listeners(1)
-            .max_nodes(1)
-            .open()
-            .map_err(ipc("open transitions events"))?
-            .notifier_builder()
-            .create()
-            .map_err(ipc("create transitions notifier"))?;
+        let transitions = open_transitions_publisher(&node, names, index)?;
+        let transitions_ev = open_transitions_notifier(&node, names)?;
         drop(config_sub);
         let link = ActorLink {
             _node: node,
@@ -658,7 +583,7 @@ impl ActorPorts {
             pending: None,
             last_control: None,
         };
-        Ok((Self { link, weights: WeightPorts { weights } }, config))
+        Ok((Self { link, weights }, config))
     }
 }
 
@@ -723,4 +648,203 @@ impl ActorLink {
     pub fn termination_requested(&self) -> bool {
         self.term.raised()
     }
+}
+
+/// What a bridge on the learner's host reads: the learner's config, weights and
+/// control, as one more reader beside the actors (no actor index, no credit).
+pub struct LearnerView {
+    _node: Node<Svc>,
+    term: TermFlag,
+    config: WireConfig,
+    control: Subscriber<Svc, Control, ()>,
+    /// Weights in.
+    pub weights: WeightPorts,
+}
+
+impl std::fmt::Debug for LearnerView {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("LearnerView")
+    }
+}
+
+impl LearnerView {
+    /// Waits up to `timeout` for the learner of `names`' run, then subscribes to its
+    /// config, weights and control.
+    pub fn open(names: &Names, timeout: Duration) -> Result<Self, TransportError> {
+        let (node, term) = node(&format!("{}bridge", names.node_prefix()))?;
+        let (config_sub, config) = wait_for_config(&node, &term, names, timeout)?;
+        drop(config_sub);
+        let (weights, control) = open_readers(&node, names)?;
+        Ok(Self { _node: node, term, config, control, weights })
+    }
+
+    /// The learner's config.
+    pub fn config(&self) -> &WireConfig {
+        &self.config
+    }
+
+    /// The newest control message published since the last call, if any.
+    pub fn poll_control(&self) -> Result<Option<Control>, TransportError> {
+        let mut newest = None;
+        while let Some(s) = self.control.receive().map_err(ipc("receive control"))? {
+            newest = Some(*s.payload());
+        }
+        Ok(newest)
+    }
+
+    /// Whether SIGINT or SIGTERM arrived.
+    pub fn termination_requested(&self) -> bool {
+        self.term.raised()
+    }
+}
+
+/// A bridge's stand-in for one remote actor on the learner's host: it publishes that
+/// actor's batches, byte for byte as they came, on `transitions/<index>`. Its node is
+/// named like the actor's, so the learner reports the actor dead if the bridge dies.
+pub struct BridgeSlot {
+    _node: Node<Svc>,
+    transitions: Publisher<Svc, TransitionBatch, ()>,
+    transitions_ev: Notifier<Svc>,
+}
+
+impl std::fmt::Debug for BridgeSlot {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("BridgeSlot")
+    }
+}
+
+impl BridgeSlot {
+    /// Opens actor slot `index` of the learner's run (the learner must be up).
+    pub fn open(names: &Names, index: u32) -> Result<Self, TransportError> {
+        let (node, _) = node(&format!("{}actor-{index}", names.node_prefix()))?;
+        let transitions = open_transitions_publisher(&node, names, index)?;
+        let transitions_ev = open_transitions_notifier(&node, names)?;
+        Ok(Self { _node: node, transitions, transitions_ev })
+    }
+
+    /// Publishes `batch` unchanged; returns whether the learner got it.
+    pub fn forward(&self, batch: &TransitionBatch) -> Result<bool, TransportError> {
+        let sample = self.transitions.loan_uninit().map_err(ipc("loan transition batch"))?;
+        let delivered = sample.write_payload(*batch).send().map_err(ipc("send transition batch"))?;
+        Ok(delivered > 0)
+    }
+
+    /// Wakes the learner if it is waiting for data.
+    pub fn wake_learner(&self) -> Result<(), TransportError> {
+        self.transitions_ev.notify().map_err(ipc("notify transitions"))?;
+        Ok(())
+    }
+}
+
+/// A reader's weights and control subscribers (an actor's, or a bridge's).
+fn open_readers(
+    node: &Node<Svc>,
+    names: &Names,
+) -> Result<(WeightPorts, Subscriber<Svc, Control, ()>), TransportError> {
+    let weights = latest_qos(
+        node.service_builder(&names.service(leaf::WEIGHTS)?)
+            .publish_subscribe::<[f32]>()
+            .user_header::<WeightsHeader>(),
+        1,
+    )
+    .open()
+    .map_err(ipc("open weights service"))?
+    .subscriber_builder()
+    .create()
+    .map_err(ipc("create weights subscriber"))?;
+    let control = latest_qos(node.service_builder(&names.service(leaf::CONTROL)?).publish_subscribe::<Control>(), 1)
+        .open()
+        .map_err(ipc("open control service"))?
+        .subscriber_builder()
+        .create()
+        .map_err(ipc("create control subscriber"))?;
+    Ok((WeightPorts { weights }, control))
+}
+
+fn open_transitions_publisher(
+    node: &Node<Svc>,
+    names: &Names,
+    index: u32,
+) -> Result<Publisher<Svc, TransitionBatch, ()>, TransportError> {
+    let transitions = node
+        .service_builder(&names.service(&format!("{}/{index}", leaf::TRANSITIONS))?)
+        .publish_subscribe::<TransitionBatch>()
+        .enable_safe_overflow(false)
+        .subscriber_max_buffer_size(1)
+        .max_publishers(1)
+        .max_subscribers(1)
+        .max_nodes(1)
+        .open()
+        .map_err(ipc(format!(
+            "open transitions service of actor {index} (is --index below the learner's --actors + 4?)"
+        )))?
+        .publisher_builder()
+        .backpressure_strategy(BackpressureStrategy::DiscardData)
+        .create()
+        .map_err(ipc("create transitions publisher"))?;
+    transitions.update_connections().map_err(ipc("connect transitions"))?;
+    Ok(transitions)
+}
+
+fn open_transitions_notifier(node: &Node<Svc>, names: &Names) -> Result<Notifier<Svc>, TransportError> {
+    node.service_builder(&names.service(leaf::TRANSITIONS_EV)?)
+        .event()
+        .max_notifiers(1)
+        .max_listeners(1)
+        .max_nodes(1)
+        .open()
+        .map_err(ipc("open transitions events"))?
+        .notifier_builder()
+        .create()
+        .map_err(ipc("create transitions notifier"))
+}
+
+/// Waits up to `timeout` for the learner of `names`' run to publish its config;
+/// returns the subscriber (drop it once every other port is open) and the config.
+fn wait_for_config(
+    node: &Node<Svc>,
+    term: &TermFlag,
+    names: &Names,
+    timeout: Duration,
+) -> Result<(Subscriber<Svc, WireConfig, ()>, WireConfig), TransportError> {
+    let start = Instant::now();
+    let mut last;
+    let no_learner = |last: &str| TransportError::NoLearner {
+        run_id: names.run_id().to_string(),
+        waited: start.elapsed(),
+        last: last.to_string(),
+    };
+    // The learner creates the services; until then `open` fails.
+    let config_sub = loop {
+        let svc =
+            latest_qos(node.service_builder(&names.service(leaf::CONFIG)?).publish_subscribe::<WireConfig>(), 1).open();
+        match svc {
+            Ok(svc) => break svc.subscriber_builder().create().map_err(ipc("create config subscriber"))?,
+            Err(e) => last = format!("{e:?}"),
+        }
+        if start.elapsed() >= timeout {
+            return Err(no_learner(&last));
+        }
+        if term.raised() {
+            return Err(TransportError::Interrupted);
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let config = loop {
+        config_sub.update_connections().map_err(ipc("connect config"))?;
+        if let Some(s) = config_sub.receive().map_err(ipc("receive config"))? {
+            break *s.payload();
+        }
+        if start.elapsed() >= timeout {
+            return Err(no_learner("the config service exists but holds no config"));
+        }
+        if term.raised() {
+            return Err(TransportError::Interrupted);
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    if config.protocol != PROTOCOL_VERSION {
+        return Err(TransportError::Protocol { ours: PROTOCOL_VERSION, theirs: config.protocol });
+    }
+    Ok((config_sub, config))
 }

@@ -30,7 +30,7 @@ pub const BATCH_FINAL: u32 = 1;
 
 /// Up to [`MAX_SEND_BATCH`] transitions of one actor, written in place into shared memory.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("zcdqn::TransitionBatch")]
 pub struct TransitionBatch {
     /// [`PROTOCOL_VERSION`] of the sender.
@@ -204,6 +204,60 @@ impl Default for Control {
 }
 
 const _: () = assert!(std::mem::size_of::<TransitionBatch>() == 40 + 72 * MAX_SEND_BATCH);
+const _: () = assert!(std::mem::size_of::<WeightsHeader>() == 40);
+const _: () = assert!(std::mem::size_of::<WireConfig>() == 136);
+const _: () = assert!(std::mem::size_of::<Control>() == 32 + 3 * 8 * MAX_ACTORS);
+
+/// A wire type whose bytes can be sent as they are to another process of the same
+/// byte order (a bridge carries them across hosts this way: no second schema).
+///
+/// # Safety
+/// The type is `#[repr(C)]`, has no padding bytes (the size asserts above check that
+/// the fields add up), and every bit pattern of its bytes is a valid value (only
+/// integers, floats and arrays of them).
+pub unsafe trait Plain: Copy + 'static {
+    /// Its bytes as they lie in memory.
+    fn as_bytes(&self) -> &[u8] {
+        // SAFETY: `Self` has no padding (trait contract), so all its bytes are initialized.
+        unsafe { std::slice::from_raw_parts((self as *const Self).cast::<u8>(), std::mem::size_of::<Self>()) }
+    }
+
+    /// A value from the first `size_of::<Self>()` bytes of `bytes` (any alignment),
+    /// or `None` if there are fewer.
+    fn read_from(bytes: &[u8]) -> Option<Self> {
+        let bytes = bytes.get(..std::mem::size_of::<Self>())?;
+        // SAFETY: the length is checked above, `read_unaligned` needs no alignment, and
+        // every bit pattern is a valid `Self` (trait contract).
+        Some(unsafe { std::ptr::read_unaligned(bytes.as_ptr().cast::<Self>()) })
+    }
+}
+
+// SAFETY: for all four: `#[repr(C)]`, integer/float fields only, sizes asserted above.
+unsafe impl Plain for TransitionBatch {}
+unsafe impl Plain for WeightsHeader {}
+unsafe impl Plain for WireConfig {}
+unsafe impl Plain for Control {}
+
+/// Bytes of a batch's header (everything before `items`).
+pub const BATCH_HEADER_BYTES: usize = std::mem::offset_of!(TransitionBatch, items);
+
+impl TransitionBatch {
+    /// The bytes that matter: the header and the first `count` transitions (`None` if
+    /// `count` is beyond the payload).
+    pub fn used_bytes(&self) -> Option<&[u8]> {
+        let n = BATCH_HEADER_BYTES + std::mem::size_of_val(self.transitions()?);
+        Some(&self.as_bytes()[..n])
+    }
+
+    /// A batch from [`Self::used_bytes`] (the transitions not sent are zero), or `None`
+    /// if the bytes are not a header plus exactly `count` transitions.
+    pub fn from_used_bytes(bytes: &[u8]) -> Option<Self> {
+        let mut full = [0u8; std::mem::size_of::<TransitionBatch>()];
+        full.get_mut(..bytes.len())?.copy_from_slice(bytes);
+        let b = Self::read_from(&full)?;
+        (b.used_bytes()?.len() == bytes.len()).then_some(b)
+    }
+}
 
 #[cfg(test)]
 mod tests {
@@ -243,5 +297,30 @@ mod tests {
         assert!((epsilon - 0.4f64.powi(8)).abs() < 1e-15);
         assert!(WireConfig { num_sizes: 17, ..cfg }.layout().is_none());
         assert!(WireConfig { schedule_kind: 9, ..cfg }.schedule_for(0).is_none());
+        assert_eq!(WireConfig::read_from(cfg.as_bytes()), Some(cfg));
+        assert_eq!(WireConfig::read_from(&cfg.as_bytes()[1..]), None);
+    }
+
+    #[test]
+    fn batch_bytes_round_trip_trimmed_to_count() {
+        let t = Transition { policy_version: 7, step: 3, reward: 1.0, action: 1, ..Default::default() };
+        let mut b =
+            TransitionBatch { count: 2, seq: 5, sent_total: 9, incarnation: 11, actor: 1, ..Default::default() };
+        b.items[0] = t;
+        b.items[1] = Transition { step: 4, ..t };
+        let bytes = b.used_bytes().unwrap();
+        assert_eq!(bytes.len(), BATCH_HEADER_BYTES + 2 * 72);
+        let back = TransitionBatch::from_used_bytes(bytes).unwrap();
+        assert_eq!(back.transitions(), b.transitions());
+        assert_eq!((back.seq, back.sent_total, back.incarnation, back.actor), (5, 9, 11, 1));
+        // A count that does not match the length, or a count beyond the payload, is refused.
+        assert!(TransitionBatch::from_used_bytes(&bytes[..bytes.len() - 1]).is_none());
+        let mut lying = bytes.to_vec();
+        lying[8..12].copy_from_slice(&3u32.to_ne_bytes());
+        assert!(TransitionBatch::from_used_bytes(&lying).is_none());
+        lying[8..12].copy_from_slice(&1000u32.to_ne_bytes());
+        assert!(TransitionBatch::from_used_bytes(&lying).is_none());
+        let too_long = vec![0u8; std::mem::size_of::<TransitionBatch>() + 1];
+        assert!(TransitionBatch::from_used_bytes(&too_long).is_none());
     }
 }

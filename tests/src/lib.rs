@@ -138,3 +138,34 @@ impl Drop for Proc {
         }
     }
 }
+
+/// Collects a child's stderr on a thread (so it never blocks on a full pipe).
+///
+/// # Panics
+/// If the child's stderr was not piped.
+pub fn stderr_of(child: &mut std::process::Child) -> std::thread::JoinHandle<String> {
+    let mut pipe = child.stderr.take().expect("stderr piped");
+    std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = std::io::Read::read_to_string(&mut pipe, &mut s);
+        s
+    })
+}
+
+/// Waits up to `timeout` for `child` to exit.
+///
+/// # Panics
+/// On timeout, after killing it.
+pub fn wait_exit(child: &mut std::process::Child, timeout: std::time::Duration) -> std::process::ExitStatus {
+    let start = std::time::Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().expect("try_wait") {
+            return s;
+        }
+        if start.elapsed() > timeout {
+            let _ = child.kill();
+            panic!("still running after {timeout:?}");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+}

@@ -2,13 +2,12 @@
 //! and the shared memory's permissions. The tests of this file run one at a time (they
 //! time the learner around a kill), each with its own run id and directory.
 
-use std::io::Read;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use integration_tests::{read_json, unique_run_id, Proc, TempDir};
+use integration_tests::{read_json, stderr_of, unique_run_id, wait_exit, Proc, TempDir};
 
 static SERIAL: Mutex<()> = Mutex::new(());
 
@@ -19,30 +18,6 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
 fn train_sh(args: &[&str]) -> Child {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
     Command::new(root.join("scripts/train.sh")).args(args).stderr(Stdio::piped()).spawn().expect("spawn train.sh")
-}
-
-/// Collects a child's stderr on a thread (so it never blocks on a full pipe).
-fn stderr_of(child: &mut Child) -> std::thread::JoinHandle<String> {
-    let mut pipe = child.stderr.take().expect("stderr piped");
-    std::thread::spawn(move || {
-        let mut s = String::new();
-        let _ = pipe.read_to_string(&mut s);
-        s
-    })
-}
-
-fn wait_exit(child: &mut Child, timeout: Duration) -> std::process::ExitStatus {
-    let start = Instant::now();
-    loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            return s;
-        }
-        if start.elapsed() > timeout {
-            let _ = child.kill();
-            panic!("still running after {timeout:?}");
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
 }
 
 /// Pids of `parent`'s children named `name` whose command line contains `arg`.

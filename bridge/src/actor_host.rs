@@ -1,0 +1,475 @@
+//! The bridge on an actor host.
+//!
+//! It joins the run at the learner host's bridge, which hands it a block of actor
+//! indices, the run id and the learner's config. Towards the local actors it stands
+//! in for the learner: it creates the run's iceoryx2 services
+//! ([`LearnerPorts`]), publishes the config, and republishes the learner's weights
+//! (header unchanged) and control as they come over the link. Local actors are
+//! started as usual (`actor --run-id ID --index i`) and do not know the difference.
+//!
+//! Two things are the bridge's own:
+//! - **Heartbeat.** Control is passed on with the bridge's own heartbeat counter,
+//!   ticked every 100 ms while the learner's control has come within
+//!   `--link-timeout`. A link that is down for a few seconds thus does not make the
+//!   actors give up; they block for credit instead. After `--link-timeout` of
+//!   silence the bridge stops, and the actors conclude the learner is gone.
+//! - **Resending.** Every batch stays in a per-actor queue until the learner's
+//!   control acknowledges it (`acked` for its incarnation). If the learner talks but
+//!   a batch is still unacknowledged after [`RESEND_AFTER`], the batch was lost with
+//!   a link that broke, and the queue is sent again; the learner host's bridge drops
+//!   what it had already. The queue is bounded by the credit window.
+
+use std::collections::{HashMap, VecDeque};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+use shared::transport::{Capacity, LearnerPorts, Names};
+use shared::wire::{Control, BATCH_FINAL, MAX_ACTORS};
+use zenoh::Wait;
+
+use crate::frame::{decode, encode_as, Frame, Join, Message, Welcome};
+use crate::net::{self, key, leaf, zenoh_err};
+use crate::BridgeError;
+
+/// A batch the learner has not acknowledged yet is sent again after this long.
+pub const RESEND_AFTER: Duration = Duration::from_secs(2);
+/// How often the local heartbeat ticks.
+const HEARTBEAT: Duration = Duration::from_millis(100);
+
+/// Options of an actor host's bridge.
+#[derive(Debug, Clone)]
+pub struct ConnectOptions {
+    /// The learner host's bridge, `tcp/HOST:PORT`.
+    pub endpoint: String,
+    /// The run to join; `None`: the one the learner host serves.
+    pub run_id: Option<String>,
+    /// Actors this host runs.
+    pub actors: u32,
+    /// First index wanted; `None`: the learner host picks a free block.
+    pub first_index: Option<u32>,
+    /// How long to wait for the learner host and its answer.
+    pub timeout: Duration,
+    /// Longest the learner's control may be silent before the bridge gives up.
+    pub link_timeout: Duration,
+    /// This host's name in the learner host's report.
+    pub host: String,
+    /// Written once joined: the run id and the first index (JSON).
+    pub ready: Option<PathBuf>,
+    /// Where to write the [`ConnectReport`] (every second and at the end).
+    pub report: Option<PathBuf>,
+    /// The wire protocol version to claim (tests play a peer of another version).
+    pub protocol: u32,
+}
+
+/// What an actor host's bridge did.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct ConnectReport {
+    /// Always `actor-host`.
+    pub role: &'static str,
+    /// The run.
+    pub run_id: String,
+    /// This host's name.
+    pub host: String,
+    /// First actor index of this host.
+    pub first_index: u32,
+    /// Actors.
+    pub actors: u32,
+    /// Batches taken from the local actors and put on the link.
+    pub batches_sent: u64,
+    /// Transitions in them.
+    pub transitions_sent: u64,
+    /// Batches put on the link again (see [`RESEND_AFTER`]).
+    pub batches_resent: u64,
+    /// Batches of a replaced actor process given up unacknowledged after 3 resends
+    /// (the learner host's report says whether they came).
+    pub batches_abandoned: u64,
+    /// Weight versions received and republished.
+    pub weights_received: u64,
+    /// Control messages received.
+    pub controls_received: u64,
+    /// Times the learner's control was silent for more than a second (a link outage).
+    pub silences: u64,
+    /// Longest such silence, seconds.
+    pub longest_silence_s: f64,
+    /// Seconds served.
+    pub wall_s: f64,
+    /// `learner-stopped`, `signal` or `link-timeout`.
+    pub stop_reason: &'static str,
+}
+
+struct Pending {
+    incarnation: u64,
+    sent_total: u64,
+    bytes: Vec<u8>,
+    at: Instant,
+    resends: u32,
+}
+
+/// One local actor index: unacknowledged batches and how its process stands.
+#[derive(Default)]
+struct Local {
+    queue: VecDeque<Pending>,
+    incarnation: u64,
+    finished: bool,
+    last_ack: Option<Instant>,
+}
+
+/// Joins the run and serves the local actors until the learner ends the run, the link
+/// is silent for `link_timeout`, or a signal arrives.
+pub fn serve(opts: ConnectOptions) -> Result<ConnectReport, BridgeError> {
+    if opts.actors == 0 || opts.actors as usize > MAX_ACTORS {
+        return Err(BridgeError::Usage(format!(
+            "invalid value '{}' for --actors: expected 1 to {MAX_ACTORS}",
+            opts.actors
+        )));
+    }
+    if let Some(r) = &opts.run_id {
+        Names::new(r).map_err(|e| BridgeError::Usage(format!("invalid value for --run-id: {e}")))?;
+    }
+    let session = net::connect(&opts.endpoint, opts.timeout)?;
+    let run_sel = opts.run_id.clone().unwrap_or_else(|| "*".into());
+    // Subscribe before joining: the learner host sends its latest weights and control
+    // right after admitting a host.
+    let weights =
+        session.declare_subscriber(key(&run_sel, leaf::WEIGHTS)).wait().map_err(zenoh_err("subscribe weights"))?;
+    let control =
+        session.declare_subscriber(key(&run_sel, leaf::CONTROL)).wait().map_err(zenoh_err("subscribe control"))?;
+    let host_id = rand::random::<u64>() | 1;
+    let welcome = join(&session, &opts, &run_sel, host_id)?;
+    let Welcome { first_index, run_id, config } = welcome;
+    let names = Names::new(&run_id)?;
+    let layout = config
+        .layout()
+        .ok_or_else(|| BridgeError::Refused("the learner's config describes no valid network".into()))?;
+    let ports = LearnerPorts::create(
+        &names,
+        Capacity {
+            actors: (config.num_actors as usize).max((first_index + opts.actors) as usize),
+            num_params: layout.num_params(),
+            batches_in_flight: config.window as usize + 2,
+        },
+    )?;
+    ports.publish_config(&config)?;
+    let batches = session
+        .declare_publisher(key(&run_id, leaf::BATCHES))
+        // Block, not Drop: a full zenoh queue must slow the actors (their credit
+        // runs out), never lose their batches; express: each batch goes out at once.
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .express(true)
+        .wait()
+        .map_err(zenoh_err("declare batches publisher"))?;
+    eprintln!(
+        "bridge: joined run {run_id} at {} as actors {first_index}..={}",
+        opts.endpoint,
+        first_index + opts.actors - 1
+    );
+    if let Some(path) = &opts.ready {
+        let ready = serde_json::json!({"run_id": run_id, "first_index": first_index, "actors": opts.actors});
+        shared::files::write_json(path, &ready).map_err(|source| BridgeError::Io { path: path.clone(), source })?;
+    }
+    let mut report = ConnectReport {
+        role: "actor-host",
+        run_id: run_id.clone(),
+        host: opts.host.clone(),
+        first_index,
+        actors: opts.actors,
+        ..Default::default()
+    };
+    let write_report = |report: &mut ConnectReport, start: Instant| -> Result<(), BridgeError> {
+        report.wall_s = start.elapsed().as_secs_f64();
+        match &opts.report {
+            Some(path) => {
+                shared::files::write_json(path, report).map_err(|source| BridgeError::Io { path: path.clone(), source })
+            }
+            None => Ok(()),
+        }
+    };
+    let weights_key = key(&run_id, leaf::WEIGHTS);
+    let control_key = key(&run_id, leaf::CONTROL);
+    let mut locals: HashMap<usize, Local> = HashMap::new();
+    let mut remote: Option<Control> = None;
+    let start = Instant::now();
+    let (mut last_word, mut last_tick, mut last_report, mut last_resend) =
+        (Instant::now(), Instant::now(), Instant::now(), Instant::now());
+    let mut local_heartbeat = 0u64;
+    let mut stop_at: Option<Instant> = None;
+    let stop_reason = loop {
+        // Learner → local actors. Of weights that came in a burst only the newest
+        // matters (actors load the newest), so only it is republished.
+        let mut newest = None;
+        while let Ok(Some(s)) = weights.try_recv() {
+            if s.key_expr().as_str() == weights_key {
+                report.weights_received += 1;
+                newest = Some(s);
+            }
+        }
+        if let Some(s) = newest {
+            if let Ok(Frame { message: Message::Weights(h, p), .. }) = decode(&s.payload().to_bytes()) {
+                ports.republish_weights(&h, &p)?;
+                ports.wake_actors()?;
+            }
+        }
+        let mut fresh_control = false;
+        while let Ok(Some(s)) = control.try_recv() {
+            if s.key_expr().as_str() != control_key {
+                continue;
+            }
+            if let Ok(Frame { message: Message::Control(c), .. }) = decode(&s.payload().to_bytes()) {
+                let silent = last_word.elapsed().as_secs_f64();
+                if silent > 1.0 {
+                    report.silences += 1;
+                    report.longest_silence_s = report.longest_silence_s.max(silent);
+                }
+                last_word = Instant::now();
+                report.controls_received += 1;
+                acknowledge(&mut locals, &c, remote.as_ref());
+                if c.stop != 0 && stop_at.is_none() {
+                    stop_at = Some(Instant::now());
+                }
+                remote = Some(*c);
+                fresh_control = true;
+            }
+        }
+        let tick = last_tick.elapsed() >= HEARTBEAT;
+        if let Some(c) = remote.as_ref().filter(|_| fresh_control || tick) {
+            if last_word.elapsed() <= opts.link_timeout {
+                local_heartbeat += 1;
+                ports.publish_control(&Control { heartbeat: local_heartbeat, ..*c })?;
+                ports.wake_actors()?;
+            }
+        }
+        if tick {
+            ports.serve_late_joiners()?;
+            last_tick = Instant::now();
+        }
+        // Local actors → learner.
+        let mut n = 0;
+        while n < 256 {
+            let mut out = None;
+            if !ports.receive(|slot, b| out = Some((slot, *b)))? {
+                break;
+            }
+            n += 1;
+            let Some((slot, b)) = out else { continue };
+            let bytes = encode_as(host_id, opts.protocol, &Message::Batch(Box::new(b)));
+            batches.put(bytes.clone()).wait().map_err(zenoh_err("put batch"))?;
+            report.batches_sent += 1;
+            report.transitions_sent += u64::from(b.count);
+            locals.entry(slot).or_default().sent(&b, bytes, Instant::now());
+        }
+        // Resend what the learner, though it talks, has not acknowledged.
+        if last_resend.elapsed() >= Duration::from_millis(250) && last_word.elapsed() < Duration::from_millis(500) {
+            for local in locals.values_mut() {
+                let (due, abandoned) = local.resend(Instant::now());
+                for bytes in due {
+                    batches.put(bytes).wait().map_err(zenoh_err("put batch"))?;
+                    report.batches_resent += 1;
+                }
+                report.batches_abandoned += abandoned;
+            }
+            last_resend = Instant::now();
+        }
+        // Ends.
+        if let Some(at) = stop_at {
+            let all_final = !locals.is_empty() && locals.values().all(|l| l.finished);
+            if (all_final && at.elapsed() >= Duration::from_millis(300)) || at.elapsed() >= Duration::from_secs(10) {
+                break "learner-stopped";
+            }
+        }
+        if last_word.elapsed() > opts.link_timeout {
+            break "link-timeout";
+        }
+        if ports.termination_requested() {
+            break "signal";
+        }
+        if last_report.elapsed() >= Duration::from_secs(1) {
+            write_report(&mut report, start)?;
+            last_report = Instant::now();
+        }
+        if n == 0 {
+            ports.wait_for_data(Duration::from_micros(200))?;
+        }
+    };
+    report.stop_reason = stop_reason;
+    write_report(&mut report, start)?;
+    // Let zenoh send what it still holds (the actors' final batches) before closing.
+    std::thread::sleep(Duration::from_millis(300));
+    let _ = session.close().wait();
+    if stop_reason == "link-timeout" {
+        return Err(BridgeError::NoPeer(format!(
+            "no word from the learner's host for {:.0?} (--link-timeout); stopped serving the local actors",
+            opts.link_timeout
+        )));
+    }
+    Ok(report)
+}
+
+/// Drops the batches `c` acknowledges from the queues, and notes which actors got credit.
+fn acknowledge(locals: &mut HashMap<usize, Local>, c: &Control, before: Option<&Control>) {
+    for (&i, local) in locals.iter_mut() {
+        let (Some(&acked), Some(&inc)) = (c.acked.get(i), c.incarnation.get(i)) else { continue };
+        let moved = before.is_none_or(|b| b.acked[i] != acked || b.incarnation[i] != inc);
+        local.acknowledge(acked, inc, moved, Instant::now());
+    }
+}
+
+impl Local {
+    /// Queues batch `b`, just put on the link as `bytes`.
+    fn sent(&mut self, b: &shared::wire::TransitionBatch, bytes: Vec<u8>, now: Instant) {
+        self.incarnation = b.incarnation;
+        self.finished = b.flags & BATCH_FINAL != 0;
+        self.queue.push_back(Pending {
+            incarnation: b.incarnation,
+            sent_total: b.sent_total,
+            bytes,
+            at: now,
+            resends: 0,
+        });
+    }
+
+    /// The learner has taken in process `incarnation`'s transitions up to `acked`
+    /// (`moved`: more than before).
+    fn acknowledge(&mut self, acked: u64, incarnation: u64, moved: bool, now: Instant) {
+        self.queue.retain(|p| !(p.incarnation == incarnation && p.sent_total <= acked));
+        if moved {
+            self.last_ack = Some(now);
+        }
+    }
+
+    /// If the oldest batch waits for its acknowledgement longer than [`RESEND_AFTER`]
+    /// and no credit came for that long, the whole queue is due again: returns it, and
+    /// how many batches of a replaced process were given up after their third resend.
+    fn resend(&mut self, now: Instant) -> (Vec<Vec<u8>>, u64) {
+        let old = |t: Instant| now.saturating_duration_since(t) >= RESEND_AFTER;
+        let stuck = self.queue.front().is_some_and(|p| old(p.at)) && self.last_ack.is_none_or(old);
+        if !stuck {
+            return (Vec::new(), 0);
+        }
+        let due = self
+            .queue
+            .iter_mut()
+            .map(|p| {
+                p.at = now;
+                p.resends += 1;
+                p.bytes.clone()
+            })
+            .collect();
+        // A replaced process's batches are acknowledged under its incarnation no more
+        // once a newer one is current.
+        let (current, before) = (self.incarnation, self.queue.len());
+        self.queue.retain(|p| p.incarnation == current || p.resends < 3);
+        self.last_ack = Some(now);
+        (due, (before - self.queue.len()) as u64)
+    }
+}
+
+/// Asks the learner host to admit this host, until `opts.timeout`.
+fn join(session: &zenoh::Session, opts: &ConnectOptions, run_sel: &str, host_id: u64) -> Result<Welcome, BridgeError> {
+    let request = encode_as(
+        host_id,
+        opts.protocol,
+        &Message::Join(Join { first_index: opts.first_index, count: opts.actors, host: opts.host.clone() }),
+    );
+    let start = Instant::now();
+    loop {
+        let replies = session
+            .get(key(run_sel, leaf::JOIN))
+            .payload(request.clone())
+            .timeout(Duration::from_secs(2))
+            .wait()
+            .map_err(zenoh_err("send join request"))?;
+        // The first answer decides (a run has one learner host).
+        if let Ok(reply) = replies.recv() {
+            match reply.result() {
+                Ok(sample) => {
+                    return match decode(&sample.payload().to_bytes()) {
+                        Ok(Frame { message: Message::Welcome(w), .. }) => Ok(w),
+                        Ok(_) => {
+                            Err(BridgeError::Refused("the learner host answered the join with something else".into()))
+                        }
+                        Err(e) => Err(BridgeError::Refused(format!("the learner host's answer: {e}"))),
+                    };
+                }
+                Err(e) => {
+                    let why = String::from_utf8_lossy(&e.payload().to_bytes()).into_owned();
+                    return Err(BridgeError::Refused(format!("the learner host refused this host: {why}")));
+                }
+            }
+        }
+        if start.elapsed() >= opts.timeout {
+            return Err(BridgeError::NoPeer(format!(
+                "connected to {}, but no learner host bridge answered for run {run_sel} within {:.0?}",
+                opts.endpoint, opts.timeout
+            )));
+        }
+        std::thread::sleep(Duration::from_millis(500));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared::wire::TransitionBatch;
+
+    fn send(l: &mut Local, incarnation: u64, sent_total: u64, at: Instant) {
+        let b = TransitionBatch { incarnation, sent_total, count: 16, ..Default::default() };
+        l.sent(&b, sent_total.to_le_bytes().to_vec(), at);
+    }
+
+    fn totals(batches: &[Vec<u8>]) -> Vec<u64> {
+        batches.iter().map(|b| u64::from_le_bytes(b[..8].try_into().unwrap())).collect()
+    }
+
+    #[test]
+    fn acknowledged_batches_leave_the_queue_and_a_stuck_rest_is_resent_once_due() {
+        let t0 = Instant::now();
+        let mut l = Local::default();
+        for s in [16, 32, 48] {
+            send(&mut l, 5, s, t0);
+        }
+        l.acknowledge(32, 5, true, t0);
+        assert_eq!(l.queue.len(), 1);
+        // Another process's acknowledgement, or an old one, removes nothing.
+        l.acknowledge(48, 6, false, t0);
+        assert_eq!(l.queue.len(), 1);
+        assert!(l.resend(t0 + RESEND_AFTER / 2).0.is_empty(), "not due yet");
+        let (due, abandoned) = l.resend(t0 + RESEND_AFTER);
+        assert_eq!((totals(&due), abandoned), (vec![48], 0));
+        // Resent just now: not due again until another RESEND_AFTER passes.
+        assert!(l.resend(t0 + RESEND_AFTER + RESEND_AFTER / 2).0.is_empty());
+        l.acknowledge(48, 5, true, t0 + RESEND_AFTER * 2);
+        assert!(l.queue.is_empty());
+        assert!(l.resend(t0 + RESEND_AFTER * 5).0.is_empty());
+    }
+
+    #[test]
+    fn credit_that_keeps_coming_means_nothing_is_stuck() {
+        let t0 = Instant::now();
+        let mut l = Local::default();
+        send(&mut l, 5, 16, t0);
+        send(&mut l, 5, 32, t0 + RESEND_AFTER);
+        l.acknowledge(16, 5, true, t0 + RESEND_AFTER);
+        // The oldest waits only since RESEND_AFTER, and credit came then.
+        assert!(l.resend(t0 + RESEND_AFTER * 3 / 2).0.is_empty());
+    }
+
+    #[test]
+    fn a_replaced_process_batches_are_given_up_after_three_resends() {
+        let t0 = Instant::now();
+        let mut l = Local::default();
+        send(&mut l, 5, 16, t0);
+        send(&mut l, 6, 16, t0);
+        l.acknowledge(16, 6, true, t0);
+        let mut t = t0;
+        let mut abandoned = 0;
+        for _ in 0..3 {
+            t += RESEND_AFTER;
+            let (due, a) = l.resend(t);
+            assert_eq!(totals(&due), vec![16]);
+            abandoned += a;
+        }
+        assert_eq!(abandoned, 1);
+        assert!(l.queue.is_empty());
+    }
+}

@@ -1,0 +1,499 @@
+//! The bridge on the learner's host.
+//!
+//! It reads the learner's weights and control from iceoryx2 like one more actor
+//! would ([`LearnerView`]) and puts them on zenoh for every actor host. It answers
+//! join requests, handing each actor host a block of actor indices, and opens a
+//! [`BridgeSlot`] per remote index. Batches from the actor hosts are published on
+//! their slot as they came: incarnation, `seq` and `sent_total` unchanged, so the
+//! learner's books are the actors' own.
+//!
+//! Every remote actor process's batches pass here in order:
+//! - a batch whose `seq` was passed already is a resend (see [`crate::actor_host`])
+//!   and is dropped as a duplicate;
+//! - a batch that skips `seq` numbers means the skipped ones were lost with a link
+//!   that broke. Its `sent_total` tells exactly how many transitions they held. They
+//!   are counted here for the host (`transitions_lost`) and, since the learner books
+//!   credit by `sent_total`, in the learner's `transitions_dropped` as well;
+//! - the first batch of a process that the learner has not seen must be its `seq` 0
+//!   (the learner refuses the rest of an unknown process as stale). Until seq 0
+//!   comes (the actor host resends it) later ones are held back, and counted.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+use shared::transport::{BridgeSlot, LearnerView, Names};
+use shared::wire::{TransitionBatch, MAX_ACTORS};
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::Wait;
+
+use crate::frame::{decode, encode, encode_weights, Frame, Join, Message, Welcome};
+use crate::net::{self, key, leaf, zenoh_err};
+use crate::BridgeError;
+
+/// Options of the learner host's bridge.
+#[derive(Debug, Clone)]
+pub struct ListenOptions {
+    /// zenoh endpoint to listen on, `tcp/HOST:PORT`.
+    pub endpoint: String,
+    /// The run id of the learner to serve.
+    pub run_id: String,
+    /// Lowest index handed to an actor host that does not ask for one (actors on the
+    /// learner's own host use the ones below).
+    pub first_index: u32,
+    /// How long to wait for the learner to come up.
+    pub timeout: Duration,
+    /// Where to write the [`ListenReport`] (every second and at the end).
+    pub report: Option<PathBuf>,
+}
+
+/// One actor host, as the learner's side saw it.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct HostReport {
+    /// The name it gave.
+    pub host: String,
+    /// Its bridge's random id (hex).
+    pub host_id: String,
+    /// First actor index it serves.
+    pub first_index: u32,
+    /// How many.
+    pub actors: u32,
+    /// Batches published to the learner.
+    pub batches_forwarded: u64,
+    /// Transitions in them.
+    pub transitions_forwarded: u64,
+    /// Batches that never came: lost with a link that broke (their actor sent later ones).
+    pub batches_lost: u64,
+    /// Transitions in those batches; the learner counts them as dropped too.
+    pub transitions_lost: u64,
+    /// Resent batches that had come already, dropped.
+    pub duplicates: u64,
+    /// Batches held back because their process's first batch had not come (resent later).
+    pub held_back: u64,
+    /// Batches of an actor process that an earlier one on the same index replaced, dropped.
+    pub superseded: u64,
+    /// Batches the learner's queue had no room for (resent later).
+    pub delivery_failures: u64,
+    /// Batches naming an actor index outside the host's block, dropped.
+    pub foreign_index: u64,
+}
+
+/// What the learner host's bridge did.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct ListenReport {
+    /// Always `learner-host`.
+    pub role: &'static str,
+    /// The run.
+    pub run_id: String,
+    /// Where it listened.
+    pub endpoint: String,
+    /// Actor hosts that joined.
+    pub hosts: Vec<HostReport>,
+    /// Messages refused (another version, malformed, an unknown host), each with why.
+    pub refused: Vec<String>,
+    /// Messages refused beyond the first 20 listed.
+    pub refused_more: u64,
+    /// Weight versions put on the link.
+    pub weights_sent: u64,
+    /// Control messages put on the link.
+    pub controls_sent: u64,
+    /// Seconds served.
+    pub wall_s: f64,
+    /// Why it stopped: `learner-stopped` (the learner ended the run) or `signal`.
+    pub stop_reason: &'static str,
+}
+
+/// A remote actor index: its port towards the learner and where its current process's
+/// batches stand.
+struct Slot {
+    port: BridgeSlot,
+    host: u64,
+    seq: Sequence,
+}
+
+/// Where the batches of one actor index stand: its current process and how far its
+/// batches have gone to the learner.
+#[derive(Debug, Default)]
+struct Sequence {
+    incarnation: u64,
+    next_seq: u64,
+    sent_total: u64,
+    /// Processes on this index that the current one replaced (the last 16).
+    past: Vec<u64>,
+}
+
+/// What to do with a batch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Verdict {
+    /// Pass it to the learner.
+    Forward,
+    /// Passed already (a resend).
+    Duplicate,
+    /// A new process's batch before its seq 0.
+    HeldBack,
+    /// From a process a newer one replaced.
+    Superseded,
+}
+
+impl Sequence {
+    fn judge(&self, b: &TransitionBatch) -> Verdict {
+        if b.incarnation != self.incarnation {
+            if self.past.contains(&b.incarnation) {
+                Verdict::Superseded
+            } else if b.seq != 0 {
+                Verdict::HeldBack
+            } else {
+                Verdict::Forward
+            }
+        } else if b.seq < self.next_seq {
+            Verdict::Duplicate
+        } else {
+            Verdict::Forward
+        }
+    }
+
+    /// Books `b` (judged [`Verdict::Forward`]) as taken in by the learner; returns the
+    /// batches and transitions it shows were lost before it.
+    fn passed(&mut self, b: &TransitionBatch) -> (u64, u64) {
+        if b.incarnation != self.incarnation {
+            if self.incarnation != 0 {
+                self.past.push(self.incarnation);
+                if self.past.len() > 16 {
+                    self.past.remove(0);
+                }
+            }
+            *self = Sequence { incarnation: b.incarnation, past: std::mem::take(&mut self.past), ..Default::default() };
+        }
+        let lost_batches = b.seq - self.next_seq;
+        let lost_transitions = b.sent_total.saturating_sub(u64::from(b.count)).saturating_sub(self.sent_total);
+        self.next_seq = b.seq + 1;
+        self.sent_total = b.sent_total;
+        (lost_batches, lost_transitions)
+    }
+}
+
+struct Host {
+    id: u64,
+    report: HostReport,
+}
+
+struct Server {
+    names: Names,
+    opts: ListenOptions,
+    view: LearnerView,
+    slots: HashMap<u32, Slot>,
+    hosts: Vec<Host>,
+    report: ListenReport,
+    /// The latest weights and control as sent, put again for a host that joins.
+    last_weights: Option<Vec<u8>>,
+    last_control: Option<Vec<u8>>,
+}
+
+/// Serves the learner of `opts.run_id` to actor hosts until the learner ends the run
+/// (or a signal arrives); returns the report.
+pub fn serve(opts: ListenOptions) -> Result<ListenReport, BridgeError> {
+    net::check_endpoint("--listen", &opts.endpoint)?;
+    let names = Names::new(&opts.run_id).map_err(|e| BridgeError::Usage(format!("invalid value for --run-id: {e}")))?;
+    let view = LearnerView::open(&names, opts.timeout)?;
+    let session = net::listen(&opts.endpoint)?;
+    let run = names.run_id().to_string();
+    let joins = session.declare_queryable(key(&run, leaf::JOIN)).wait().map_err(zenoh_err("declare join queryable"))?;
+    let batches =
+        session.declare_subscriber(key(&run, leaf::BATCHES)).wait().map_err(zenoh_err("subscribe batches"))?;
+    let weights_pub = session
+        .declare_publisher(key(&run, leaf::WEIGHTS))
+        .congestion_control(CongestionControl::Drop)
+        .express(true)
+        .wait()
+        .map_err(zenoh_err("declare weights publisher"))?;
+    let control_pub = session
+        .declare_publisher(key(&run, leaf::CONTROL))
+        .congestion_control(CongestionControl::Drop)
+        .priority(Priority::InteractiveHigh)
+        .express(true)
+        .wait()
+        .map_err(zenoh_err("declare control publisher"))?;
+    eprintln!("bridge: serving run {run}'s learner to actor hosts on {}", opts.endpoint);
+    let mut s = Server {
+        names,
+        report: ListenReport {
+            role: "learner-host",
+            run_id: run.clone(),
+            endpoint: opts.endpoint.clone(),
+            ..Default::default()
+        },
+        opts,
+        view,
+        slots: HashMap::new(),
+        hosts: Vec::new(),
+        last_weights: None,
+        last_control: None,
+    };
+    let start = Instant::now();
+    let (mut version, mut last_report) = (None, Instant::now());
+    let mut stop_seen: Option<Instant> = None;
+    let mut last_heartbeat = Instant::now();
+    let stop_reason = loop {
+        // Join requests.
+        while let Ok(Some(q)) = joins.try_recv() {
+            let payload = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+            match s.join(&payload) {
+                Ok(welcome) => {
+                    q.reply(q.key_expr().clone(), welcome).wait().map_err(zenoh_err("answer join"))?;
+                    // The new host's subscribers exist (it subscribes before joining).
+                    if let Some(w) = &s.last_weights {
+                        weights_pub.put(w.clone()).wait().map_err(zenoh_err("put weights"))?;
+                    }
+                    if let Some(c) = &s.last_control {
+                        control_pub.put(c.clone()).wait().map_err(zenoh_err("put control"))?;
+                    }
+                }
+                Err(why) => {
+                    eprintln!("bridge: refused a join: {why}");
+                    s.refuse(why.clone());
+                    q.reply_err(why).wait().map_err(zenoh_err("answer join"))?;
+                }
+            }
+        }
+        // Batches, a bounded number per round so weights and control keep flowing.
+        let mut wake = false;
+        let mut n = 0;
+        while n < 256 {
+            match batches.try_recv() {
+                Ok(Some(sample)) => wake |= s.batch(&sample.payload().to_bytes())?,
+                _ => break,
+            }
+            n += 1;
+        }
+        if wake {
+            if let Some(slot) = s.slots.values().next() {
+                slot.port.wake_learner()?;
+            }
+        }
+        // Learner → actor hosts.
+        if let Some(v) = s.view.weights.poll_weights(version, |h, p| -> Result<(), BridgeError> {
+            let bytes = encode_weights(0, h, p);
+            weights_pub.put(bytes.clone()).wait().map_err(zenoh_err("put weights"))?;
+            s.last_weights = Some(bytes);
+            Ok(())
+        })? {
+            version = Some(v);
+            s.report.weights_sent += 1;
+        }
+        if let Some(c) = s.view.poll_control()? {
+            let bytes = encode(0, &Message::Control(Box::new(c)));
+            control_pub.put(bytes.clone()).wait().map_err(zenoh_err("put control"))?;
+            s.last_control = Some(bytes);
+            s.report.controls_sent += 1;
+            last_heartbeat = Instant::now();
+            if c.stop != 0 && stop_seen.is_none() {
+                stop_seen = Some(Instant::now());
+            }
+        }
+        // The learner ended the run and is gone (its last control is 2 s old).
+        if stop_seen.is_some() && last_heartbeat.elapsed() > Duration::from_secs(2) {
+            break "learner-stopped";
+        }
+        if s.view.termination_requested() {
+            break "signal";
+        }
+        if last_report.elapsed() >= Duration::from_secs(1) {
+            s.write_report(start)?;
+            last_report = Instant::now();
+        }
+        if n == 0 {
+            if let Ok(Some(sample)) = batches.recv_timeout(Duration::from_micros(200)) {
+                if s.batch(&sample.payload().to_bytes())? {
+                    if let Some(slot) = s.slots.values().next() {
+                        slot.port.wake_learner()?;
+                    }
+                }
+            }
+        }
+    };
+    s.report.stop_reason = stop_reason;
+    s.write_report(start)?;
+    let _ = session.close().wait();
+    Ok(s.report)
+}
+
+impl Server {
+    fn refuse(&mut self, why: String) {
+        if self.report.refused.len() < 20 {
+            self.report.refused.push(why);
+        } else {
+            self.report.refused_more += 1;
+        }
+    }
+
+    fn write_report(&mut self, start: Instant) -> Result<(), BridgeError> {
+        self.report.wall_s = start.elapsed().as_secs_f64();
+        self.report.hosts = self.hosts.iter().map(|h| h.report.clone()).collect();
+        if let Some(path) = &self.opts.report {
+            shared::files::write_json(path, &self.report)
+                .map_err(|source| BridgeError::Io { path: path.clone(), source })?;
+        }
+        Ok(())
+    }
+
+    /// Admits a host: returns the encoded [`Welcome`], or why not.
+    fn join(&mut self, payload: &[u8]) -> Result<Vec<u8>, String> {
+        let Frame { host, message } = decode(payload).map_err(|e| format!("join request: {e}"))?;
+        let Message::Join(Join { first_index, count, host: name }) = message else {
+            return Err("expected a join request".into());
+        };
+        let cfg = *self.view.config();
+        let welcome = |first_index| {
+            encode(0, &Message::Welcome(Welcome { first_index, run_id: self.names.run_id().to_string(), config: cfg }))
+        };
+        // A host that joins again (its link broke, or its bridge restarted with the same id).
+        if let Some(h) = self.hosts.iter().find(|h| h.id == host) {
+            return if h.report.actors == count {
+                Ok(welcome(h.report.first_index))
+            } else {
+                Err(format!("host {name} joined before with {} actors, now asks for {count}", h.report.actors))
+            };
+        }
+        if count == 0 {
+            return Err(format!("host {name} asks for 0 actors"));
+        }
+        let slots = (cfg.num_actors as usize + 4).min(MAX_ACTORS) as u32;
+        let taken = |a: u32| {
+            self.hosts.iter().find(|h| (h.report.first_index..h.report.first_index + h.report.actors).contains(&a))
+        };
+        let first = match first_index {
+            Some(f) => f,
+            None => {
+                (self.opts.first_index..slots).find(|&f| (f..f + count).all(|a| taken(a).is_none())).unwrap_or(slots)
+            }
+        };
+        if first.saturating_add(count) > slots {
+            return Err(format!(
+                "host {name} asks for {count} actor(s) from index {first}, but the learner (--actors {}) has actor \
+                 slots 0..={} only: start the learner with more --actors, or pass another --first-index",
+                cfg.num_actors,
+                slots - 1
+            ));
+        }
+        if let Some(other) = (first..first + count).find_map(taken) {
+            return Err(format!(
+                "host {name} asks for actor indices {first}..={}, but {}..={} belong to host {}: pass another --first-index",
+                first + count - 1,
+                other.report.first_index,
+                other.report.first_index + other.report.actors - 1,
+                other.report.host
+            ));
+        }
+        for index in first..first + count {
+            let port = BridgeSlot::open(&self.names, index).map_err(|e| format!("actor slot {index}: {e}"))?;
+            self.slots.insert(index, Slot { port, host, seq: Sequence::default() });
+        }
+        eprintln!("bridge: host {name} joined with actors {first}..={}", first + count - 1);
+        self.hosts.push(Host {
+            id: host,
+            report: HostReport {
+                host: name,
+                host_id: format!("{host:016x}"),
+                first_index: first,
+                actors: count,
+                ..Default::default()
+            },
+        });
+        Ok(welcome(first))
+    }
+
+    /// Takes one message from the batches channel; returns whether a batch went to the learner.
+    fn batch(&mut self, bytes: &[u8]) -> Result<bool, BridgeError> {
+        let (host, b) = match decode(bytes) {
+            Ok(Frame { host, message: Message::Batch(b) }) => (host, b),
+            Ok(Frame { host, .. }) => {
+                self.refuse(format!("host {host:016x}: not a batch on the batches channel"));
+                return Ok(false);
+            }
+            Err(e) => {
+                if self.report.refused.len() + (self.report.refused_more as usize) == 0 {
+                    eprintln!("bridge: refused a message from an actor host: {e}");
+                }
+                self.refuse(e.to_string());
+                return Ok(false);
+            }
+        };
+        let Some(h) = self.hosts.iter_mut().find(|h| h.id == host) else {
+            self.refuse(format!("host {host:016x} sent a batch before it joined"));
+            return Ok(false);
+        };
+        let r = &mut h.report;
+        let slot = match self.slots.get_mut(&b.actor) {
+            Some(slot) if slot.host == host => slot,
+            _ => {
+                r.foreign_index += 1;
+                return Ok(false);
+            }
+        };
+        forward(slot, r, &b)
+    }
+}
+
+/// Passes `b` on to the learner if it is the next of its actor process (see the module docs).
+fn forward(slot: &mut Slot, r: &mut HostReport, b: &TransitionBatch) -> Result<bool, BridgeError> {
+    match slot.seq.judge(b) {
+        Verdict::Duplicate => r.duplicates += 1,
+        Verdict::HeldBack => r.held_back += 1,
+        Verdict::Superseded => r.superseded += 1,
+        // Not booked unless delivered, so the resend can deliver it later.
+        Verdict::Forward if !slot.port.forward(b)? => r.delivery_failures += 1,
+        Verdict::Forward => {
+            let (batches, transitions) = slot.seq.passed(b);
+            r.batches_lost += batches;
+            r.transitions_lost += transitions;
+            r.batches_forwarded += 1;
+            r.transitions_forwarded += u64::from(b.count);
+            return Ok(true);
+        }
+    }
+    Ok(false)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn batch(incarnation: u64, seq: u64, count: u32, sent_total: u64) -> TransitionBatch {
+        TransitionBatch { incarnation, seq, count, sent_total, ..Default::default() }
+    }
+
+    /// Judges and, if forwarded, books; returns the verdict and the losses found.
+    fn take(s: &mut Sequence, b: TransitionBatch) -> (Verdict, (u64, u64)) {
+        let v = s.judge(&b);
+        (v, if v == Verdict::Forward { s.passed(&b) } else { (0, 0) })
+    }
+
+    #[test]
+    fn in_order_batches_pass_and_a_gap_is_counted_exactly() {
+        let mut s = Sequence::default();
+        assert_eq!(take(&mut s, batch(7, 0, 16, 16)), (Verdict::Forward, (0, 0)));
+        assert_eq!(take(&mut s, batch(7, 1, 16, 32)), (Verdict::Forward, (0, 0)));
+        // Batches 2 and 3 (16 + 10 transitions) never came.
+        assert_eq!(take(&mut s, batch(7, 4, 16, 74)), (Verdict::Forward, (2, 26)));
+        // They are resent after all: the learner had them counted as dropped already.
+        assert_eq!(take(&mut s, batch(7, 2, 16, 48)).0, Verdict::Duplicate);
+        assert_eq!(take(&mut s, batch(7, 4, 16, 74)).0, Verdict::Duplicate);
+        assert_eq!(take(&mut s, batch(7, 5, 3, 77)), (Verdict::Forward, (0, 0)));
+    }
+
+    #[test]
+    fn a_new_process_waits_for_its_first_batch_and_the_old_one_is_dropped() {
+        let mut s = Sequence::default();
+        take(&mut s, batch(7, 0, 16, 16));
+        // Process 9 took over index; its seq 0 was lost, the rest is held back...
+        assert_eq!(take(&mut s, batch(9, 1, 16, 32)).0, Verdict::HeldBack);
+        assert_eq!(take(&mut s, batch(7, 1, 16, 32)), (Verdict::Forward, (0, 0)));
+        // ...until the resend brings seq 0, then it goes on in order.
+        assert_eq!(take(&mut s, batch(9, 0, 16, 16)), (Verdict::Forward, (0, 0)));
+        assert_eq!(take(&mut s, batch(9, 1, 16, 32)), (Verdict::Forward, (0, 0)));
+        // Late batches of the replaced process go nowhere.
+        assert_eq!(take(&mut s, batch(7, 2, 16, 48)).0, Verdict::Superseded);
+        assert_eq!(take(&mut s, batch(7, 0, 16, 16)).0, Verdict::Superseded);
+    }
+}
