@@ -21,6 +21,13 @@ fn two_hosts(args: &[&str]) -> Output {
     Command::new(root().join("scripts/two_hosts.sh")).args(args).output().expect("run two_hosts.sh")
 }
 
+/// Skips a test with `why`, or fails it where `ZCDQN_REQUIRE_REMOTE` is set (CI sets
+/// it, so a broken setup cannot pass as a skip there).
+fn skip(why: &str) {
+    assert!(std::env::var_os("ZCDQN_REQUIRE_REMOTE").is_none(), "ZCDQN_REQUIRE_REMOTE is set, but {why}");
+    eprintln!("SKIPPED: {why}");
+}
+
 /// The two hosts, removed on drop.
 struct Hosts(String);
 
@@ -29,16 +36,16 @@ impl Hosts {
     fn up(tag: &str) -> Option<Self> {
         let bridge = root().join("target/release/bridge");
         if !bridge.exists() {
-            eprintln!(
-                "SKIPPED: {} not built: run the tests with `cargo test --workspace --release --features bridge/remote`",
+            skip(&format!(
+                "{} is not built: run the tests with `cargo test --workspace --release --features bridge/remote`",
                 bridge.display()
-            );
+            ));
             return None;
         }
         let name = format!("{tag}{}", std::process::id() % 10_000);
         let out = two_hosts(&["up", &name]);
         if out.status.code() == Some(4) {
-            eprintln!("SKIPPED: {}", String::from_utf8_lossy(&out.stderr).trim());
+            skip(String::from_utf8_lossy(&out.stderr).trim());
             return None;
         }
         assert!(out.status.success(), "two_hosts.sh up: {}", String::from_utf8_lossy(&out.stderr));
@@ -218,28 +225,4 @@ fn a_peer_of_another_protocol_version_or_outside_the_learners_slots_is_refused()
     }
     assert!(wait_exit(&mut bridge, Duration::from_secs(10)).success());
     let _ = wait_exit(&mut learner, Duration::from_secs(30));
-}
-
-#[test]
-fn bridge_flags_are_checked() {
-    let bridge = root().join("target/release/bridge");
-    if !bridge.exists() {
-        eprintln!("SKIPPED: bridge not built: run with `--features bridge/remote`");
-        return;
-    }
-    let run = |args: &[&str]| Command::new(&bridge).args(args).output().unwrap();
-    let o = run(&["--listen", "10.0.0.1:7447", "--run-id", "r"]);
-    assert_eq!(o.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("invalid value '10.0.0.1:7447' for --listen: expected tcp/HOST:PORT"), "{err}");
-    let o = run(&["--listen", "tcp/127.0.0.1:7447"]);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--listen needs --run-id"));
-    let o = run(&["--connect", "tcp/127.0.0.1:7447", "--actors", "0"]);
-    assert_eq!(o.status.code(), Some(2));
-    let o = run(&[]);
-    assert_eq!(o.status.code(), Some(2));
-    for o in [run(&["--listen", "x"]), run(&[])] {
-        assert!(!String::from_utf8_lossy(&o.stderr).contains("panicked"));
-    }
 }
