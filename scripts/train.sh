@@ -5,6 +5,7 @@
 #   scripts/train.sh [--actors N] [--max-restarts N] [learner train flags...]
 #   scripts/train.sh --resume DIR [--actors N] [--max-seconds S] [...]
 #   scripts/train.sh --remote-actors R --listen tcp/0.0.0.0:PORT [--actors L] [...]
+#   (any of them with --no-build: use the binaries in target/release as they are)
 #
 # Builds release binaries if needed, starts `learner train` (all flags but --actors,
 # --max-restarts and --wait-for-learner are passed to it) and N `actor --run-id ID
@@ -42,6 +43,7 @@ max_restarts=5
 stop_given=0
 remote=""
 listen=""
+build=1
 args=()
 actor_args=()
 while [[ $# -gt 0 ]]; do
@@ -52,6 +54,7 @@ while [[ $# -gt 0 ]]; do
     --max-restarts=*) max_restarts=${1#*=}; shift ;;
     --wait-for-learner) actor_args+=(--wait-for-learner "${2:?--wait-for-learner needs seconds}"); shift 2 ;;
     --wait-for-learner=*) actor_args+=(--wait-for-learner "${1#*=}"); shift ;;
+    --no-build) build=0; shift ;;
     --remote-actors) remote=${2:?--remote-actors needs a number}; shift 2 ;;
     --remote-actors=*) remote=${1#*=}; shift ;;
     --listen) listen=${2:?--listen needs tcp/ADDRESS:PORT}; shift 2 ;;
@@ -111,12 +114,15 @@ fi
 actors=${actors:-2}
 [[ -n "$resume" ]] || learner_args+=(--actors "$(( actors + ${remote:-0} ))")
 
-if [[ -n "$remote" ]]; then
+bin=target/release
+if (( build )) && [[ -n "$remote" ]]; then
   cargo build --release -q -p learner -p actor -p bridge --features bridge/remote
-else
+elif (( build )); then
   cargo build --release -q -p learner -p actor
 fi
-bin=target/release
+for b in learner actor ${remote:+bridge}; do
+  [[ -x "$bin/$b" ]] || { echo "train.sh: $bin/$b is missing (build without --no-build)" >&2; exit 1; }
+done
 
 learner_pid=""
 declare -a apid=() restarts=() due=() started=()

@@ -92,6 +92,9 @@ fn remote_actors_solve_cartpole_over_a_link_cut_for_5_s() {
         "learner",
         &[
             root().join("scripts/train.sh").to_str().unwrap(),
+            // The test harness built the binaries; a build from a script would select
+            // other features than `cargo test` did and rebuild them under the test.
+            "--no-build",
             "--remote-actors",
             "2",
             "--listen",
@@ -113,6 +116,7 @@ fn remote_actors_solve_cartpole_over_a_link_cut_for_5_s() {
         "actors",
         &[
             root().join("scripts/remote_actors.sh").to_str().unwrap(),
+            "--no-build",
             "--connect",
             ENDPOINT,
             "--actors",
