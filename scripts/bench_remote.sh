@@ -14,7 +14,7 @@
 # with weight broadcasts (their latency: learner publish to actor loaded, the clock
 # being CLOCK_MONOTONIC, which both namespaces share).
 # Writes DIR/{ipc,bridge}/<mode>-<N>/ run directories with their scaling.csv,
-# scaling.md and broadcast.csv (`learner scaling`), then DIR/remote.csv and
+# scaling.md, scaling.png and broadcast.csv (`learner scaling`), then DIR/remote.csv and
 # DIR/remote.md comparing the two. Default DIR: runs/remote-bench-<time>. Flags after
 # `--` go to `learner train` in every run (e.g. `-- --window 4096`).
 set -euo pipefail
