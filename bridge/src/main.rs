@@ -62,7 +62,7 @@ fn hostname() -> String {
     std::fs::read_to_string("/proc/sys/kernel/hostname").map(|s| s.trim().to_string()).unwrap_or_else(|_| "host".into())
 }
 
-fn run(cli: Cli) -> Result<(), BridgeError> {
+fn run(cli: Cli) -> anyhow::Result<()> {
     let timeout = seconds("--timeout", cli.timeout)?;
     if let Some(endpoint) = cli.listen {
         let run_id = cli
@@ -85,7 +85,7 @@ fn run(cli: Cli) -> Result<(), BridgeError> {
         return Ok(());
     }
     let (Some(endpoint), Some(actors)) = (cli.connect, cli.actors) else {
-        return Err(BridgeError::Usage("give --listen ENDPOINT, or --connect ENDPOINT --actors N".into()));
+        return Err(BridgeError::Usage("give --listen ENDPOINT, or --connect ENDPOINT --actors N".into()).into());
     };
     let r = actor_host::serve(actor_host::ConnectOptions {
         endpoint,
@@ -110,8 +110,10 @@ fn main() -> ExitCode {
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("bridge: error: {e}");
-            ExitCode::from(e.exit_code() as u8)
+            eprintln!("bridge: error: {e:#}");
+            // 2: bad flags, 3: refused / another version (as the actors use), 1: the rest.
+            let code = e.downcast_ref::<BridgeError>().map_or(1, BridgeError::exit_code);
+            ExitCode::from(code as u8)
         }
     }
 }
