@@ -15,7 +15,7 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use rand::rngs::StdRng;
 use rand::SeedableRng;
-use shared::config::{ExplorationConfig, NetworkConfig};
+use shared::config::{positive_seconds, ConfigError, ExplorationConfig, NetworkConfig};
 use shared::mlp::{Layout, Mlp};
 use shared::sys::process_cpu_seconds;
 
@@ -69,6 +69,15 @@ fn usage_error(msg: impl std::fmt::Display) -> Result<ExitCode> {
     Ok(ExitCode::from(2))
 }
 
+/// The timeouts of a run for a learner, each checked.
+fn remote_options(cli: &Cli) -> Result<RemoteOptions, ConfigError> {
+    Ok(RemoteOptions {
+        connect_timeout: positive_seconds("--connect-timeout", cli.connect_timeout)?,
+        learner_timeout: positive_seconds("--learner-timeout", cli.learner_timeout)?,
+        wait_for_learner: cli.wait_for_learner.map(|s| positive_seconds("--wait-for-learner", s)).transpose()?,
+    })
+}
+
 fn run() -> Result<ExitCode> {
     let cli = Cli::parse();
     if cli.cleanup {
@@ -89,23 +98,13 @@ fn run() -> Result<ExitCode> {
     if cli.local {
         return local(&cli);
     }
-    for (flag, v) in [
-        ("--connect-timeout", Some(cli.connect_timeout)),
-        ("--learner-timeout", Some(cli.learner_timeout)),
-        ("--wait-for-learner", cli.wait_for_learner),
-    ] {
-        if let Some(v) = v.filter(|v| !(*v > 0.0 && v.is_finite())) {
-            return usage_error(format!("invalid value {v} for {flag}: seconds > 0"));
-        }
-    }
+    let opts = match remote_options(&cli) {
+        Ok(opts) => opts,
+        Err(e) => return usage_error(e),
+    };
     let run_id = cli.run_id.clone().unwrap_or_default();
     // A layout is only checked when both --frames and --hidden were given (the input width needs frames).
     let expect = Expect { frames: cli.frames, layout: expected_layout.filter(|_| cli.frames.is_some()) };
-    let opts = RemoteOptions {
-        connect_timeout: Duration::from_secs_f64(cli.connect_timeout),
-        learner_timeout: Duration::from_secs_f64(cli.learner_timeout),
-        wait_for_learner: cli.wait_for_learner.map(Duration::from_secs_f64),
-    };
     match run_remote(&run_id, cli.index, &expect, &opts) {
         Ok(report) => {
             println!("{}", serde_json::to_string(&report).context("report")?);

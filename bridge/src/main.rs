@@ -51,11 +51,8 @@ struct Cli {
     protocol: u32,
 }
 
-fn seconds(flag: &str, s: f64) -> Result<Duration, BridgeError> {
-    Duration::try_from_secs_f64(s)
-        .ok()
-        .filter(|d| !d.is_zero())
-        .ok_or_else(|| BridgeError::Usage(format!("invalid value '{s}' for {flag}: expected seconds > 0")))
+fn seconds(flag: &'static str, s: f64) -> Result<Duration, BridgeError> {
+    shared::config::positive_seconds(flag, s).map_err(|e| BridgeError::Usage(e.to_string()))
 }
 
 fn hostname() -> String {

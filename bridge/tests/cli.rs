@@ -24,7 +24,7 @@ fn bad_flags_exit_2_naming_the_flag_without_a_panic() {
     assert_eq!(o.status.code(), Some(2));
     let o = run(&["--connect", "tcp/127.0.0.1:7447", "--actors", "1", "--timeout", "0"]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("invalid value '0' for --timeout"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("invalid value 0 for --timeout: seconds > 0"));
     let o = run(&[]);
     assert_eq!(o.status.code(), Some(2));
     for o in [run(&["--listen", "x"]), run(&[])] {

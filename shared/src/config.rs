@@ -34,6 +34,15 @@ fn invalid(flag: &'static str, value: impl ToString, expected: impl Into<String>
     ConfigError { flag, value: value.to_string(), expected: expected.into() }
 }
 
+/// `seconds` given for `flag` as a duration: a finite number of seconds above 0 that a
+/// [`Duration`](std::time::Duration) can hold, or an error naming the flag.
+pub fn positive_seconds(flag: &'static str, seconds: f64) -> Result<std::time::Duration, ConfigError> {
+    std::time::Duration::try_from_secs_f64(seconds)
+        .ok()
+        .filter(|_| seconds > 0.0)
+        .ok_or_else(|| invalid(flag, seconds, "seconds > 0"))
+}
+
 /// Network shape.
 #[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
 pub struct NetworkConfig {
@@ -533,6 +542,19 @@ impl TrainConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn positive_seconds_refuses_what_no_duration_holds() {
+        assert_eq!(positive_seconds("--timeout", 1.5), Ok(std::time::Duration::from_millis(1500)));
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY, 1e30] {
+            let e = positive_seconds("--timeout", bad).unwrap_err();
+            assert_eq!((e.flag, e.expected.as_str()), ("--timeout", "seconds > 0"), "{bad}");
+        }
+        assert_eq!(
+            positive_seconds("--timeout", 0.0).unwrap_err().to_string(),
+            "invalid value 0 for --timeout: seconds > 0"
+        );
+    }
     use clap::{CommandFactory, FromArgMatches, Parser};
 
     #[derive(Parser)]

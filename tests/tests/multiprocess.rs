@@ -159,6 +159,19 @@ fn actor_without_learner_fails_clearly() {
 }
 
 #[test]
+fn actor_timeouts_outside_a_duration_exit_2_naming_the_flag() {
+    for (flag, v) in [("--connect-timeout", "1e30"), ("--learner-timeout", "0"), ("--wait-for-learner", "NaN")] {
+        let out = std::process::Command::new(integration_tests::bin("actor"))
+            .args(["--run-id", "r", &format!("{flag}={v}")])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{flag} {v}: {err}");
+        assert!(err.contains(&format!("for {flag}: seconds > 0")) && !err.contains("panicked"), "{err}");
+    }
+}
+
+#[test]
 fn mismatched_actor_is_refused_naming_both_values() {
     let run_id = unique_run_id("mismatch");
     let dir = TempDir::new("mismatch");
