@@ -232,8 +232,9 @@ pub fn serve(opts: ListenOptions) -> Result<ListenReport, BridgeError> {
     };
     let start = Instant::now();
     let (mut version, mut last_report) = (None, Instant::now());
-    let mut stop_seen: Option<Instant> = None;
+    let mut stop_seen = false;
     let mut last_heartbeat = Instant::now();
+    let mut idle = false;
     let stop_reason = loop {
         // Join requests.
         while let Ok(Some(q)) = joins.try_recv() {
@@ -256,17 +257,20 @@ pub fn serve(opts: ListenOptions) -> Result<ListenReport, BridgeError> {
                 }
             }
         }
-        // Batches, a bounded number per round so weights and control keep flowing.
+        // Batches, a bounded number per round so weights and control keep flowing;
+        // after a round without any, wait up to 200 µs for the first (no spinning).
+        let mut got = 0;
         let mut wake = false;
-        let mut n = 0;
-        while n < 256 {
-            match batches.try_recv() {
-                Ok(Some(sample)) => wake |= s.batch(&sample.payload().to_bytes())?,
-                _ => break,
-            }
-            n += 1;
+        while got < 256 {
+            let next =
+                if got == 0 && idle { batches.recv_timeout(Duration::from_micros(200)) } else { batches.try_recv() };
+            let Ok(Some(sample)) = next else { break };
+            wake |= s.batch(&sample.payload().to_bytes())?;
+            got += 1;
         }
+        idle = got == 0;
         if wake {
+            // Every slot's notifier wakes the same learner listener.
             if let Some(slot) = s.slots.values().next() {
                 slot.port.wake_learner()?;
             }
@@ -287,12 +291,10 @@ pub fn serve(opts: ListenOptions) -> Result<ListenReport, BridgeError> {
             s.last_control = Some(bytes);
             s.report.controls_sent += 1;
             last_heartbeat = Instant::now();
-            if c.stop != 0 && stop_seen.is_none() {
-                stop_seen = Some(Instant::now());
-            }
+            stop_seen |= c.stop != 0;
         }
         // The learner ended the run and is gone (its last control is 2 s old).
-        if stop_seen.is_some() && last_heartbeat.elapsed() > Duration::from_secs(2) {
+        if stop_seen && last_heartbeat.elapsed() > Duration::from_secs(2) {
             break "learner-stopped";
         }
         if s.view.termination_requested() {
@@ -301,15 +303,6 @@ pub fn serve(opts: ListenOptions) -> Result<ListenReport, BridgeError> {
         if last_report.elapsed() >= Duration::from_secs(1) {
             s.write_report(start)?;
             last_report = Instant::now();
-        }
-        if n == 0 {
-            if let Ok(Some(sample)) = batches.recv_timeout(Duration::from_micros(200)) {
-                if s.batch(&sample.payload().to_bytes())? {
-                    if let Some(slot) = s.slots.values().next() {
-                        slot.port.wake_learner()?;
-                    }
-                }
-            }
         }
     };
     s.report.stop_reason = stop_reason;

@@ -590,8 +590,8 @@ impl ActorPorts {
 impl ActorLink {
     /// The newest control message (the last one seen if nothing new arrived).
     pub fn control(&mut self) -> Result<Option<Control>, TransportError> {
-        while let Some(s) = self.control.receive().map_err(ipc("receive control"))? {
-            self.last_control = Some(*s.payload());
+        if let Some(c) = newest_control(&self.control)? {
+            self.last_control = Some(c);
         }
         Ok(self.last_control)
     }
@@ -685,11 +685,7 @@ impl LearnerView {
 
     /// The newest control message published since the last call, if any.
     pub fn poll_control(&self) -> Result<Option<Control>, TransportError> {
-        let mut newest = None;
-        while let Some(s) = self.control.receive().map_err(ipc("receive control"))? {
-            newest = Some(*s.payload());
-        }
-        Ok(newest)
+        newest_control(&self.control)
     }
 
     /// Whether SIGINT or SIGTERM arrived.
@@ -734,6 +730,15 @@ impl BridgeSlot {
         self.transitions_ev.notify().map_err(ipc("notify transitions"))?;
         Ok(())
     }
+}
+
+/// The newest control message `sub` received since it was last drained, if any.
+fn newest_control(sub: &Subscriber<Svc, Control, ()>) -> Result<Option<Control>, TransportError> {
+    let mut newest = None;
+    while let Some(s) = sub.receive().map_err(ipc("receive control"))? {
+        newest = Some(*s.payload());
+    }
+    Ok(newest)
 }
 
 /// A reader's weights and control subscribers (an actor's, or a bridge's).
