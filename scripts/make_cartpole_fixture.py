@@ -2,26 +2,40 @@
 """Generate the CartPole-v1 conformance fixture from Gymnasium itself.
 
 Usage:
-    pip install gymnasium==1.0.0 numpy
+    pip install gymnasium==1.4.0 numpy
     python3 scripts/make_cartpole_fixture.py > tests/fixtures/cartpole_gymnasium.jsonl
+    python3 scripts/make_cartpole_fixture.py --seed 7 --random 200 --balancing 60 \
+        --thresholds 40 --reset-base 5000 > /tmp/held_out.jsonl      # a held-out set, other draws
 
 Each output line holds one case: the input the `cartpole-replay` command reads
 (`state`, `actions`) and what Gymnasium produced for it (`expected`: `states`,
-`rewards`, `terminated`, `truncated`), in the same format the command prints.
+`rewards`, `terminated`, `truncated`), in the same format the command prints. The
+test (`shared/tests/cartpole_replay.rs`) asserts exact equality: every float64 state
+bit for bit, every reward and flag.
 
 For every case the environment is reset (which sets Gymnasium's TimeLimit step
 counter to 0), then its internal float64 state is overwritten with the case's
 state, and the actions are applied until termination or truncation.
-The cases mix: states drawn as Gymnasium's own reset draws them, states near the
-termination thresholds, random and alternating action sequences, and long
-sequences that reach the 500-step truncation (including one that terminates
-and truncates on the same step, if the search finds one).
+The cases mix:
+  1. states as `reset(seed)` draws them, with random actions;
+  2. random wider start states with constant pushes and alternation;
+  3. hand-picked states on the termination thresholds;
+  4. closed-loop balancing: a PD controller acting on Gymnasium's own state for the
+     full 500 steps (truncation). Replayed open loop these are chaotic, so a one-bit
+     difference anywhere grows until a flag differs;
+  5. starts on, or within 1e-4 of, a threshold (x = ±2.4, theta = ±12°), moving
+     outwards or inwards, so the strict comparisons decide the first steps.
 """
+import argparse
 import json
+import math
 import sys
 
 import gymnasium as gym
 import numpy as np
+
+THETA_T = 12 * 2 * math.pi / 360
+X_T = 2.4
 
 
 def run_case(env, state, actions):
@@ -39,27 +53,58 @@ def run_case(env, state, actions):
     return out
 
 
-def balancing_actions(env, state, n):
-    """A simple PD controller, so that long episodes reach the 500-step limit."""
+def balancing_actions(env, state, n, gains):
+    """A PD controller acting on Gymnasium's state, so episodes reach the 500-step limit."""
     env.reset(seed=0)
     env.unwrapped.state = np.array(state, dtype=np.float64)
+    k_th, k_thd, k_x, k_xd = gains
     actions = []
     s = np.array(state, dtype=np.float64)
     for _ in range(n):
-        a = 1 if (s[2] + 0.5 * s[3] + 0.05 * s[0] + 0.1 * s[1]) > 0 else 0
+        a = 1 if (k_th * s[2] + k_thd * s[3] + k_x * s[0] + k_xd * s[1]) > 0 else 0
         actions.append(a)
-        env.step(a)
+        _, _, terminated, truncated, _ = env.step(a)
         s = env.unwrapped.state
+        if terminated or truncated:
+            break
     return actions
 
 
+def threshold_starts(rng, n):
+    """States on or within 1e-4 of a termination threshold."""
+    out = []
+    for k in range(n):
+        var = k % 4  # x high, x low, theta high, theta low
+        offset = [0.0, rng.uniform(0.0, 1e-4), 1e-4, rng.uniform(0.0, 1e-6)][k // 4 % 4]
+        s = rng.uniform(-0.02, 0.02, size=4).tolist()
+        if var < 2:
+            sign = 1.0 if var == 0 else -1.0
+            s[0] = sign * (X_T - offset)
+            # Half move outwards (terminate soon), half inwards.
+            s[1] = sign * rng.uniform(0.0, 0.01) * (1 if k % 8 < 4 else -1)
+        else:
+            sign = 1.0 if var == 2 else -1.0
+            s[2] = sign * (THETA_T - offset)
+            s[3] = sign * rng.uniform(0.0, 0.01) * (1 if k % 8 < 4 else -1)
+        out.append(s)
+    return out
+
+
 def main():
-    rng = np.random.default_rng(20210401)
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--seed", type=int, default=20210401, help="seed of the case draws")
+    p.add_argument("--random", type=int, default=20, help="reset(seed) starts with random actions")
+    p.add_argument("--balancing", type=int, default=50, help="closed-loop 500-step balancing cases")
+    p.add_argument("--thresholds", type=int, default=24, help="starts on or within 1e-4 of a threshold")
+    p.add_argument("--reset-base", type=int, default=0, help="first reset(seed) seed of the cases that use one")
+    args = p.parse_args()
+
+    rng = np.random.default_rng(args.seed)
     env = gym.make("CartPole-v1")
     cases = []
     # 1. States as reset draws them, random actions.
-    for seed in range(20):
-        obs, _ = env.reset(seed=seed)
+    for seed in range(args.random):
+        env.reset(seed=args.reset_base + seed)
         state = [float(v) for v in env.unwrapped.state]
         actions = rng.integers(0, 2, size=int(rng.integers(1, 80))).tolist()
         cases.append((state, actions))
@@ -69,20 +114,30 @@ def main():
         actions = [k % 2] * 60 if k < 5 else [i % 2 for i in range(120)]
         cases.append((state, actions))
     # 3. States right at the thresholds (strict inequalities matter here).
-    theta_t = 12 * 2 * np.pi / 360
-    for state in ([2.39, 0.5, 0.0, 0.0], [-2.39, -0.5, 0.0, 0.0], [0.0, 0.0, theta_t - 1e-4, 0.1],
-                  [0.0, 0.0, -theta_t + 1e-4, -0.1], [2.4, 0.0, 0.0, 0.0], [0.0, 0.0, theta_t, 0.0]):
+    for state in ([2.39, 0.5, 0.0, 0.0], [-2.39, -0.5, 0.0, 0.0], [0.0, 0.0, THETA_T - 1e-4, 0.1],
+                  [0.0, 0.0, -THETA_T + 1e-4, -0.1], [X_T, 0.0, 0.0, 0.0], [0.0, 0.0, THETA_T, 0.0]):
         cases.append((state, [0, 1, 0, 1, 1, 1]))
-    # 4. Long balanced episodes that reach the 500-step truncation.
-    for seed in range(100, 104):
-        env.reset(seed=seed)
-        state = [float(v) for v in env.unwrapped.state]
-        cases.append((state, balancing_actions(env, state, 520)))
+    # 4. Closed-loop balancing for the full 500 steps, from reset draws and wider
+    #    random starts, with varied controller gains.
+    for k in range(args.balancing):
+        if k % 2 == 0:
+            env.reset(seed=args.reset_base + 100 + k)
+            state = [float(v) for v in env.unwrapped.state]
+        else:
+            state = rng.uniform(-0.05, 0.05, size=4).tolist()
+        gains = (1.0, rng.uniform(0.3, 0.7), rng.uniform(0.02, 0.08), rng.uniform(0.05, 0.15))
+        actions = balancing_actions(env, state, 520, gains)
+        cases.append((state, actions))
+    # 5. Starts on or just inside a threshold.
+    for state in threshold_starts(rng, args.thresholds):
+        cases.append((state, rng.integers(0, 2, size=30).tolist()))
+
+    full = 0
     for state, actions in cases:
         expected = run_case(env, state, actions)
+        full += len(expected["states"]) == 500
         print(json.dumps({"state": state, "actions": [int(a) for a in actions], "expected": expected}))
-    truncated = sum(1 for s, a in cases if run_case(env, s, a)["truncated"][-1])
-    print(f"{len(cases)} cases, {truncated} reach truncation", file=sys.stderr)
+    print(f"{len(cases)} cases, {full} run the full 500 steps", file=sys.stderr)
 
 
 if __name__ == "__main__":

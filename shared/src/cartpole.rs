@@ -1,4 +1,4 @@
-//! CartPole-v1, a line-by-line port of Gymnasium's `CartPoleEnv` (1.0) plus its
+//! CartPole-v1, a line-by-line port of Gymnasium's `CartPoleEnv` (1.4.0) plus its
 //! `TimeLimit(500)` wrapper.
 //!
 //! What is kept exactly: the constants, explicit Euler integration in `f64`, strict
@@ -127,8 +127,9 @@ impl CartPole {
         let [x, x_dot, theta, theta_dot] = self.state;
         let costheta = theta.cos();
         let sintheta = theta.sin();
-        // Same operation order as Gymnasium, so results agree to the last bit where
-        // the platform's sin/cos agree with NumPy's.
+        // Gymnasium's operation order, term by term: with the C library's sin/cos
+        // (which NumPy's float64 ones are, as Rust's are) every state agrees bit for
+        // bit (the conformance fixture checks that with no tolerance).
         let temp = (force + POLEMASS_LENGTH * (theta_dot * theta_dot) * sintheta) / TOTAL_MASS;
         let thetaacc = (GRAVITY * sintheta - costheta * temp)
             / (LENGTH * (4.0 / 3.0 - MASS_POLE * (costheta * costheta) / TOTAL_MASS));
