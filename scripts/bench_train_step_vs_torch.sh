@@ -7,6 +7,7 @@
 # PYTHON must have torch installed (default: python3). Prints one line per case with
 # the median of each side's per-round estimate and the ratio torch/ours (>1: we are faster).
 set -euo pipefail
+case "${1:-}" in -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;; esac
 cd "$(dirname "$0")/.."
 rounds=${1:-3}
 py=${2:-python3}

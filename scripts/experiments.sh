@@ -43,7 +43,7 @@ while [[ $# -gt 0 ]]; do
     --env-steps) env_steps=${2:?--env-steps needs a number}; shift 2 ;;
     --jobs) jobs=${2:?--jobs needs a number}; shift 2 ;;
     --actors) actors=${2:?--actors needs a number}; shift 2 ;;
-    -h|--help) sed -n '2,26p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;;
     *) die "unknown flag '$1' (see --help)" ;;
   esac
 done

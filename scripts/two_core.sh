@@ -16,7 +16,7 @@ args=("$@")
 out=""
 for ((i = 0; i < ${#args[@]}; i++)); do
   case "${args[$i]}" in
-    -h|--help) sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;;
     --out) out=${args[$((i + 1))]:-} ;;
   esac
 done

@@ -21,7 +21,8 @@ set -euo pipefail
 LEARNER_ADDR=10.77.0.1
 ACTORS_ADDR=10.77.0.2
 
-usage() { echo "two_hosts.sh: $*" >&2; echo "usage: two_hosts.sh up|down|run|cut NAME ..." >&2; exit 2; }
+usage() { echo "two_hosts.sh: $*" >&2; echo "usage: two_hosts.sh up|down|run|cut NAME ... (see --help)" >&2; exit 2; }
+case "${1:-}" in -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;; esac
 [[ $# -ge 2 ]] || usage "expected a command and a name"
 cmd=$1 name=$2
 shift 2

@@ -23,6 +23,7 @@ use shared::cartpole::{CartPole, StepError};
 use shared::frames::FrameStack;
 use shared::mlp::{Mlp, MlpError, Workspace};
 use shared::schedule::EpsilonSchedule;
+use shared::seeds::{seed_for, Stream};
 use shared::transition::Transition;
 
 /// Where an actor's transitions go.
@@ -95,14 +96,7 @@ pub struct EpisodeEnd {
     pub policy_version: u64,
 }
 
-/// Derives a per-component seed from the run seed (SplitMix64 of `seed ⊕ stream`),
-/// so actors, learner and evaluator draw from independent streams.
-pub fn derive_seed(seed: u64, stream: u64) -> u64 {
-    let mut z = seed ^ stream.wrapping_mul(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
+pub use shared::seeds::derive_seed;
 
 /// One ε-greedy CartPole actor.
 #[derive(Debug)]
@@ -128,7 +122,7 @@ impl Actor {
     /// An actor with its own RNG stream (`seed`, `index`), acting with `policy`
     /// (version 0) until new weights arrive. Starts its first episode at once.
     pub fn new(index: u32, seed: u64, frames: usize, policy: Mlp, schedule: EpsilonSchedule) -> Self {
-        let stream_seed = derive_seed(seed, 1 + u64::from(index));
+        let stream_seed = seed_for(seed, Stream::Actor(index));
         let mut rng = StdRng::seed_from_u64(stream_seed);
         let mut env = CartPole::new();
         let state = env.reset(&mut rng);
@@ -373,11 +367,5 @@ mod tests {
         // Weights of another layout are refused.
         let mut bad = memory::Latest { version: 4, params: &[0.0; 3] };
         assert!(a.act::<_, _, Box<dyn std::error::Error>>(&mut queue, &mut bad).is_err());
-    }
-
-    #[test]
-    fn seeds_differ_per_stream() {
-        assert_ne!(derive_seed(1, 0), derive_seed(1, 1));
-        assert_ne!(derive_seed(1, 0), derive_seed(2, 0));
     }
 }

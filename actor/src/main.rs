@@ -7,7 +7,7 @@
 //! ```
 
 use std::process::ExitCode;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use actor::remote::{run_remote, ActorError, Expect, RemoteOptions};
 use actor::Actor;
@@ -130,14 +130,22 @@ fn local(cli: &Cli) -> Result<ExitCode> {
     if cli.env_steps == 0 {
         return usage_error("invalid value 0 for --env-steps: N >= 1");
     }
-    if cli.seconds.is_some_and(|s| !(s > 0.0 && s.is_finite())) {
-        return usage_error(format!("invalid value {:?} for --seconds: S > 0", cli.seconds.unwrap_or_default()));
+    // The policy is the one large allocation here: refuse one that cannot fit.
+    let need = 4 * layout.num_params() as u128;
+    if let Some(available) = shared::memory::available_bytes().filter(|&a| need > u128::from(a)) {
+        let (need, available) = (shared::memory::human_bytes(need), shared::memory::human_bytes(available.into()));
+        return usage_error(format!(
+            "invalid value for --hidden: a network that fits in memory: {layout} needs {need} and {available} are available"
+        ));
     }
+    let deadline = match cli.seconds.map(|s| positive_seconds("--seconds", s)).transpose() {
+        Ok(d) => d,
+        Err(e) => return usage_error(e),
+    };
     let policy = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(cli.seed));
     let mut actor = Actor::new(cli.index, cli.seed, network.frames, policy, schedule);
     let start = Instant::now();
     let (mut steps, mut episodes) = (0u64, 0u64);
-    let deadline = cli.seconds.map(Duration::from_secs_f64);
     loop {
         // Check the clock every 256 steps: often enough, and cheap next to a step.
         for _ in 0..256 {

@@ -31,11 +31,11 @@ struct Cli {
     #[arg(long)]
     first_index: Option<u32>,
     /// Seconds to wait for the learner (with --listen) or the learner host (with --connect).
-    #[arg(long, default_value_t = 60.0)]
+    #[arg(long, default_value_t = 60.0, value_name = "S")]
     timeout: f64,
     /// With --connect: seconds without control from the learner before giving up;
     /// until then a silent link keeps the local actors waiting instead of exiting.
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = 30.0, value_name = "S")]
     link_timeout: f64,
     /// With --connect: this host's name in reports (default: the hostname).
     #[arg(long)]

@@ -284,7 +284,9 @@ impl Periodic {
     /// each checkpoint records), every `--checkpoint-every` seconds (0: only at the
     /// end), with the replay buffer under `--checkpoint-replay`.
     pub fn for_run(run: &shared::config::RunConfig, out: &Path) -> Self {
-        let every = (run.checkpoint_every > 0.0).then(|| std::time::Duration::from_secs_f64(run.checkpoint_every));
+        // Validated by RunConfig::validate; a value no Duration holds means "never" here.
+        let every =
+            shared::config::seconds("--checkpoint-every", run.checkpoint_every, Some("")).ok().filter(|d| !d.is_zero());
         Self {
             every,
             last: std::time::Instant::now(),

@@ -14,13 +14,14 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use actor::{derive_seed, evaluate};
+use actor::evaluate;
 use crossbeam::channel::{self, Receiver, Sender, TryRecvError};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use shared::config::{DistributedConfig, TrainConfig, APEX_ALPHA, APEX_BASE};
 use shared::mlp::{Layout, Mlp};
 use shared::schedule::EpsilonSchedule;
+use shared::seeds::{seed_for, Stream};
 use shared::sys::process_cpu_seconds;
 use shared::transport::{random_run_id, Capacity, LearnerPorts, Names, TransportError};
 use shared::wire::{
@@ -29,7 +30,7 @@ use shared::wire::{
 
 use crate::checkpoint::{Checkpoint, RunProgress};
 use crate::dqn::DqnLearner;
-use crate::inline::{Faults, Summary, EVAL_STREAM, LEARNER_STREAM};
+use crate::inline::{Faults, Summary};
 use crate::output::{write_json, CsvLog, EvalLog, METRICS_HEADER};
 use crate::progress::{Progress, RecentReturns, Status};
 
@@ -285,7 +286,7 @@ impl Evaluator {
             let mut k = done;
             while let Ok((steps, params)) = job_rx.recv() {
                 let Ok(net) = Mlp::from_params(layout.clone(), params) else { break };
-                let ev = evaluate(&net, frames, episodes, derive_seed(seed, EVAL_STREAM + k));
+                let ev = evaluate(&net, frames, episodes, seed_for(seed, Stream::Evaluation(k)));
                 k += 1;
                 if res_tx.send((steps, net.params().to_vec(), ev.returns)).is_err() {
                     break;
@@ -396,8 +397,8 @@ pub fn run_learner(
     let wire = wire_config(cfg, dist, &layout)?;
     std::fs::create_dir_all(out).map_err(io_err(out))?;
 
-    let online = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(derive_seed(seed, LEARNER_STREAM)));
-    let mut learner = DqnLearner::new(&cfg.dqn, frames, online, derive_seed(seed, LEARNER_STREAM + 7));
+    let online = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(seed_for(seed, Stream::LearnerInit)));
+    let mut learner = DqnLearner::new(&cfg.dqn, frames, online, seed_for(seed, Stream::ReplaySampling));
     let names = Names::new(run_id)?;
     // An actor blocked for credit sends its partial batch, so a window can span more
     // samples than window / send batch; never more than one per transition.
@@ -636,8 +637,7 @@ pub fn run_learner(
         Some(p) => Mlp::from_params(layout.clone(), p).unwrap_or_else(|_| learner.online().clone()),
         None => learner.online().clone(),
     };
-    let final_eval =
-        evaluate(&policy, frames, cfg.run.eval_episodes, derive_seed(seed, EVAL_STREAM + u64::from(u32::MAX)));
+    let final_eval = evaluate(&policy, frames, cfg.run.eval_episodes, seed_for(seed, Stream::FinalEvaluation));
     let actors_seen = intake.books.iter().filter(|b| !b.is_empty()).count() as u32;
     let env_steps = learner.transitions();
     let summary = Summary {

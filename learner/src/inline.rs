@@ -15,23 +15,19 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use actor::memory::Latest;
-use actor::{derive_seed, evaluate, Actor};
+use actor::{evaluate, Actor};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use serde::Serialize;
 use shared::config::{Algo, TrainConfig};
 use shared::mlp::Mlp;
+use shared::seeds::{seed_for, Stream};
 use shared::transition::Transition;
 
 use crate::checkpoint::RunProgress;
 use crate::dqn::DqnLearner;
 use crate::output::{write_json, CsvLog, EvalLog, METRICS_HEADER};
 use crate::progress::{Progress, RecentReturns, Status};
-
-/// Seed stream of the learner's network initialisation and sampling.
-pub(crate) const LEARNER_STREAM: u64 = 0;
-/// Seed stream of evaluation episodes (actors use 1 + index).
-pub(crate) const EVAL_STREAM: u64 = 1 << 32;
 
 /// Errors of an inline run.
 #[derive(Debug, thiserror::Error)]
@@ -178,10 +174,10 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
     let evals_path = out.join("evals.csv");
     let mut evals = EvalLog::create(&evals_path, cfg.run.solve_return).map_err(io_err(&evals_path))?;
 
-    let mut init_rng = StdRng::seed_from_u64(derive_seed(seed, LEARNER_STREAM));
+    let mut init_rng = StdRng::seed_from_u64(seed_for(seed, Stream::LearnerInit));
     let online = Mlp::new(layout, &mut init_rng);
     let mut actor = Actor::new(0, seed, frames, online.clone(), schedule);
-    let mut learner = DqnLearner::new(&cfg.dqn, frames, online, derive_seed(seed, LEARNER_STREAM + 7));
+    let mut learner = DqnLearner::new(&cfg.dqn, frames, online, seed_for(seed, Stream::ReplaySampling));
 
     let mut checkpoints = crate::checkpoint::Periodic::for_run(&cfg.run, out);
     let step_limit = cfg.run.env_step_limit();
@@ -230,8 +226,12 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
             }
         }
         if cfg.run.eval_every > 0 && env_steps.is_multiple_of(cfg.run.eval_every) {
-            let ev =
-                evaluate(learner.online(), frames, cfg.run.eval_episodes, derive_seed(seed, EVAL_STREAM + eval_index));
+            let ev = evaluate(
+                learner.online(),
+                frames,
+                cfg.run.eval_episodes,
+                seed_for(seed, Stream::Evaluation(eval_index)),
+            );
             eval_index += 1;
             let solved_now = evals
                 .record(wall, env_steps, learner.updates(), learner.episodes(), &ev.returns)
@@ -252,8 +252,7 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
 
     let wall_s = start.elapsed().as_secs_f64();
     metrics.flush().map_err(io_err(&metrics_path))?;
-    let final_eval =
-        evaluate(learner.online(), frames, cfg.run.eval_episodes, derive_seed(seed, EVAL_STREAM + u64::from(u32::MAX)));
+    let final_eval = evaluate(learner.online(), frames, cfg.run.eval_episodes, seed_for(seed, Stream::FinalEvaluation));
     let env_steps = actor.steps();
     let summary = Summary {
         mode: "inline",

@@ -41,7 +41,7 @@ enum Command {
     /// Report of an actor-count sweep: DIR/scaling.{csv,md,png} and broadcast.csv from DIR/<mode>-<n>/.
     Scaling(ScalingArgs),
     /// Report of the study reproduction: DIR/study.{csv,md} and DIR/<experiment>.png from DIR/<experiment>/<condition>/seed-<n>/.
-    Study(ScalingArgs),
+    Study(StudyArgs),
     /// Render one greedy episode of a checkpoint's policy as an animated GIF.
     Record(RecordArgs),
 }
@@ -65,6 +65,13 @@ struct RecordArgs {
 #[derive(Debug, clap::Args)]
 struct ScalingArgs {
     /// The sweep directory written by scripts/scale_actors.sh.
+    #[arg(long, value_name = "DIR")]
+    dir: PathBuf,
+}
+
+#[derive(Debug, clap::Args)]
+struct StudyArgs {
+    /// The study directory written by scripts/experiments.sh.
     #[arg(long, value_name = "DIR")]
     dir: PathBuf,
 }
@@ -137,6 +144,14 @@ fn run() -> Result<ExitCode> {
             if let Err(e) = args.distributed.validate() {
                 eprintln!("error: {e}");
                 return Ok(ExitCode::from(2));
+            }
+            // Work out what the run needs before allocating any of it.
+            let actors = (!args.inline).then(|| (args.distributed.actors, args.distributed.actor_window()));
+            if let Some(available) = shared::memory::available_bytes() {
+                if let Err(e) = shared::memory::check_fits(&args.config, actors, available) {
+                    eprintln!("error: {e}");
+                    return Ok(ExitCode::from(2));
+                }
             }
             if let Some(out) = &args.config.run.out {
                 if let Err(e) = writable_dir(out) {

@@ -13,6 +13,7 @@
 # Every peer uses the same criterion: a greedy evaluation of 20 episodes every 2500 env
 # steps, solved at the first with mean >= 475; at most 150000 env steps.
 set -euo pipefail
+case "${1:-}" in -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;; esac
 cd "$(dirname "$0")/../.."
 seeds=${1:-5}
 py=${2:-python3}

@@ -34,13 +34,25 @@ fn invalid(flag: &'static str, value: impl ToString, expected: impl Into<String>
     ConfigError { flag, value: value.to_string(), expected: expected.into() }
 }
 
-/// `seconds` given for `flag` as a duration: a finite number of seconds above 0 that a
-/// [`Duration`](std::time::Duration) can hold, or an error naming the flag.
-pub fn positive_seconds(flag: &'static str, seconds: f64) -> Result<std::time::Duration, ConfigError> {
+/// The one check every duration flag of every binary goes through: `seconds` given
+/// for `flag` as a finite number of seconds, above 0 (or 0 too, where `zero` says
+/// what 0 means), that a [`Duration`](std::time::Duration) can hold; else an error
+/// naming the flag (`1e30`, `-1`, `nan` and `inf` are all refused, none panics).
+pub fn seconds(flag: &'static str, seconds: f64, zero: Option<&str>) -> Result<std::time::Duration, ConfigError> {
+    let allowed = seconds > 0.0 || (zero.is_some() && seconds == 0.0);
+    let expected = || match zero {
+        None => "seconds > 0 (at most 1.8e19)".to_string(),
+        Some(off) => format!("seconds >= 0 (0: {off}; at most 1.8e19)"),
+    };
     std::time::Duration::try_from_secs_f64(seconds)
         .ok()
-        .filter(|_| seconds > 0.0)
-        .ok_or_else(|| invalid(flag, seconds, "seconds > 0"))
+        .filter(|_| allowed)
+        .ok_or_else(|| invalid(flag, seconds, expected()))
+}
+
+/// [`seconds`] for a flag whose duration must be above 0.
+pub fn positive_seconds(flag: &'static str, s: f64) -> Result<std::time::Duration, ConfigError> {
+    seconds(flag, s, None)
 }
 
 /// Network shape.
@@ -57,8 +69,14 @@ pub struct NetworkConfig {
 impl NetworkConfig {
     /// The MLP layout: `4·frames → hidden… → 2`.
     pub fn layout(&self) -> Result<Layout, ConfigError> {
-        Layout::new(STATE_DIM * self.frames, &self.hidden, NUM_ACTIONS).map_err(|_| {
-            invalid("--hidden", self.hidden_str(), "a comma-separated list of positive widths, e.g. 64,64")
+        let input = STATE_DIM
+            .checked_mul(self.frames)
+            .ok_or_else(|| invalid("--frames", self.frames, "K small enough that 4·K is a width"))?;
+        Layout::new(input, &self.hidden, NUM_ACTIONS).map_err(|e| match e {
+            crate::mlp::MlpError::TooLarge(_) if self.hidden.iter().all(|&w| w > 0) => {
+                invalid("--hidden", self.hidden_str(), "widths whose parameter count a computer can hold")
+            }
+            _ => invalid("--hidden", self.hidden_str(), "a comma-separated list of positive widths, e.g. 64,64"),
         })
     }
 
@@ -366,16 +384,12 @@ impl RunConfig {
             return Err(invalid("--env-steps", 0, "N >= 1"));
         }
         if let Some(s) = self.max_seconds {
-            if !(s > 0.0 && s.is_finite()) {
-                return Err(invalid("--max-seconds", s, "seconds > 0"));
-            }
+            positive_seconds("--max-seconds", s)?;
         }
         if self.eval_episodes == 0 {
             return Err(invalid("--eval-episodes", 0, "N >= 1"));
         }
-        if !(self.checkpoint_every >= 0.0 && self.checkpoint_every.is_finite()) {
-            return Err(invalid("--checkpoint-every", self.checkpoint_every, "seconds >= 0 (0: only at the end)"));
-        }
+        seconds("--checkpoint-every", self.checkpoint_every, Some("only at the end"))?;
         Ok(())
     }
 }
@@ -394,7 +408,8 @@ pub struct DistributedConfig {
     /// Actor processes the learner serves (they are started separately, e.g. by scripts/train.sh).
     #[arg(long, default_value_t = 2, value_name = "N")]
     pub actors: u32,
-    /// Transitions per shared-memory sample; a batch is also sent at every episode end.
+    /// Transitions per shared-memory sample. A partly filled batch goes out only when the
+    /// actor runs out of credit or stops (not at episode ends).
     #[arg(long, default_value_t = 16, value_name = "N")]
     pub send_batch: u32,
     /// Publish the online weights every N learner updates.
@@ -476,6 +491,16 @@ pub struct TrainConfig {
 }
 
 impl TrainConfig {
+    /// Every flag at its default (what `learner train` with no flags runs).
+    pub fn default_values() -> Self {
+        #[derive(clap::Parser)]
+        struct Defaults {
+            #[command(flatten)]
+            train: TrainConfig,
+        }
+        <Defaults as clap::Parser>::parse_from(["defaults"]).train
+    }
+
     /// Applies `--preset` to every option whose value did not come from the command
     /// line. `matches` are the matches of the (sub)command that holds these args.
     pub fn apply_preset(&mut self, matches: &ArgMatches) {
@@ -548,12 +573,16 @@ mod tests {
         assert_eq!(positive_seconds("--timeout", 1.5), Ok(std::time::Duration::from_millis(1500)));
         for bad in [0.0, -1.0, f64::NAN, f64::INFINITY, 1e30] {
             let e = positive_seconds("--timeout", bad).unwrap_err();
-            assert_eq!((e.flag, e.expected.as_str()), ("--timeout", "seconds > 0"), "{bad}");
+            assert_eq!((e.flag, e.expected.as_str()), ("--timeout", "seconds > 0 (at most 1.8e19)"), "{bad}");
         }
         assert_eq!(
             positive_seconds("--timeout", 0.0).unwrap_err().to_string(),
-            "invalid value 0 for --timeout: seconds > 0"
+            "invalid value 0 for --timeout: seconds > 0 (at most 1.8e19)"
         );
+        assert_eq!(seconds("--every", 0.0, Some("off")), Ok(std::time::Duration::ZERO));
+        for bad in [-1.0, f64::NAN, f64::NEG_INFINITY, 1e30] {
+            assert_eq!(seconds("--every", bad, Some("off")).unwrap_err().flag, "--every", "{bad}");
+        }
     }
     use clap::{CommandFactory, FromArgMatches, Parser};
 

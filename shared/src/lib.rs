@@ -4,10 +4,12 @@
 //!
 //! - [`cartpole`]: [`cartpole::CartPole`], a faithful port of Gymnasium's CartPole-v1.
 //! - [`frames`]: [`frames::FrameStack`], the last `k` states as one observation.
+//! - [`memory`]: what a configuration needs in memory, checked before allocating.
 //! - [`mlp`]: [`mlp::Mlp`], a ReLU MLP on nalgebra whose parameters are one flat `f32`
 //!   buffer, with a hand-written backward pass.
 //! - [`optim`]: [`optim::Optimizer`] (RMSprop, Adam) and gradient clamping.
 //! - [`schedule`]: exploration schedules as pure functions.
+//! - [`seeds`]: every random stream of a run, named in one place.
 //! - [`transition`]: [`transition::Transition`], what an actor emits per step.
 //! - [`sys`]: a machine-wide clock, process CPU time, latency percentiles.
 //! - [`config`]: [`config::TrainConfig`], the typed run configuration.
@@ -23,9 +25,11 @@ pub mod config;
 pub mod conformance;
 pub mod files;
 pub mod frames;
+pub mod memory;
 pub mod mlp;
 pub mod optim;
 pub mod schedule;
+pub mod seeds;
 pub mod sys;
 pub mod transition;
 pub mod transport;

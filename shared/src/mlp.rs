@@ -41,6 +41,9 @@ pub enum MlpError {
     /// A layout with fewer than two sizes or a zero width.
     #[error("invalid layout {0:?}: need at least input and output sizes, all > 0")]
     InvalidLayout(Vec<usize>),
+    /// A layout whose parameter count no address space holds (it overflows `usize` bytes).
+    #[error("invalid layout {0:?}: its parameter count overflows the address space")]
+    TooLarge(Vec<usize>),
 }
 
 /// Layer sizes from input to output, e.g. `[16, 200, 200, 200, 200, 200, 2]`.
@@ -76,6 +79,12 @@ impl Layout {
     pub fn from_sizes(sizes: Vec<usize>) -> Result<Self, MlpError> {
         if sizes.len() < 2 || sizes.contains(&0) {
             return Err(MlpError::InvalidLayout(sizes));
+        }
+        // Every count derived from the sizes (parameters, their bytes) must be
+        // computable without overflow: `num_params` and friends use plain arithmetic.
+        let params = sizes.windows(2).try_fold(0usize, |n, w| n.checked_add(w[0].checked_add(1)?.checked_mul(w[1])?));
+        if params.and_then(|p| p.checked_mul(std::mem::size_of::<f32>())).is_none_or(|b| b > isize::MAX as usize) {
+            return Err(MlpError::TooLarge(sizes));
         }
         Ok(Self { sizes })
     }
