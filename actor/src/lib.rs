@@ -14,6 +14,7 @@
 //!
 //! [`evaluate`] runs greedy episodes with a network, for periodic and final
 //! evaluation.
+#![forbid(unsafe_code)]
 
 pub mod remote;
 
@@ -181,6 +182,16 @@ impl Actor {
     /// Env steps taken by this actor.
     pub fn steps(&self) -> u64 {
         self.steps
+    }
+
+    /// The stacked observation the policy acts on at the next step.
+    pub fn observation(&self) -> &[f32] {
+        self.frames.as_slice()
+    }
+
+    /// Episode number and step within it of the next step.
+    pub fn position(&self) -> (u64, u32) {
+        (self.episode, self.step_in_episode)
     }
 
     /// ε for the next step.

@@ -5,6 +5,7 @@
 //! actor --local [--env-steps N | --seconds S]  # no learner: env + policy steps/s, transport off
 //! actor --cleanup                    # remove iceoryx2 files left by killed processes
 //! ```
+#![forbid(unsafe_code)]
 
 use std::process::ExitCode;
 use std::time::Instant;
@@ -48,6 +49,10 @@ struct Cli {
     /// Remove iceoryx2 files that killed processes left behind, then exit (live runs are untouched).
     #[arg(long, conflicts_with_all = ["run_id", "local"])]
     cleanup: bool,
+    /// Debugging: append every frame stack the policy acts on to FILE (the learner's
+    /// `--stack-record` writes what it rebuilt; the lines compare equal bit for bit).
+    #[arg(long, hide = true, value_name = "FILE")]
+    stack_record: Option<std::path::PathBuf>,
     /// Local mode: no learner, no transport; measures env + policy steps/s.
     #[arg(long)]
     local: bool,
@@ -75,6 +80,7 @@ fn remote_options(cli: &Cli) -> Result<RemoteOptions, ConfigError> {
         connect_timeout: positive_seconds("--connect-timeout", cli.connect_timeout)?,
         learner_timeout: positive_seconds("--learner-timeout", cli.learner_timeout)?,
         wait_for_learner: cli.wait_for_learner.map(|s| positive_seconds("--wait-for-learner", s)).transpose()?,
+        stack_record: cli.stack_record.clone(),
     })
 }
 

@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 
 use rand::rngs::StdRng;
 use rand::SeedableRng;
+use shared::frames::StackRecord;
 use shared::mlp::{Layout, Mlp};
 use shared::sys::{monotonic_ns, process_cpu_seconds, run_queue_wait_seconds, Latencies, LatencySummary};
 use shared::transition::Transition;
@@ -48,6 +49,9 @@ pub enum ActorError {
     /// The environment refused a step (a bug if it happens).
     #[error("environment: {0}")]
     Env(#[from] shared::cartpole::StepError),
+    /// The stack record could not be written.
+    #[error("cannot write the stack record {path}: {source}", path = .0.display(), source = .1)]
+    Record(std::path::PathBuf, std::io::Error),
 }
 
 /// What the actor may be told on its command line, checked against the learner.
@@ -68,6 +72,9 @@ pub struct RemoteOptions {
     pub learner_timeout: Duration,
     /// Then wait this long for a learner of the same run to return (`None`: exit).
     pub wait_for_learner: Option<Duration>,
+    /// Debugging: append every stack the policy acts on to this file
+    /// ([`shared::frames::StackRecord`]).
+    pub stack_record: Option<std::path::PathBuf>,
 }
 
 /// What one actor did.
@@ -387,6 +394,10 @@ fn act(
     learner: u64,
 ) -> Result<(), ActorError> {
     let index = sink.index;
+    let mut record = match &opts.stack_record {
+        Some(path) => Some(StackRecord::append(path).map_err(|e| ActorError::Record(path.clone(), e))?),
+        None => None,
+    };
     let mut heartbeat = (0u64, Instant::now());
     let mut last_poll = Instant::now();
     loop {
@@ -442,6 +453,11 @@ fn act(
         }
         // One step; the weights were refreshed at the poll above (`Actor::act` would
         // look on every step).
+        if let Some(r) = record.as_mut() {
+            let (episode, step) = actor.position();
+            let path = opts.stack_record.clone().unwrap_or_default();
+            r.write(sink.incarnation, episode, step, actor.observation()).map_err(|e| ActorError::Record(path, e))?;
+        }
         let (t, end) = actor.step()?;
         sink.push(&t, end.is_some())?;
         report.episodes += u64::from(end.is_some());

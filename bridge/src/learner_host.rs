@@ -17,6 +17,12 @@
 //! - the first batch of a process that the learner has not seen must be its `seq` 0
 //!   (the learner refuses the rest of an unknown process as stale). Until seq 0
 //!   comes (the actor host resends it) later ones are held back, and counted.
+//!
+//! What arrives over the network is untrusted: every batch passes the checks the
+//! learner applies ([`shared::validate`]) before it is judged. One with a bad header
+//! is refused; one with a bad transition is refused whole but booked as passed, so
+//! the learner sees a `seq` gap and counts its transitions as dropped, exactly like
+//! the host's `transitions_malformed`. A peer cannot crash either process.
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -24,6 +30,7 @@ use std::time::{Duration, Instant};
 
 use serde::Serialize;
 use shared::transport::{BridgeSlot, LearnerView, Names};
+use shared::validate::{check_batch, check_transition, Malformed, Rules};
 use shared::wire::{TransitionBatch, MAX_ACTORS};
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::Wait;
@@ -77,6 +84,12 @@ pub struct HostReport {
     pub delivery_failures: u64,
     /// Batches naming an actor index outside the host's block, dropped.
     pub foreign_index: u64,
+    /// Batches refused by the checks the learner applies (`shared::validate`): a bad
+    /// header (not booked), or a bad transition in it (booked as passed, not
+    /// forwarded: the learner sees the gap and counts its transitions as dropped).
+    pub batches_malformed: u64,
+    /// Transitions in the batches refused for a bad transition.
+    pub transitions_malformed: u64,
 }
 
 /// What the learner host's bridge did.
@@ -424,12 +437,50 @@ impl Server {
                 return Ok(false);
             }
         };
-        forward(slot, r, &b)
+        let fault = check(&b);
+        let forwarded = forward(slot, r, &b, fault.as_ref())?;
+        if let Some((_, why)) = fault {
+            let name = r.host.clone();
+            self.refuse(format!("host {name}: batch of actor {} seq {}: {why}", b.actor, b.seq));
+        }
+        Ok(forwarded)
     }
 }
 
-/// Passes `b` on to the learner if it is the next of its actor process (see the module docs).
-fn forward(slot: &mut Slot, r: &mut HostReport, b: &TransitionBatch) -> Result<bool, BridgeError> {
+/// Whether a bad part of `b` is its header (`true`: nothing of it can be booked) or a
+/// transition, and why; `None` if all of it passes the learner's checks.
+fn check(b: &TransitionBatch) -> Option<(bool, Malformed)> {
+    let items = match check_batch(b, b.actor as usize, MAX_ACTORS) {
+        Ok(items) => items,
+        Err(why) => return Some((true, why)),
+    };
+    items.iter().find_map(|t| check_transition(t, b.actor, Rules::CARTPOLE).err()).map(|why| (false, why))
+}
+
+/// Books malformed batch `b` (a bad `header`, or a bad transition) for its host.
+fn refuse_malformed(seq: &mut Sequence, r: &mut HostReport, b: &TransitionBatch, header: bool) {
+    r.batches_malformed += 1;
+    if !header && seq.judge(b) == Verdict::Forward {
+        // Booked as passed, not forwarded: the learner counts it in the seq gap.
+        let (batches, transitions) = seq.passed(b);
+        r.batches_lost += batches;
+        r.transitions_lost += transitions;
+        r.transitions_malformed += u64::from(b.count);
+    }
+}
+
+/// Passes `b` on to the learner if it is the next of its actor process (see the module
+/// docs), unless `fault` says it is malformed.
+fn forward(
+    slot: &mut Slot,
+    r: &mut HostReport,
+    b: &TransitionBatch,
+    fault: Option<&(bool, Malformed)>,
+) -> Result<bool, BridgeError> {
+    if let Some(&(header, _)) = fault {
+        refuse_malformed(&mut slot.seq, r, b, header);
+        return Ok(false);
+    }
     match slot.seq.judge(b) {
         Verdict::Duplicate => r.duplicates += 1,
         Verdict::HeldBack => r.held_back += 1,
@@ -473,6 +524,53 @@ mod tests {
         assert_eq!(take(&mut s, batch(7, 2, 16, 48)).0, Verdict::Duplicate);
         assert_eq!(take(&mut s, batch(7, 4, 16, 74)).0, Verdict::Duplicate);
         assert_eq!(take(&mut s, batch(7, 5, 3, 77)), (Verdict::Forward, (0, 0)));
+    }
+
+    /// What a peer sends is checked as the learner checks it: a bad header is refused
+    /// and booked nowhere; a bad transition refuses its batch, which is booked as
+    /// passed so the learner's seq gap counts it; good batches go on around them.
+    #[test]
+    fn malformed_batches_are_refused_and_booked_exactly() {
+        use shared::transition::Transition;
+        let good = |seq: u64, sent_total: u64| {
+            let mut b = batch(7, seq, 2, sent_total);
+            b.actor = 3;
+            for (k, t) in b.items[..2].iter_mut().enumerate() {
+                *t = Transition { actor: 3, step: k as u32, reward: 1.0, ..Default::default() };
+            }
+            b
+        };
+        let mut s = Sequence::default();
+        let mut r = HostReport::default();
+        // What `forward` does, minus the shared-memory port: refuse, or judge and book.
+        let step = |b: TransitionBatch, s: &mut Sequence, r: &mut HostReport| match check(&b) {
+            Some((header, why)) => {
+                refuse_malformed(s, r, &b, header);
+                (None, Some(why))
+            }
+            None => {
+                let v = s.judge(&b);
+                if v == Verdict::Forward {
+                    s.passed(&b);
+                    r.transitions_forwarded += u64::from(b.count);
+                }
+                (Some(v), None)
+            }
+        };
+        assert_eq!(step(good(0, 2), &mut s, &mut r).0, Some(Verdict::Forward));
+        // An action of 7 in seq 1: refused, booked as passed.
+        let mut bad = good(1, 4);
+        bad.items[1].action = 7;
+        assert!(matches!(step(bad, &mut s, &mut r).1, Some(Malformed::Action { action: 7, .. })));
+        // A NaN state in seq 2 likewise; incarnation 0 is a bad header, booked nowhere.
+        let mut nan = good(2, 6);
+        nan.items[0].state[2] = f32::NAN;
+        assert!(matches!(step(nan, &mut s, &mut r).1, Some(Malformed::NonFinite { .. })));
+        let header = TransitionBatch { incarnation: 0, ..good(3, 8) };
+        assert_eq!(step(header, &mut s, &mut r).1, Some(Malformed::NoIncarnation));
+        assert_eq!(step(good(3, 8), &mut s, &mut r).0, Some(Verdict::Forward));
+        assert_eq!((r.batches_malformed, r.transitions_malformed, r.transitions_lost), (3, 4, 0));
+        assert_eq!(r.transitions_forwarded, 4);
     }
 
     #[test]

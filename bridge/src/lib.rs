@@ -21,6 +21,7 @@
 //!
 //! The zenoh link is behind the `remote` cargo feature; without it only [`frame`]
 //! is built.
+#![forbid(unsafe_code)]
 
 pub mod frame;
 

@@ -1,6 +1,7 @@
 //! `bridge`: run once per host to carry a run between hosts over zenoh (see the
 //! crate docs). On the learner's host: `bridge --listen tcp/0.0.0.0:7447 --run-id ID`;
 //! on an actor host: `bridge --connect tcp/LEARNER_HOST:7447 --actors N`.
+#![forbid(unsafe_code)]
 
 use std::path::PathBuf;
 use std::process::ExitCode;

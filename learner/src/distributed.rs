@@ -19,20 +19,21 @@ use crossbeam::channel::{self, Receiver, Sender, TryRecvError};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use shared::config::{DistributedConfig, TrainConfig, APEX_ALPHA, APEX_BASE};
+use shared::frames::StackRecord;
 use shared::mlp::{Layout, Mlp};
 use shared::schedule::EpsilonSchedule;
 use shared::seeds::{seed_for, Stream};
 use shared::sys::process_cpu_seconds;
 use shared::transport::{random_run_id, Capacity, LearnerPorts, Names, TransportError};
-use shared::wire::{
-    schedule_kind, Control, TransitionBatch, WireConfig, BATCH_FINAL, MAX_ACTORS, MAX_LAYER_SIZES, PROTOCOL_VERSION,
-};
+use shared::validate::Rules;
+use shared::wire::{schedule_kind, Control, WireConfig, MAX_ACTORS, MAX_LAYER_SIZES, PROTOCOL_VERSION};
 
 use crate::checkpoint::{Checkpoint, RunProgress};
 use crate::dqn::DqnLearner;
 use crate::inline::{Faults, Summary};
+use crate::intake::Intake;
 use crate::output::{write_json, CsvLog, EvalLog, METRICS_HEADER};
-use crate::progress::{Progress, RecentReturns, Status};
+use crate::progress::{Progress, Status};
 
 /// Errors of a multi-process learner run.
 #[derive(Debug, thiserror::Error)]
@@ -108,149 +109,6 @@ const MAX_BATCHES_PER_ROUND: usize = 256;
 /// wake it early when half their credit window is used, so this bounds only how long a
 /// partly filled window waits.
 const POLL_INTERVAL: Duration = Duration::from_millis(1);
-
-/// The learner's books of one actor process (one incarnation of an actor index).
-#[derive(Debug, Clone, Default)]
-struct ActorBook {
-    incarnation: u64,
-    received: u64,
-    /// Highest `sent_total` seen: the credit handed back.
-    acked: u64,
-    /// `sent_total` of the final batch, once it came.
-    final_sent: Option<u64>,
-    /// Return of the episode in progress.
-    ret: f64,
-    next_seq: u64,
-    lost_batches: u64,
-}
-
-impl ActorBook {
-    /// Transitions this process sent, as far as the learner knows.
-    fn sent(&self) -> u64 {
-        self.final_sent.unwrap_or(self.acked)
-    }
-}
-
-/// Takes batches in: validates them, stacks and stores their transitions, logs
-/// finished episodes, and books each actor process's credit.
-struct Intake {
-    /// Per actor index, its processes in order of appearance; the last is current.
-    books: Vec<Vec<ActorBook>>,
-    /// Per actor index: env steps taken in over the whole run (its ε position).
-    steps: Vec<u64>,
-    restarts: u64,
-    /// Transitions refused as the rest of an actor's time with a replaced learner.
-    stale_transitions: u64,
-    malformed: u64,
-    last20: RecentReturns,
-    metrics: CsvLog,
-    metrics_path: PathBuf,
-    io_error: Option<LearnerError>,
-}
-
-impl Intake {
-    /// Takes in batch `b`, which came on actor slot `slot`. Returns false for a
-    /// malformed batch (counted and dropped, never trusted).
-    fn ingest(&mut self, slot: usize, b: &TransitionBatch, learner: &mut DqnLearner, wall: f64) -> bool {
-        let index = b.actor as usize;
-        let (Some(items), Some(books), true) = (b.transitions(), self.books.get_mut(index), index == slot) else {
-            self.malformed += 1;
-            return false;
-        };
-        if b.protocol != PROTOCOL_VERSION || b.incarnation == 0 {
-            self.malformed += 1;
-            return false;
-        }
-        let at = match books.iter().rposition(|k| k.incarnation == b.incarnation) {
-            Some(at) => at,
-            None if b.seq > 0 => {
-                // Not the start of an actor process's time with this learner: the rest of
-                // its time with the learner this one replaced (a resume). Its counts
-                // belong to that learner's books, so it is refused until the actor sees
-                // the new learner id and starts over.
-                self.stale_transitions += u64::from(b.count);
-                return false;
-            }
-            None => {
-                if let Some(last) = books.last() {
-                    self.restarts += 1;
-                    let how = if last.final_sent.is_some() { "after its final batch" } else { "which died" };
-                    eprintln!("learner: actor {index} restarted: a new process took over from the one {how}");
-                }
-                books.push(ActorBook { incarnation: b.incarnation, ..Default::default() });
-                books.len() - 1
-            }
-        };
-        let book = &mut books[at];
-        book.lost_batches += b.seq.saturating_sub(book.next_seq);
-        book.next_seq = b.seq + 1;
-        for t in items {
-            learner.observe(t);
-            book.ret += f64::from(t.reward);
-            if t.is_last() {
-                self.last20.push(book.ret);
-                // The run's episode number (0-based): unique over actors, restarts and resumes.
-                let episode = learner.episodes() - 1;
-                let row = self.metrics.row_fmt(format_args!(
-                    "{wall:.3},{},{episode},{},{},{:.5},{},{}",
-                    b.actor,
-                    book.ret,
-                    t.step + 1,
-                    t.epsilon,
-                    t.policy_version,
-                    learner.updates()
-                ));
-                if let Err(source) = row {
-                    self.io_error.get_or_insert(LearnerError::Io { path: self.metrics_path.clone(), source });
-                }
-                book.ret = 0.0;
-            }
-        }
-        book.received += u64::from(b.count);
-        book.acked = book.acked.max(b.sent_total);
-        if b.flags & BATCH_FINAL != 0 {
-            book.final_sent = Some(b.sent_total);
-        }
-        self.steps[index] += u64::from(b.count);
-        true
-    }
-
-    fn mean_return_20(&self) -> f64 {
-        self.last20.mean()
-    }
-
-    /// Where the run stands: `prior` (the parts before a resume) plus this part. A
-    /// process that never sent its final batch is dead once a newer one replaced it
-    /// or, with `ended`, at the end.
-    fn progress(&self, prior: &RunProgress, ended: bool) -> RunProgress {
-        let (mut sent, mut received, mut dropped_by_death, mut deaths) = (0, 0, 0, 0);
-        for books in &self.books {
-            for (k, b) in books.iter().enumerate() {
-                sent += b.sent();
-                received += b.received;
-                let dead = b.final_sent.is_none() && (ended || k + 1 < books.len());
-                if dead {
-                    deaths += 1;
-                    dropped_by_death += b.sent().saturating_sub(b.received);
-                }
-            }
-        }
-        let used = self.steps.iter().rposition(|&s| s > 0).map_or(0, |i| i + 1).max(prior.actor_steps.len());
-        RunProgress {
-            actor_steps: self.steps[..used].to_vec(),
-            transitions_sent: prior.transitions_sent + sent,
-            transitions_received: prior.transitions_received + received,
-            faults: Faults {
-                transitions_dropped_by_death: prior.faults.transitions_dropped_by_death + dropped_by_death,
-                actor_restarts: prior.faults.actor_restarts + self.restarts,
-                actor_deaths: prior.faults.actor_deaths + deaths,
-                stale_transitions: prior.faults.stale_transitions + self.stale_transitions,
-                ..prior.faults.clone()
-            },
-            ..prior.clone()
-        }
-    }
-}
 
 /// Reports the actors of this run among processes found dead (the books count a death
 /// when a new process replaces the dead one, or at the end).
@@ -403,10 +261,8 @@ pub fn run_learner(
     // An actor blocked for credit sends its partial batch, so a window can span more
     // samples than window / send batch; never more than one per transition.
     let batches_in_flight = dist.actor_window() as usize + 2;
-    let ports = LearnerPorts::create(
-        &names,
-        Capacity { actors: dist.actors as usize, num_params: layout.num_params(), batches_in_flight },
-    )?;
+    let capacity = Capacity { actors: dist.actors as usize, num_params: layout.num_params(), batches_in_flight };
+    let ports = LearnerPorts::create(&names, capacity)?;
     let config_path = out.join("config.json");
     write_json(
         &config_path,
@@ -435,19 +291,10 @@ pub fn run_learner(
     let step_limit = cfg.run.env_step_limit();
     let mut progress = show_progress.then(|| Progress::new(step_limit));
     let start = Instant::now();
-    let mut steps = vec![0u64; MAX_ACTORS];
-    steps[..prior.actor_steps.len()].copy_from_slice(&prior.actor_steps);
-    let mut intake = Intake {
-        books: vec![Vec::new(); MAX_ACTORS],
-        steps,
-        restarts: 0,
-        stale_transitions: 0,
-        malformed: 0,
-        last20: RecentReturns::default(),
-        metrics,
-        metrics_path,
-        io_error: None,
-    };
+    let mut intake = Intake::new(capacity.slots(), dist.actor_window(), &prior.actor_steps, Rules::CARTPOLE, metrics);
+    if let Some(path) = &dist.stack_record {
+        intake = intake.with_stack_record(path.clone(), StackRecord::append(path).map_err(io_err(path))?);
+    }
     let mut status = Status::default();
     let mut next_eval = learner.transitions() + cfg.run.eval_every;
     let mut last_published = learner.updates();
@@ -480,7 +327,7 @@ pub fn run_learner(
                 break;
             }
             let mut any = false;
-            let received = ports.receive(|slot, b| any = intake.ingest(slot, b, &mut learner, wall))?;
+            let received = ports.receive(|slot, b| any = intake.ingest(slot, b, &mut learner, wall).transitions > 0)?;
             if !received {
                 break;
             }
@@ -497,18 +344,19 @@ pub fn run_learner(
         }
         // 4. Hand credit back (once an actor has half a window more) and show we are alive.
         let tick = last_control.elapsed() >= Duration::from_millis(100);
-        let current = |i: usize| intake.books[i].last();
-        let credit_due = (0..MAX_ACTORS).any(|i| {
-            current(i)
-                .is_some_and(|b| b.incarnation != control.incarnation[i] || b.acked >= control.acked[i] + half_window)
+        let slots = intake.slots().min(MAX_ACTORS);
+        let credit_due = (0..slots).any(|i| {
+            intake.current(i).is_some_and(|(incarnation, acked)| {
+                incarnation != control.incarnation[i] || acked >= control.acked[i].saturating_add(half_window)
+            })
         });
         if credit_due || tick {
             let before = (control.acked, control.incarnation);
-            for i in 0..MAX_ACTORS {
-                if let Some(b) = current(i) {
-                    (control.acked[i], control.incarnation[i]) = (b.acked, b.incarnation);
+            for i in 0..slots {
+                if let Some((incarnation, acked)) = intake.current(i) {
+                    (control.acked[i], control.incarnation[i]) = (acked, incarnation);
                 }
-                control.steps[i] = intake.steps[i];
+                control.steps[i] = intake.steps()[i];
             }
             control.heartbeat += 1;
             control.updates = learner.updates();
@@ -551,8 +399,8 @@ pub fn run_learner(
                 break;
             }
         }
-        if let Some(e) = intake.io_error.take() {
-            return Err(e);
+        if let Some((path, source)) = intake.take_io_error() {
+            return Err(LearnerError::Io { path, source });
         }
         // 6. Progress, checkpoints and limits.
         status = Status {
@@ -570,7 +418,7 @@ pub fn run_learner(
         if checkpoints.due() {
             // Every episode the checkpoint counts is on disk before it is written, so a
             // resume from it finds metrics.csv complete up to there.
-            intake.metrics.flush().map_err(io_err(&intake.metrics_path))?;
+            intake.metrics().flush().map_err(io_err(&metrics_path))?;
             let now = snapshot(&intake, wall, weights_published, &evaluator, &evals, false);
             checkpoints.save(&learner, frames, now);
         }
@@ -612,8 +460,7 @@ pub fn run_learner(
         while ports.receive(|slot, b| {
             intake.ingest(slot, b, &mut learner, wall);
         })? {}
-        let waiting = intake.books.iter().filter_map(|b| b.last()).filter(|b| b.final_sent.is_none()).count();
-        if waiting == 0 || drain_start.elapsed() >= Duration::from_secs(3) {
+        if intake.waiting_for_final() == 0 || drain_start.elapsed() >= Duration::from_secs(3) {
             break;
         }
         ports.wait_for_data(Duration::from_millis(20))?;
@@ -623,9 +470,9 @@ pub fn run_learner(
     if !collect_only {
         learner.train_pending();
     }
-    intake.metrics.flush().map_err(io_err(&intake.metrics_path))?;
-    if let Some(e) = intake.io_error.take() {
-        return Err(e);
+    intake.metrics().flush().map_err(io_err(&metrics_path))?;
+    if let Some((path, source)) = intake.take_io_error() {
+        return Err(LearnerError::Io { path, source });
     }
     let wall_s = wall0 + part_wall;
     let run = snapshot(&intake, wall_s, weights_published, &evaluator, &evals, true);
@@ -638,7 +485,7 @@ pub fn run_learner(
         None => learner.online().clone(),
     };
     let final_eval = evaluate(&policy, frames, cfg.run.eval_episodes, seed_for(seed, Stream::FinalEvaluation));
-    let actors_seen = intake.books.iter().filter(|b| !b.is_empty()).count() as u32;
+    let actors_seen = intake.actors_seen();
     let env_steps = learner.transitions();
     let summary = Summary {
         mode: "multiprocess",
@@ -661,7 +508,10 @@ pub fn run_learner(
         solved_at_s: evals.solved.map(|s| s.0),
         solved_at_env_steps: evals.solved.map(|s| s.1),
         solved_at_episode: evals.solved.map(|s| s.2),
-        malformed_batches: intake.malformed,
+        malformed_batches: intake.malformed_batches(),
+        malformed_transitions: intake.malformed_transitions(),
+        transitions_lost: intake.transitions_lost(),
+        skipped_transitions: learner.skipped(),
         stop_reason,
         run_id: Some(run_id.to_string()),
         cpu_s: train_cpu,

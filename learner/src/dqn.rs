@@ -271,6 +271,12 @@ impl DqnLearner {
         self.episodes
     }
 
+    /// The stacked observation of the last transition stored (scratch: valid right
+    /// after an [`observe`](Self::observe) that did not skip).
+    pub fn last_stacked_obs(&self) -> &[f32] {
+        &self.obs
+    }
+
     /// Transitions skipped because their frame stack could not be rebuilt.
     pub fn skipped(&self) -> u64 {
         self.ingest.skipped()
@@ -297,11 +303,25 @@ impl DqnLearner {
 
     /// Takes one transition: stacks and stores it, counts finished episodes (and
     /// refreshes the target on the episode rule), and earns replay-ratio credit.
-    pub fn observe(&mut self, t: &Transition) {
+    ///
+    /// Without replay the store holds exactly one batch: when it is full, that batch
+    /// is trained on here, before this transition takes a slot, so however many
+    /// transitions a caller hands in between updates, each is trained on exactly once.
+    ///
+    /// Callers hand in checked transitions (`shared::validate`); an action beyond the
+    /// network's outputs is still refused here (returns false, nothing changes),
+    /// since it would index another sample's Q-value in the update.
+    pub fn observe(&mut self, t: &Transition) -> bool {
+        if usize::from(t.action) >= self.online.layout().output() {
+            return false;
+        }
         self.transitions += 1;
         self.lag_sum += self.updates.saturating_sub(t.policy_version) as f64;
         self.lag_count += 1;
         if self.ingest.stack(t, &mut self.obs, &mut self.next_obs) {
+            if self.cfg.no_replay && self.ready() {
+                self.update();
+            }
             let done = t.terminated != 0 || (self.cfg.truncation_as_terminal && t.truncated != 0);
             self.replay.push(StackedRef {
                 obs: &self.obs,
@@ -322,6 +342,7 @@ impl DqnLearner {
                 }
             }
         }
+        true
     }
 
     /// Updates earned but not yet run.
@@ -365,6 +386,25 @@ impl DqnLearner {
             self.replay.sample_into(self.cfg.batch, &mut self.rng, &mut self.batch);
         }
         let n = self.batch.len();
+        let (loss, q_sum) = self.gradient();
+        let grad = &mut self.shards[0].grad;
+        if self.cfg.grad_clamp > 0.0 {
+            clamp_gradients(grad, self.cfg.grad_clamp);
+        }
+        self.opt.step(self.online.params_mut(), grad);
+        self.updates += 1;
+        if let TargetUpdate::Updates(every) = self.target_rule {
+            if self.updates.is_multiple_of(every) {
+                self.sync_target();
+            }
+        }
+        UpdateStats { loss, mean_q: q_sum / n as f32 }
+    }
+
+    /// The loss of the minibatch in `self.batch` and its gradient with respect to the
+    /// online parameters, left in `self.shards[0].grad`; returns (loss, Σ Q(s, a)).
+    fn gradient(&mut self) -> (f32, f32) {
+        let n = self.batch.len();
         let boot = if self.target_rule == TargetUpdate::None { &self.online } else { &self.target };
         let cx = UpdateCtx {
             online: &self.online,
@@ -399,18 +439,7 @@ impl DqnLearner {
                 *g += h;
             }
         }
-        let grad = &mut self.shards[0].grad;
-        if self.cfg.grad_clamp > 0.0 {
-            clamp_gradients(grad, self.cfg.grad_clamp);
-        }
-        self.opt.step(self.online.params_mut(), grad);
-        self.updates += 1;
-        if let TargetUpdate::Updates(every) = self.target_rule {
-            if self.updates.is_multiple_of(every) {
-                self.sync_target();
-            }
-        }
-        UpdateStats { loss, mean_q: q_sum / n as f32 }
+        (loss, q_sum)
     }
 }
 
@@ -552,6 +581,35 @@ mod tests {
         assert_eq!(l.updates(), 4);
     }
 
+    /// The multi-process learner takes a whole received batch (up to 64 transitions)
+    /// in before it trains: without replay none of them may be overwritten untrained.
+    /// Each update's minibatch is exactly the next 20 transitions, in order.
+    #[test]
+    fn no_replay_trains_on_every_transition_of_a_large_intake() {
+        let c = cfg(&["--batch", "20", "--no-replay"]);
+        let mut l = DqnLearner::new(&c, 1, net(), 0);
+        let mut trained_rewards = Vec::new();
+        for s in 0..64u32 {
+            let mut t = transition(s, false);
+            t.reward = s as f32;
+            if l.ready() {
+                // This observe trains on the full batch before storing `t`.
+                let before = l.updates();
+                l.observe(&t);
+                assert_eq!(l.updates(), before + 1);
+                trained_rewards.extend(l.batch.rewards.iter().copied());
+            } else {
+                l.observe(&t);
+            }
+        }
+        let (n, _) = l.train_pending();
+        trained_rewards.extend(l.batch.rewards.iter().copied().take(20 * n as usize));
+        // 64 transitions: 3 full batches trained on (0..60), 4 waiting for the next.
+        assert_eq!(l.updates(), 3);
+        assert_eq!(trained_rewards, (0..60).map(|s| s as f32).collect::<Vec<_>>());
+        assert_eq!(l.replay.len(), 4);
+    }
+
     /// A one-state, terminal-only problem: Q(s, a) must converge to the reward.
     #[test]
     fn learns_terminal_rewards() {
@@ -567,5 +625,149 @@ mod tests {
         }
         let q = l.online().forward(&[0.0; 4], 1, &mut Workspace::default()).to_vec();
         assert!((q[0] + 1.0).abs() < 0.05 && (q[1] - 2.0).abs() < 0.05, "{q:?}");
+    }
+
+    /// A minibatch of `n` random samples of width `d`, a third of them terminal.
+    fn random_batch(n: usize, d: usize, seed: u64) -> Batch {
+        use rand::Rng;
+        let mut rng = StdRng::seed_from_u64(seed);
+        let mut b = Batch::default();
+        for k in 0..n {
+            b.obs.extend((0..d).map(|_| rng.random_range(-1.0f32..1.0)));
+            b.next_obs.extend((0..d).map(|_| rng.random_range(-1.0f32..1.0)));
+            b.actions.push(rng.random_range(0..2u8));
+            b.rewards.push(rng.random_range(-1.0f32..2.0));
+            b.dones.push(k % 3 == 0);
+        }
+        b
+    }
+
+    /// A learner of `layout` whose target differs from its online network.
+    fn learner_with(args: &[&str], layout: Layout, seed: u64) -> DqnLearner {
+        let frames = layout.input() / 4;
+        let mut l = DqnLearner::new(&cfg(args), frames, Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(seed)), 0);
+        l.target = Mlp::new(layout, &mut StdRng::seed_from_u64(seed + 100));
+        l
+    }
+
+    /// `--learner-threads 2` computes the gradient 1 thread computes (summed in another
+    /// order: equal within 1e-5 of its size), for DQN and DDQN, on the default network
+    /// and the original study's.
+    #[test]
+    fn two_learner_threads_give_the_gradient_of_one() {
+        let layouts = [Layout::new(4, &[64, 64], 2).unwrap(), Layout::new(16, &[200; 5], 2).unwrap()];
+        for layout in layouts {
+            for algo in ["dqn", "ddqn"] {
+                let n = if layout.input() == 16 { 256 } else { 64 };
+                let batch = random_batch(n, layout.input(), 3);
+                let mut grads = Vec::new();
+                for threads in ["1", "2"] {
+                    let mut l = learner_with(&["--algo", algo, "--learner-threads", threads], layout.clone(), 1);
+                    l.batch = batch.clone();
+                    let (loss, _) = l.gradient();
+                    grads.push((loss, l.shards[0].grad.clone()));
+                }
+                let (l1, g1) = &grads[0];
+                let (l2, g2) = &grads[1];
+                assert!((l1 - l2).abs() <= 1e-5 * l1.abs(), "{layout} {algo}: loss {l1} vs {l2}");
+                let norm = |g: &[f32]| g.iter().map(|v| f64::from(*v).powi(2)).sum::<f64>().sqrt();
+                let diff: Vec<f32> = g1.iter().zip(g2).map(|(a, b)| a - b).collect();
+                assert!(norm(g1) > 0.0);
+                assert!(norm(&diff) <= 1e-5 * norm(g1), "{layout} {algo}: |Δg| {} of |g| {}", norm(&diff), norm(g1));
+                let scale = g1.iter().fold(0f32, |m, v| m.max(v.abs()));
+                assert!(diff.iter().all(|d| d.abs() <= 1e-5 * scale), "{layout} {algo}: an element differs");
+            }
+        }
+    }
+
+    /// A linear network 4 → 2 whose Q-values are its biases, whatever the state.
+    fn constant_q(online: [f32; 2], target: [f32; 2], args: &[&str]) -> DqnLearner {
+        let layout = Layout::new(4, &[], 2).unwrap();
+        let mut l = DqnLearner::new(&cfg(args), 1, Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(0)), 0);
+        let with_bias = |b: [f32; 2]| {
+            let mut p = vec![0.0; layout.num_params()];
+            p[8..].copy_from_slice(&b);
+            p
+        };
+        l.online.load(&with_bias(online)).unwrap();
+        l.target.load(&with_bias(target)).unwrap();
+        l
+    }
+
+    /// Stores `t` alone and returns the sum-of-squares loss of the minibatch drawn
+    /// from it: (Q(s, a) − y)², so the target y the update used is read back exactly.
+    fn loss_of(l: &mut DqnLearner, t: &Transition) -> f32 {
+        l.observe(t);
+        l.replay.sample_into(1, &mut StdRng::seed_from_u64(0), &mut l.batch);
+        l.gradient().0
+    }
+
+    /// The update's wiring on cases worked by hand. Online Q = [1, 3], target Q = [5, 2]
+    /// in every state, so DQN's bootstrap is max target = 5 while Double DQN's is the
+    /// target's value of the online argmax (action 1) = 2; Q(s, 0) = 1, r = 1, γ = 0.9.
+    #[test]
+    fn the_update_bootstraps_as_each_rule_says() {
+        let sse = ["--loss", "sum-squares", "--gamma", "0.9"];
+        let args = |extra: &[&'static str]| [&sse[..], extra].concat();
+        let step = |truncated: bool, terminated: bool| Transition {
+            step: if truncated { 499 } else { 0 },
+            reward: 1.0,
+            action: 0,
+            truncated: u8::from(truncated),
+            terminated: u8::from(terminated),
+            ..Default::default()
+        };
+        let sq = |y: f32| (1.0 - y) * (1.0 - y);
+        let case =
+            |extra: &[&'static str], t: Transition| loss_of(&mut constant_q([1.0, 3.0], [5.0, 2.0], &args(extra)), &t);
+        // DQN: y = 1 + 0.9·5; DDQN: y = 1 + 0.9·Q_target(s', argmax Q_online(s')) = 1 + 0.9·2.
+        assert_eq!(case(&["--algo", "dqn"], step(false, false)), sq(1.0 + 0.9 * 5.0));
+        assert_eq!(case(&["--algo", "ddqn"], step(false, false)), sq(1.0 + 0.9 * 2.0));
+        // Terminated: no bootstrap; truncated: bootstrap (the state goes on), unless
+        // --truncation-as-terminal.
+        assert_eq!(case(&["--algo", "dqn"], step(false, true)), sq(1.0));
+        assert_eq!(case(&["--algo", "dqn"], step(true, false)), sq(1.0 + 0.9 * 5.0));
+        assert_eq!(case(&["--algo", "ddqn"], step(true, false)), sq(1.0 + 0.9 * 2.0));
+        assert_eq!(case(&["--algo", "dqn", "--truncation-as-terminal"], step(true, false)), sq(1.0));
+        assert_eq!(case(&["--algo", "dqn"], step(true, true)), sq(1.0));
+        // --no-target: bootstrap from the online network (max online = 3; DDQN's
+        // online value of its own argmax is the same 3).
+        assert_eq!(case(&["--algo", "dqn", "--no-target"], step(false, false)), sq(1.0 + 0.9 * 3.0));
+        assert_eq!(case(&["--algo", "ddqn", "--no-target"], step(false, false)), sq(1.0 + 0.9 * 3.0));
+        // The gradient flows only into Q(s, a) of the action taken: d loss / d b_0 =
+        // 2(Q − y), d loss / d b_1 = 0 (DQN, y = 5.5).
+        let mut l = constant_q([1.0, 3.0], [5.0, 2.0], &args(&["--algo", "dqn"]));
+        loss_of(&mut l, &step(false, false));
+        assert_eq!(&l.shards[0].grad[8..], &[2.0 * (1.0 - 5.5), 0.0]);
+    }
+
+    /// The hand-written backward pass against finite differences of the whole loss
+    /// (TD targets from a separate target network, so they are constants of the online
+    /// parameters), for each loss, DQN and DDQN.
+    #[test]
+    fn the_gradient_of_the_whole_loss_matches_finite_differences() {
+        let layout = Layout::new(8, &[12, 10], 2).unwrap();
+        for loss in ["sum-squares", "mse", "huber"] {
+            for algo in ["dqn", "ddqn"] {
+                let mut l = learner_with(&["--loss", loss, "--algo", algo, "--gamma", "0.9"], layout.clone(), 5);
+                l.batch = random_batch(8, 8, 9);
+                l.gradient();
+                let grad = l.shards[0].grad.clone();
+                let at = l.online.params().to_vec();
+                let eps = 1e-3f32;
+                let mut worst = 0f32;
+                for i in 0..at.len() {
+                    let mut eval = |v: f32| {
+                        let mut p = at.clone();
+                        p[i] = v;
+                        l.online.load(&p).unwrap();
+                        f64::from(l.gradient().0)
+                    };
+                    let fd = ((eval(at[i] + eps) - eval(at[i] - eps)) / (2.0 * f64::from(eps))) as f32;
+                    worst = worst.max((fd - grad[i]).abs() / (1.0 + grad[i].abs()));
+                }
+                assert!(worst < 2e-3, "{loss} {algo}: finite differences differ by {worst}");
+            }
+        }
     }
 }

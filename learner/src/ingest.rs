@@ -9,6 +9,7 @@
 
 use shared::frames::FrameStack;
 use shared::transition::Transition;
+use shared::wire::MAX_ACTORS;
 
 #[derive(Debug)]
 struct ActorStack {
@@ -40,9 +41,15 @@ impl Ingest {
 
     /// Writes the stacked `obs` and `next_obs` of `t` (each `4·frames` floats);
     /// returns false if `t` cannot be stacked (gap) and was skipped.
+    /// An actor index of [`MAX_ACTORS`] or more is never given a stack (callers check
+    /// indices against the run's slots first; this keeps a bad one from allocating).
     pub fn stack(&mut self, t: &Transition, obs: &mut [f32], next_obs: &mut [f32]) -> bool {
         let frames = self.frames;
         let i = t.actor as usize;
+        if i >= MAX_ACTORS {
+            self.skipped += 1;
+            return false;
+        }
         if i >= self.actors.len() {
             self.actors.resize_with(i + 1, || ActorStack {
                 stack: FrameStack::new(frames),

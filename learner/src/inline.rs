@@ -104,8 +104,20 @@ pub struct Summary {
     pub solved_at_env_steps: Option<u64>,
     /// Episodes at that evaluation.
     pub solved_at_episode: Option<u64>,
-    /// Transition batches refused as malformed (bad count, actor index or protocol).
+    /// Transition batches refused whole (a header that cannot be trusted: protocol,
+    /// count, actor index against its slot, or seq / sent_total against the sender's
+    /// earlier batches); booked nowhere. This learner process's part of the run.
     pub malformed_batches: u64,
+    /// Transitions refused one by one in batches that were taken (action, non-finite
+    /// numbers, flags, step or episode not following the sender's stream); counted in
+    /// `transitions_dropped`. This learner process's part.
+    pub malformed_transitions: u64,
+    /// Transitions of batches that never arrived (a gap in a sender's `seq`: lost on a
+    /// bridge link, or refused there); counted in `transitions_dropped`. This part.
+    pub transitions_lost: u64,
+    /// Transitions taken in whose frame stack could not be rebuilt (a step before them
+    /// missing), so they were not stored. This part.
+    pub skipped_transitions: u64,
     /// Why training stopped: `limit`, `solved` or `signal`.
     pub stop_reason: &'static str,
     /// Run id of a multi-process run.
@@ -276,6 +288,9 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
         solved_at_env_steps: evals.solved.map(|s| s.1),
         solved_at_episode: evals.solved.map(|s| s.2),
         malformed_batches: 0,
+        malformed_transitions: 0,
+        transitions_lost: 0,
+        skipped_transitions: learner.skipped(),
         stop_reason: if evals.solved.is_some() && cfg.run.until_solved { "solved" } else { "limit" },
         run_id: None,
         cpu_s: shared::sys::process_cpu_seconds(),

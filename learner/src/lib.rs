@@ -7,6 +7,7 @@
 //! - [`targets`]: TD target, double-Q target and losses as pure functions.
 //! - [`dqn`]: [`dqn::DqnLearner`], observe → train_pending → update.
 //! - [`inline`]: [`inline::run_inline`], one actor and the learner in one process.
+//! - [`intake`]: [`intake::Intake`], the checks and books every received batch passes.
 //! - [`distributed`]: [`distributed::run_learner`], the learner process over iceoryx2.
 //! - [`checkpoint`]: [`checkpoint::Checkpoint`], `checkpoint.bin` (networks, optimizer, counters).
 //! - [`scaling`]: the report of an actor-count sweep (`scripts/scale_actors.sh`).
@@ -17,12 +18,14 @@
 //!
 //! Data flow: `Transition` → `Ingest` (stack) → `ReplayBuffer` → `DqnLearner::update`
 //! → online parameters → the actor's policy.
+#![forbid(unsafe_code)]
 
 pub mod checkpoint;
 pub mod distributed;
 pub mod dqn;
 pub mod ingest;
 pub mod inline;
+pub mod intake;
 pub mod output;
 pub mod plot;
 pub mod progress;

@@ -9,6 +9,7 @@
 //! learner study --dir DIR          # report of scripts/experiments.sh
 //! learner record --checkpoint FILE --out episode.gif   # a greedy episode as a GIF
 //! ```
+#![forbid(unsafe_code)]
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;

@@ -425,6 +425,11 @@ pub struct DistributedConfig {
     #[arg(long)]
     #[serde(default)]
     pub collect_only: bool,
+    /// Debugging: append the frame stack rebuilt for every stored transition to FILE
+    /// (`shared::frames::StackRecord`; compare with the actors' `--stack-record`).
+    #[arg(long, hide = true, value_name = "FILE")]
+    #[serde(skip)]
+    pub stack_record: Option<PathBuf>,
 }
 
 impl DistributedConfig {

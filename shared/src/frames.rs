@@ -52,6 +52,34 @@ impl FrameStack {
     }
 }
 
+/// A debug record of frame stacks, one line per transition: which process, episode
+/// and step, and the stacked observation as the bits of its floats. The actor writes
+/// the stack its policy acted on, the learner the stack it rebuilt and stored; the
+/// lines compare equal exactly when the stacks are equal bit for bit.
+#[derive(Debug)]
+pub struct StackRecord {
+    out: std::io::LineWriter<std::fs::File>,
+}
+
+impl StackRecord {
+    /// Appends to `path` (created if missing). Each line is written through at once, so
+    /// a killed process leaves every line it wrote.
+    pub fn append(path: &std::path::Path) -> std::io::Result<Self> {
+        let file = std::fs::OpenOptions::new().create(true).append(true).open(path)?;
+        Ok(Self { out: std::io::LineWriter::new(file) })
+    }
+
+    /// Writes `incarnation,episode,step,bits bits …` for stack `obs`.
+    pub fn write(&mut self, incarnation: u64, episode: u64, step: u32, obs: &[f32]) -> std::io::Result<()> {
+        use std::io::Write;
+        write!(self.out, "{incarnation:016x},{episode},{step},")?;
+        for (i, v) in obs.iter().enumerate() {
+            write!(self.out, "{}{:08x}", if i == 0 { "" } else { " " }, v.to_bits())?;
+        }
+        writeln!(self.out)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -12,6 +12,7 @@
 //! - [`seeds`]: every random stream of a run, named in one place.
 //! - [`transition`]: [`transition::Transition`], what an actor emits per step.
 //! - [`sys`]: a machine-wide clock, process CPU time, latency percentiles.
+//! - [`validate`]: the checks every transition batch from another process passes.
 //! - [`config`]: [`config::TrainConfig`], the typed run configuration.
 //! - [`conformance`]: the reader and replayer of CartPole conformance fixtures.
 //!
@@ -33,4 +34,5 @@ pub mod seeds;
 pub mod sys;
 pub mod transition;
 pub mod transport;
+pub mod validate;
 pub mod wire;

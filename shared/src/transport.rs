@@ -221,7 +221,8 @@ pub struct Capacity {
 }
 
 impl Capacity {
-    fn ports(&self) -> usize {
+    /// Actor slots (`transitions/<i>` services): the expected actors and 4 more.
+    pub fn slots(&self) -> usize {
         self.actors + 4
     }
 }
@@ -272,7 +273,7 @@ impl LearnerPorts {
 
     fn try_create(names: &Names, cap: Capacity) -> Result<Self, TransportError> {
         let (node, term) = node(&format!("{}learner", names.node_prefix()))?;
-        let ports = cap.ports();
+        let ports = cap.slots();
         // A live learner publishes the config: check that first, before taking any port.
         let config = latest_value_service::<WireConfig>(&node, names, leaf::CONFIG, ports)?;
         if config.dynamic_config().number_of_publishers() > 0 {

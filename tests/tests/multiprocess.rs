@@ -386,3 +386,90 @@ fn a_run_id_left_behind_by_killed_processes_can_be_used_again() {
     assert!(summary["transitions_received"].as_u64().unwrap() >= 3000, "{summary}");
     assert_eq!(summary["transitions_dropped"], 0);
 }
+
+/// Without replay every transition is trained on exactly once, also when a received
+/// batch (16 transitions here) does not divide the minibatch (20): the learner took
+/// whole batches in after its 20-transition store filled and overwrote transitions
+/// it had never trained on.
+#[test]
+fn no_replay_trains_on_every_received_transition_once() {
+    let dir = TempDir::new("no-replay");
+    let run_id = unique_run_id("no-replay");
+    let out = dir.join("run");
+    let extra = ["--no-replay", "--batch", "20", "--send-batch", "16", "--env-steps", "4000", "--eval-every", "0"];
+    let learner = Proc::spawn("learner", &learner_args(&run_id, &out, "2", &extra));
+    let actors: Vec<Proc> =
+        (0..2).map(|i| Proc::spawn("actor", &["--run-id", &run_id, "--index", &i.to_string()])).collect();
+    let (status, _) = learner.wait(T);
+    assert!(status.success(), "learner failed");
+    for a in actors {
+        assert!(a.wait(Duration::from_secs(10)).0.success(), "actor failed");
+    }
+    let s = read_json(&Path::new(&out).join("summary.json"));
+    let received = s["transitions_received"].as_u64().unwrap();
+    assert!(received >= 4000, "{s}");
+    assert_eq!(s["skipped_transitions"], 0, "{s}");
+    // One update per 20 transitions taken in, each in exactly one update.
+    assert_eq!(s["updates"].as_u64().unwrap(), received / 20, "{s}");
+}
+
+/// Reads a stack record: one line per transition (see `shared::frames::StackRecord`).
+fn record(path: &Path) -> Vec<String> {
+    std::fs::read_to_string(path).map(|s| s.lines().map(str::to_string).collect()).unwrap_or_default()
+}
+
+/// The frame stacks the learner rebuilds from single states are, bit for bit, the
+/// stacks the actors' policies acted on: 3 actors, 4 frames, across episode ends and
+/// an actor killed and restarted on its index.
+#[test]
+fn learner_rebuilds_the_stacks_the_actors_acted_on_bit_for_bit() {
+    let dir = TempDir::new("stacks");
+    let run_id = unique_run_id("stacks");
+    let out = dir.join("run");
+    let learner_rec = dir.join("learner.rec");
+    let extra = ["--frames", "4", "--env-steps", "9000", "--eval-every", "0", "--stack-record", &learner_rec];
+    let learner = Proc::spawn("learner", &learner_args(&run_id, &out, "3", &extra));
+    let actor = |i: usize, rec: &str| {
+        Proc::spawn("actor", &["--run-id", &run_id, "--index", &i.to_string(), "--stack-record", rec])
+    };
+    let recs: Vec<String> = ["a0", "a1", "a2", "a1-restarted"].iter().map(|r| dir.join(r)).collect();
+    let mut actors: Vec<Proc> = (0..3).map(|i| actor(i, &recs[i])).collect();
+    // Kill actor 1 once it has acted a while, and start it again on its index.
+    let start = Instant::now();
+    while record(Path::new(&recs[1])).len() < 1500 {
+        assert!(start.elapsed() < T, "actor 1 did not act");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    actors[1].child.kill().unwrap();
+    actors[1].child.wait().unwrap();
+    let killed: std::collections::HashSet<String> = record(Path::new(&recs[1])).into_iter().collect();
+    actors.push(actor(1, &recs[3]));
+    let (status, _) = learner.wait(T);
+    assert!(status.success(), "learner failed");
+    for (k, a) in actors.into_iter().enumerate().filter(|(k, _)| *k != 1) {
+        assert!(a.wait(Duration::from_secs(10)).0.success(), "actor process {k} failed");
+    }
+
+    let learned = record(Path::new(&learner_rec));
+    let acted: std::collections::HashSet<String> = recs.iter().flat_map(|r| record(Path::new(r))).collect();
+    let s = read_json(&Path::new(&out).join("summary.json"));
+    assert_eq!(s["skipped_transitions"], 0, "{s}");
+    assert_eq!(s["actor_restarts"], 1, "{s}");
+    // One line per stored transition, and every one is a stack an actor acted on.
+    assert_eq!(learned.len() as u64, s["transitions_received"].as_u64().unwrap());
+    for line in &learned {
+        assert!(acted.contains(line), "the learner stored a stack no actor acted on: {line}");
+    }
+    // What the learner never got is the killed process's unsent tail, no more.
+    let learned: std::collections::HashSet<&String> = learned.iter().collect();
+    let missing: Vec<&String> = acted.iter().filter(|l| !learned.contains(l)).collect();
+    assert!(missing.iter().all(|l| killed.contains(*l)), "a live actor's transitions were lost");
+    assert!(missing.len() <= 256, "{} of the killed actor's transitions missing", missing.len());
+    // The comparison covered what it must: four processes, many episode starts of
+    // each (stacks reset), and full 4-frame histories.
+    let processes: std::collections::HashSet<&str> = learned.iter().map(|l| l.split(',').next().unwrap()).collect();
+    assert_eq!(processes.len(), 4, "{processes:?}");
+    let starts = learned.iter().filter(|l| l.split(',').nth(2) == Some("0")).count();
+    let deep = learned.iter().filter(|l| l.split(',').nth(2).unwrap().parse::<u32>().unwrap() >= 3).count();
+    assert!(starts > 40 && deep > 1000, "{starts} episode starts, {deep} stacks of 4 distinct steps");
+}

@@ -1,0 +1,423 @@
+//! Checks on what another process sends: every transition batch is untrusted input.
+//!
+//! Batches reach the learner from actor processes, and through the zenoh bridge from
+//! other machines. Nothing in them may crash the learner, make it allocate without
+//! bound, index outside its buffers, or poison training with non-finite numbers. Three
+//! layers of checks, each a pure function of what came and what came before:
+//!
+//! - [`check_batch`]: the header alone: protocol, incarnation, `count`, flags, the
+//!   actor index against the slot it came on and the run's slots, `sent_total`.
+//! - [`check_transition`]: one transition alone: actor index as the batch's, action
+//!   within the action count, finite state / next state / reward, ε a probability,
+//!   0/1 flags, the step within the time limit and truncation exactly at it.
+//! - [`Stream`]: one actor process's transitions in order: each follows the one before
+//!   (same episode and the next step from the state the last one ended in, or after an
+//!   episode's last step the next episode's step 0); after a gap (a lost batch or a
+//!   refused transition) only that episode and step move forward.
+//!
+//! A refusal is a [`Malformed`] that says what was wrong and what was expected.
+
+use crate::transition::Transition;
+use crate::wire::{TransitionBatch, BATCH_FINAL, MAX_SEND_BATCH, PROTOCOL_VERSION};
+
+/// What the environment allows, which the checks hold transitions to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Rules {
+    /// Discrete actions: valid actions are `0..actions`.
+    pub actions: usize,
+    /// Steps after which an episode is truncated.
+    pub time_limit: u32,
+}
+
+impl Rules {
+    /// CartPole-v1's: 2 actions, 500 steps.
+    pub const CARTPOLE: Rules =
+        Rules { actions: crate::cartpole::NUM_ACTIONS, time_limit: crate::cartpole::MAX_EPISODE_STEPS };
+}
+
+/// Why a batch or a transition was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum Malformed {
+    /// The sender speaks another protocol version.
+    #[error("protocol version {got}, expected {PROTOCOL_VERSION}")]
+    Protocol {
+        /// The batch's version.
+        got: u32,
+    },
+    /// Incarnation 0 (a real process draws a nonzero one).
+    #[error("incarnation 0, expected a nonzero process id")]
+    NoIncarnation,
+    /// More transitions than a batch holds.
+    #[error("count {count}, expected at most {MAX_SEND_BATCH}")]
+    Count {
+        /// The batch's count.
+        count: u32,
+    },
+    /// Flag bits this protocol does not define.
+    #[error("flags {flags:#x}, expected only BATCH_FINAL ({BATCH_FINAL:#x})")]
+    Flags {
+        /// The batch's flags.
+        flags: u32,
+    },
+    /// The batch names another actor than the slot it came on.
+    #[error("actor {actor} on actor slot {slot}, expected the slot's index (of {slots} slots)")]
+    Slot {
+        /// The index the batch names.
+        actor: u32,
+        /// The slot it came on.
+        slot: usize,
+        /// Slots of the run.
+        slots: usize,
+    },
+    /// `sent_total` cannot include this batch's transitions.
+    #[error("sent_total {sent_total} below this batch's count {count}")]
+    SentTotal {
+        /// The batch's `sent_total`.
+        sent_total: u64,
+        /// The batch's count.
+        count: u32,
+    },
+    /// A `seq` at or before one taken in already (a replay of old batches).
+    #[error("seq {seq}, expected {expected} or later")]
+    Seq {
+        /// The batch's seq.
+        seq: u64,
+        /// The next seq of this process.
+        expected: u64,
+    },
+    /// `sent_total` disagrees with the batches taken in before it.
+    #[error("sent_total {sent_total}, expected {expected} ({what})")]
+    Books {
+        /// The batch's `sent_total`.
+        sent_total: u64,
+        /// What the books allow.
+        expected: u64,
+        /// `exactly` (no batch missing before it), `at least` or `at most` (after a gap).
+        what: &'static str,
+    },
+    /// A transition names another actor than its batch.
+    #[error("transition of actor {actor} in a batch of actor {batch}")]
+    Actor {
+        /// The transition's actor.
+        actor: u32,
+        /// The batch's.
+        batch: u32,
+    },
+    /// An action outside the action space.
+    #[error("action {action}, expected 0..{actions}")]
+    Action {
+        /// The transition's action.
+        action: u8,
+        /// The number of actions.
+        actions: usize,
+    },
+    /// NaN or infinity where a finite number belongs.
+    #[error("non-finite {field}")]
+    NonFinite {
+        /// `state`, `next_state`, `reward` or `epsilon`.
+        field: &'static str,
+    },
+    /// ε outside [0, 1].
+    #[error("epsilon {0}, expected a probability in [0, 1]")]
+    Epsilon(f32),
+    /// A flag byte that is neither 0 nor 1.
+    #[error("{field} = {value}, expected 0 or 1")]
+    Flag {
+        /// `terminated` or `truncated`.
+        field: &'static str,
+        /// Its value.
+        value: u8,
+    },
+    /// A step at or beyond the time limit, or truncation away from it.
+    #[error("step {step} with truncated = {truncated}, expected steps 0..{limit} truncated exactly at the last")]
+    Step {
+        /// The step in its episode.
+        step: u32,
+        /// Its truncated flag.
+        truncated: u8,
+        /// The time limit.
+        limit: u32,
+    },
+    /// The transition does not follow the one before it of the same process.
+    #[error("episode {episode} step {step} after episode {last_episode} step {last_step}{how}, expected {expected}")]
+    Continuity {
+        /// The transition's episode.
+        episode: u64,
+        /// Its step.
+        step: u32,
+        /// The last accepted transition's episode.
+        last_episode: u64,
+        /// Its step.
+        last_step: u32,
+        /// `" (its last)"` when that one ended its episode, else empty.
+        how: &'static str,
+        /// What would have followed.
+        expected: String,
+    },
+    /// The state is not the state the previous transition ended in.
+    #[error("episode {episode} step {step}: state is not the previous step's next_state")]
+    StateJump {
+        /// The transition's episode.
+        episode: u64,
+        /// Its step.
+        step: u32,
+    },
+    /// The first transition of a process is not an episode's first step.
+    #[error("a process's first transition at step {step}, expected step 0 (processes start on a fresh episode)")]
+    FirstStep {
+        /// Its step.
+        step: u32,
+    },
+}
+
+/// Checks batch `b`'s header as it came on slot `slot` of a run with `slots` slots;
+/// returns its transitions.
+pub fn check_batch(b: &TransitionBatch, slot: usize, slots: usize) -> Result<&[Transition], Malformed> {
+    if b.protocol != PROTOCOL_VERSION {
+        return Err(Malformed::Protocol { got: b.protocol });
+    }
+    if b.incarnation == 0 {
+        return Err(Malformed::NoIncarnation);
+    }
+    let items = b.transitions().ok_or(Malformed::Count { count: b.count })?;
+    if b.flags & !BATCH_FINAL != 0 {
+        return Err(Malformed::Flags { flags: b.flags });
+    }
+    if b.actor as usize != slot || slot >= slots {
+        return Err(Malformed::Slot { actor: b.actor, slot, slots });
+    }
+    if b.sent_total < u64::from(b.count) {
+        return Err(Malformed::SentTotal { sent_total: b.sent_total, count: b.count });
+    }
+    Ok(items)
+}
+
+/// Checks one transition of a batch of actor `actor` on its own.
+pub fn check_transition(t: &Transition, actor: u32, rules: Rules) -> Result<(), Malformed> {
+    if t.actor != actor {
+        return Err(Malformed::Actor { actor: t.actor, batch: actor });
+    }
+    if usize::from(t.action) >= rules.actions {
+        return Err(Malformed::Action { action: t.action, actions: rules.actions });
+    }
+    if !t.state.iter().all(|v| v.is_finite()) {
+        return Err(Malformed::NonFinite { field: "state" });
+    }
+    if !t.next_state.iter().all(|v| v.is_finite()) {
+        return Err(Malformed::NonFinite { field: "next_state" });
+    }
+    if !t.reward.is_finite() {
+        return Err(Malformed::NonFinite { field: "reward" });
+    }
+    if !(0.0..=1.0).contains(&t.epsilon) {
+        return Err(if t.epsilon.is_nan() {
+            Malformed::NonFinite { field: "epsilon" }
+        } else {
+            Malformed::Epsilon(t.epsilon)
+        });
+    }
+    for (field, value) in [("terminated", t.terminated), ("truncated", t.truncated)] {
+        if value > 1 {
+            return Err(Malformed::Flag { field, value });
+        }
+    }
+    let at_limit = t.step.checked_add(1) == Some(rules.time_limit);
+    if t.step >= rules.time_limit || at_limit != (t.truncated == 1) {
+        return Err(Malformed::Step { step: t.step, truncated: t.truncated, limit: rules.time_limit });
+    }
+    Ok(())
+}
+
+/// The last transition taken in of a process, as far as continuity needs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Last {
+    episode: u64,
+    step: u32,
+    ended: bool,
+    next_state: [f32; crate::cartpole::STATE_DIM],
+}
+
+/// One actor process's transition stream: whether each transition follows the last
+/// one taken in. Fixed size, no allocation.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Stream {
+    last: Option<Last>,
+    /// Something between `last` and the next transition is missing (a lost batch, a
+    /// refused transition): only monotonicity can be checked across it.
+    gap: bool,
+}
+
+impl Stream {
+    /// Marks that transitions went missing before the next one (a lost batch).
+    pub fn gap(&mut self) {
+        self.gap = true;
+    }
+
+    /// Checks `t` (already passed [`check_transition`]) against the stream and, if it
+    /// follows, takes it as the last one. A refused transition leaves a gap.
+    pub fn admit(&mut self, t: &Transition) -> Result<(), Malformed> {
+        let verdict = self.follows(t);
+        match verdict {
+            Ok(()) => {
+                self.last =
+                    Some(Last { episode: t.episode, step: t.step, ended: t.is_last(), next_state: t.next_state });
+                self.gap = false;
+            }
+            Err(_) => self.gap = true,
+        }
+        verdict
+    }
+
+    fn follows(&self, t: &Transition) -> Result<(), Malformed> {
+        let Some(last) = self.last else {
+            // A process starts on a fresh episode (`Actor::new`, `Actor::rejoin`); a
+            // gap before its first transition (a lost seq 0) allows any start.
+            return if t.step == 0 || self.gap { Ok(()) } else { Err(Malformed::FirstStep { step: t.step }) };
+        };
+        let continuity = |expected: String| Malformed::Continuity {
+            episode: t.episode,
+            step: t.step,
+            last_episode: last.episode,
+            last_step: last.step,
+            how: if last.ended { " (its last)" } else { "" },
+            expected,
+        };
+        if self.gap {
+            let later = t.episode > last.episode || (t.episode == last.episode && t.step > last.step && !last.ended);
+            return if later { Ok(()) } else { Err(continuity("a later episode or step".into())) };
+        }
+        if last.ended {
+            let next = last.episode.checked_add(1);
+            return if t.step == 0 && Some(t.episode) == next {
+                Ok(())
+            } else {
+                Err(continuity(format!("episode {} step 0", last.episode.wrapping_add(1))))
+            };
+        }
+        if t.episode != last.episode || t.step != last.step + 1 {
+            return Err(continuity(format!("episode {} step {}", last.episode, last.step + 1)));
+        }
+        if t.state != last.next_state {
+            return Err(Malformed::StateJump { episode: t.episode, step: t.step });
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn t(episode: u64, step: u32, last: bool) -> Transition {
+        let x = step as f32 * 0.01;
+        Transition {
+            episode,
+            step,
+            actor: 3,
+            state: [x; 4],
+            next_state: [x + 0.01; 4],
+            reward: 1.0,
+            epsilon: 0.1,
+            action: 1,
+            terminated: u8::from(last),
+            ..Default::default()
+        }
+    }
+
+    fn batch(count: u32) -> TransitionBatch {
+        TransitionBatch { actor: 3, incarnation: 9, count, sent_total: u64::from(count), ..Default::default() }
+    }
+
+    #[test]
+    fn headers_are_checked_field_by_field() {
+        assert_eq!(check_batch(&batch(2), 3, 6).map(<[_]>::len), Ok(2));
+        let bad = [
+            (TransitionBatch { protocol: 1, ..batch(2) }, Malformed::Protocol { got: 1 }),
+            (TransitionBatch { incarnation: 0, ..batch(2) }, Malformed::NoIncarnation),
+            (TransitionBatch { count: 65, ..batch(2) }, Malformed::Count { count: 65 }),
+            (TransitionBatch { flags: 6, ..batch(2) }, Malformed::Flags { flags: 6 }),
+            (
+                TransitionBatch { actor: 4_000_000_000, ..batch(2) },
+                Malformed::Slot { actor: 4_000_000_000, slot: 3, slots: 6 },
+            ),
+            (TransitionBatch { sent_total: 1, ..batch(2) }, Malformed::SentTotal { sent_total: 1, count: 2 }),
+        ];
+        for (b, why) in bad {
+            assert_eq!(check_batch(&b, 3, 6), Err(why));
+        }
+        // The slot itself beyond the run's slots.
+        assert!(matches!(check_batch(&batch(1), 3, 3), Err(Malformed::Slot { .. })));
+    }
+
+    #[test]
+    fn transitions_are_checked_field_by_field() {
+        let r = Rules::CARTPOLE;
+        assert_eq!(check_transition(&t(0, 5, false), 3, r), Ok(()));
+        let cases: Vec<(Transition, &str)> = vec![
+            (Transition { actor: 2, ..t(0, 5, false) }, "actor 2"),
+            (Transition { action: 7, ..t(0, 5, false) }, "action 7, expected 0..2"),
+            (Transition { state: [0.0, f32::NAN, 0.0, 0.0], ..t(0, 5, false) }, "non-finite state"),
+            (Transition { next_state: [f32::INFINITY; 4], ..t(0, 5, false) }, "non-finite next_state"),
+            (Transition { reward: f32::NEG_INFINITY, ..t(0, 5, false) }, "non-finite reward"),
+            (Transition { epsilon: 1.5, ..t(0, 5, false) }, "epsilon 1.5"),
+            (Transition { epsilon: f32::NAN, ..t(0, 5, false) }, "non-finite epsilon"),
+            (Transition { terminated: 2, ..t(0, 5, false) }, "terminated = 2"),
+            (t(0, 500, false), "step 500"),
+            (Transition { truncated: 1, ..t(0, 5, false) }, "step 5 with truncated = 1"),
+            (t(0, 499, false), "step 499 with truncated = 0"),
+        ];
+        for (x, needle) in cases {
+            let e = check_transition(&x, 3, r).unwrap_err().to_string();
+            assert!(e.contains(needle), "{e} should say {needle}");
+        }
+        assert_eq!(check_transition(&Transition { truncated: 1, ..t(0, 499, false) }, 3, r), Ok(()));
+    }
+
+    #[test]
+    fn a_stream_follows_steps_episodes_and_states() {
+        let mut s = Stream::default();
+        assert!(matches!(s.admit(&t(0, 3, false)), Err(Malformed::FirstStep { step: 3 })));
+        let mut s = Stream::default();
+        s.admit(&t(0, 0, false)).unwrap();
+        s.admit(&t(0, 1, false)).unwrap();
+        // A skipped step, a repeated one, another episode mid-way: refused.
+        let mut skip = s;
+        assert!(matches!(skip.admit(&t(0, 3, false)), Err(Malformed::Continuity { .. })));
+        let mut again = s;
+        assert!(again.admit(&t(0, 1, false)).is_err());
+        let mut other = s;
+        assert!(other.admit(&t(1, 2, false)).is_err());
+        // A state that is not where the last step ended.
+        let mut jump = s;
+        let moved = Transition { state: [9.0; 4], ..t(0, 2, false) };
+        assert_eq!(jump.admit(&moved), Err(Malformed::StateJump { episode: 0, step: 2 }));
+        s.admit(&t(0, 2, true)).unwrap();
+        // After an episode's last step: the next episode's step 0 only.
+        let mut wrong = s;
+        assert!(wrong.admit(&t(2, 0, false)).is_err());
+        assert!(s.clone().admit(&t(0, 3, false)).is_err());
+        s.admit(&t(1, 0, false)).unwrap();
+    }
+
+    #[test]
+    fn after_a_gap_only_monotonicity_holds_and_then_the_stream_resyncs() {
+        let mut s = Stream::default();
+        s.admit(&t(4, 0, false)).unwrap();
+        s.admit(&t(4, 1, false)).unwrap();
+        s.gap();
+        // Backwards is refused even across a gap (and the gap stays).
+        assert!(s.admit(&t(4, 1, false)).is_err());
+        assert!(s.admit(&t(3, 9, false)).is_err());
+        // A later step of the same episode, with any state, is taken...
+        s.admit(&Transition { state: [5.0; 4], ..t(4, 7, false) }).unwrap();
+        // ...and from there exact continuity is required again.
+        assert!(s.admit(&t(4, 9, false)).is_err());
+        s.admit(&t(5, 0, false)).unwrap();
+        // A refused transition leaves a gap of its own.
+        let mut r = Stream::default();
+        r.admit(&t(0, 0, false)).unwrap();
+        assert!(r.admit(&t(0, 5, false)).is_err());
+        r.admit(&t(0, 6, false)).unwrap();
+    }
+}

@@ -1,0 +1,196 @@
+//! What every binary and script refuses or prints before it starts: duration flags
+//! no `Duration` holds, sizes no memory holds, `--help` texts, and where unsafe code
+//! may live.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use integration_tests::{bin, TempDir};
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
+}
+
+/// The flags of `cmd`'s `--help` that take seconds (value name `S`).
+fn seconds_flags(help: &str) -> Vec<String> {
+    help.lines()
+        .filter_map(|l| {
+            let l = l.trim_start();
+            let (flag, rest) = l.split_once(' ')?;
+            (flag.starts_with("--") && rest.starts_with("<S>")).then(|| flag.to_string())
+        })
+        .collect()
+}
+
+fn help(name: &str, sub: &[&str]) -> String {
+    let out = Command::new(bin(name)).args(sub).arg("--help").output().expect("spawn");
+    assert!(out.status.success(), "{name} {sub:?} --help");
+    String::from_utf8(out.stdout).unwrap()
+}
+
+/// Every duration flag of every binary (found from its `--help`: those taking `<S>`)
+/// refuses 1e30, -1, nan and inf with exit 2 naming the flag, without a panic.
+#[test]
+fn every_duration_flag_refuses_what_no_duration_holds() {
+    let dir = TempDir::new("durations");
+    let out = dir.join("run");
+    // Each binary, its subcommand, and the other flags that get a run as far as
+    // checking durations (bounded so a check that lets a value through still ends).
+    let mut cases: Vec<(&str, Vec<&str>, Vec<&str>)> = vec![
+        ("learner", vec!["train"], vec!["--inline", "--quiet", "--env-steps", "10", "--out", &out]),
+        ("actor", vec![], vec!["--run-id", "no-such-run-durations"]),
+    ];
+    let bridge_built = bin_exists("bridge");
+    if bridge_built {
+        cases.push(("bridge", vec![], vec!["--connect", "tcp/127.0.0.1:9", "--actors", "1", "--timeout=0.2"]));
+    }
+    let mut seen = Vec::new();
+    for (name, sub, base) in &cases {
+        let flags = seconds_flags(&help(name, sub));
+        for flag in &flags {
+            for bad in ["1e30", "-1", "nan", "inf"] {
+                let mut args: Vec<String> = sub.iter().chain(base).map(|s| s.to_string()).collect();
+                if *name == "actor" && flag == "--seconds" {
+                    args = vec!["--local".into()];
+                }
+                if *name == "bridge" && flag == "--timeout" {
+                    args = vec!["--listen".into(), "tcp/127.0.0.1:9".into(), "--run-id".into(), "x".into()];
+                }
+                args.push(format!("{flag}={bad}"));
+                let o = Command::new(bin(name)).args(&args).output().expect("spawn");
+                let err = String::from_utf8_lossy(&o.stderr);
+                assert_eq!(o.status.code(), Some(2), "{name} {args:?}: {err}");
+                assert!(err.contains(flag.as_str()), "{name} {args:?} should name {flag}: {err}");
+                assert!(!err.contains("panicked"), "{err}");
+            }
+            seen.push(format!("{name} {flag}"));
+        }
+    }
+    // The walk found the duration flags there are.
+    for expected in [
+        "learner --checkpoint-every",
+        "learner --max-seconds",
+        "actor --connect-timeout",
+        "actor --learner-timeout",
+        "actor --wait-for-learner",
+        "actor --seconds",
+    ] {
+        assert!(seen.iter().any(|s| s == expected), "{expected} not walked: {seen:?}");
+    }
+    if bridge_built {
+        assert!(seen.iter().any(|s| s == "bridge --timeout") && seen.iter().any(|s| s == "bridge --link-timeout"));
+    }
+}
+
+fn bin_exists(name: &str) -> bool {
+    let exe = std::env::current_exe().unwrap();
+    exe.parent().and_then(Path::parent).is_some_and(|d| d.join(name).exists())
+}
+
+/// Sizes that cannot fit are refused before anything is allocated, naming the flag,
+/// the bytes needed and the memory available (they aborted in an allocation failure).
+#[test]
+fn sizes_that_cannot_fit_are_refused_naming_the_flag_and_the_bytes() {
+    let dir = TempDir::new("sizes");
+    let out = dir.join("run");
+    for (flag, value, mode) in [
+        ("--buffer", "1000000000000", "--inline"),
+        ("--frames", "1000000", "--inline"),
+        ("--hidden", "100000,100000", "--inline"),
+        // The multi-process learner needs shared memory for the weights besides.
+        ("--hidden", "100000,100000", "--actors=2"),
+    ] {
+        let o = Command::new(bin("learner"))
+            .args(["train", mode, "--quiet", flag, value, "--env-steps", "10", "--out", &out])
+            .output()
+            .expect("spawn");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{flag} {value}: {err}");
+        assert!(err.contains(&format!("invalid value {value} for {flag}")), "{err}");
+        assert!(err.contains("needs") && err.contains("bytes") && err.contains("available"), "{err}");
+        assert!(!err.contains("panicked") && !err.contains("memory allocation"), "{err}");
+    }
+    let o = Command::new(bin("actor")).args(["--local", "--hidden", "100000,100000"]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("--hidden") && err.contains("available"), "{err}");
+}
+
+/// Every script's `--help` prints its usage and exits 0, and prints none of its own
+/// code (some printed fixed line ranges of the file, which drifted into the code).
+#[test]
+fn every_script_help_prints_its_usage() {
+    let mut scripts = Vec::new();
+    for d in ["scripts", "scripts/peers"] {
+        for e in std::fs::read_dir(workspace().join(d)).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "sh") {
+                scripts.push(p);
+            }
+        }
+    }
+    assert!(scripts.len() >= 11, "{scripts:?}");
+    for script in scripts {
+        let name = script.file_name().unwrap().to_string_lossy().into_owned();
+        let o = Command::new("bash").arg(&script).arg("--help").output().unwrap();
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success(), "{name} --help: exit {:?}: {}", o.status, String::from_utf8_lossy(&o.stderr));
+        assert!(text.lines().count() >= 3, "{name}: {text}");
+        assert!(text.contains(&name), "{name}'s usage should name it: {text}");
+        let source = std::fs::read_to_string(&script).unwrap();
+        let code: Vec<&str> = source.lines().map(str::trim).filter(|l| !l.is_empty() && !l.starts_with('#')).collect();
+        for line in text.lines().map(str::trim).filter(|l| l.len() > 12) {
+            assert!(!code.contains(&line), "{name} --help prints a line of its code: {line}");
+        }
+    }
+}
+
+/// Help texts say what the code does.
+#[test]
+fn help_texts_say_what_the_code_does() {
+    let study = help("learner", &["study"]);
+    assert!(study.contains("experiments.sh") && !study.contains("scale_actors"), "{study}");
+    let train = help("learner", &["train"]);
+    let send_batch = train.split("--send-batch").nth(1).unwrap_or_default();
+    assert!(send_batch.contains("not at episode ends"), "a batch is not sent at episode ends: {train}");
+}
+
+/// Unsafe code lives only in `shared`, each block with a SAFETY comment; the other
+/// crates forbid it.
+#[test]
+fn unsafe_code_only_in_shared_and_each_block_explained() {
+    let root = workspace();
+    for krate in [
+        "actor/src/lib.rs",
+        "actor/src/main.rs",
+        "learner/src/lib.rs",
+        "learner/src/main.rs",
+        "bridge/src/lib.rs",
+        "bridge/src/main.rs",
+    ] {
+        let text = std::fs::read_to_string(root.join(krate)).unwrap();
+        assert!(text.contains("#![forbid(unsafe_code)]"), "{krate} does not forbid unsafe code");
+    }
+    let mut blocks = 0;
+    for e in std::fs::read_dir(root.join("shared/src")).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_none_or(|x| x != "rs") {
+            continue;
+        }
+        let text = std::fs::read_to_string(&p).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        for (i, l) in lines.iter().enumerate() {
+            if l.contains("unsafe {") || l.trim_start().starts_with("unsafe impl") {
+                blocks += 1;
+                let before = &lines[i.saturating_sub(4)..i];
+                assert!(
+                    before.iter().chain(std::iter::once(l)).any(|b| b.contains("SAFETY")),
+                    "{}:{}: unsafe without a SAFETY comment",
+                    p.display(),
+                    i + 1
+                );
+            }
+        }
+    }
+    assert!(blocks >= 5, "{blocks} unsafe blocks found");
+}

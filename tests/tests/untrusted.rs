@@ -1,0 +1,149 @@
+//! Untrusted bytes on a live run: a rogue publisher on one of a run's transition
+//! services sends crafted batches while two honest actors train. The learner refuses
+//! what is malformed, keeps training, and books every transition exactly.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use integration_tests::{bin, read_json, stderr_of, unique_run_id, wait_exit, Proc, TempDir};
+use shared::transition::Transition;
+use shared::transport::{BridgeSlot, Names};
+use shared::wire::{TransitionBatch, BATCH_FINAL};
+
+/// Transition `step` of episode 0 of actor 2, whose states chain step to step.
+fn step(k: u32) -> Transition {
+    let x = k as f32;
+    Transition {
+        actor: 2,
+        step: k,
+        state: [x, 0.0, x, 0.0],
+        next_state: [x + 1.0, 0.0, x + 1.0, 0.0],
+        reward: 1.0,
+        epsilon: 0.5,
+        action: 1,
+        ..Default::default()
+    }
+}
+
+fn batch(seq: u64, sent_total: u64, items: &[Transition]) -> TransitionBatch {
+    let mut b = TransitionBatch {
+        actor: 2,
+        incarnation: 0xbad,
+        seq,
+        sent_total,
+        count: items.len() as u32,
+        ..Default::default()
+    };
+    b.items[..items.len()].copy_from_slice(items);
+    b
+}
+
+/// The rogue's batches, and what the learner must book for them.
+struct Crafted {
+    batches: Vec<TransitionBatch>,
+    malformed_batches: u64,
+    malformed_transitions: u64,
+    lost: u64,
+    sent: u64,
+    received: u64,
+}
+
+fn crafted() -> Crafted {
+    let seven = Transition { action: 7, ..step(1) };
+    let nan = Transition { state: [0.0, f32::NAN, 0.0, 0.0], ..step(3) };
+    let batches = vec![
+        // Refused whole: an actor index of 4 000 000 000 on slot 2, another protocol,
+        // a count beyond the payload.
+        TransitionBatch { actor: 4_000_000_000, ..batch(0, 1, &[step(0)]) },
+        TransitionBatch { protocol: 1, ..batch(0, 1, &[step(0)]) },
+        TransitionBatch { count: 1000, ..batch(0, 1, &[step(0)]) },
+        // seq 0: step 0 is taken, action 7 and a NaN state are refused, step 2 is
+        // taken (after the hole, a later step of the same episode).
+        batch(0, 4, &[step(0), seven, step(2), nan]),
+        // seq 1 (5 transitions) never comes: a gap; steps 9..=11 follow it.
+        batch(2, 12, &[step(9), step(10), step(11)]),
+        // seq 2 again: a replay, refused whole.
+        batch(2, 12, &[step(9), step(10), step(11)]),
+        // The rogue's final batch: it ends like an actor that stops, not one that dies.
+        TransitionBatch { flags: BATCH_FINAL, ..batch(3, 12, &[]) },
+    ];
+    Crafted { batches, malformed_batches: 4, malformed_transitions: 2, lost: 5, sent: 12, received: 5 }
+}
+
+#[test]
+fn a_rogue_publisher_cannot_crash_or_poison_a_live_run_and_the_books_stay_exact() {
+    let dir = TempDir::new("rogue");
+    let run_id = unique_run_id("rogue");
+    let out = dir.join("run");
+    let mut learner = Command::new(bin("learner"))
+        .args(["train", "--run-id", &run_id, "--actors", "2", "--out", &out, "--quiet"])
+        .args(["--until-solved", "--env-steps", "60000", "--eval-every", "2500"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn learner");
+    let learner_err = stderr_of(&mut learner);
+    let actors: Vec<Proc> =
+        (0..2).map(|i| Proc::spawn("actor", &["--run-id", &run_id, "--index", &i.to_string()])).collect();
+
+    // The rogue opens actor slot 2 of the run as soon as the learner made it, and sends
+    // its batches once the honest actors are training.
+    let names = Names::new(&run_id).unwrap();
+    let start = Instant::now();
+    let rogue = loop {
+        match BridgeSlot::open(&names, 2) {
+            Ok(slot) => break slot,
+            Err(e) if start.elapsed() > Duration::from_secs(30) => panic!("no learner: {e}"),
+            Err(_) => std::thread::sleep(Duration::from_millis(50)),
+        }
+    };
+    let metrics = Path::new(&out).join("metrics.csv");
+    while std::fs::read_to_string(&metrics).map_or(0, |m| m.lines().count()) < 20 {
+        assert!(start.elapsed() < Duration::from_secs(60), "no episodes logged");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let c = crafted();
+    for b in &c.batches {
+        assert!(rogue.forward(b).unwrap(), "the learner's queue took the batch");
+        rogue.wake_learner().unwrap();
+    }
+
+    let status = wait_exit(&mut learner, Duration::from_secs(180));
+    let err = learner_err.join().unwrap();
+    assert!(status.success(), "learner failed: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+    // The reasons of the first refusals are on stderr.
+    for needle in
+        ["actor 4000000000 on actor slot 2", "protocol version 1", "count 1000", "action 7", "non-finite state"]
+    {
+        assert!(err.contains(needle), "stderr should name {needle}: {err}");
+    }
+    let mut sent_by_actors = 0;
+    for a in actors {
+        let (status, stdout) = a.wait(Duration::from_secs(20));
+        assert!(status.success(), "an honest actor failed");
+        let r: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+        sent_by_actors += r["transitions_sent"].as_u64().unwrap();
+    }
+    drop(rogue);
+
+    let s = read_json(&Path::new(&out).join("summary.json"));
+    let n = |k: &str| s[k].as_u64().unwrap_or_else(|| panic!("{k} in {s}"));
+    // Training went on to the end: solved, or the whole budget.
+    let stop = s["stop_reason"].as_str().unwrap();
+    assert!(stop == "solved" || (stop == "limit" && n("env_steps") >= 60_000), "{s}");
+    assert!(n("episodes") > 60 && n("updates") > 1000, "{s}");
+    // Exact counts: the rogue's refusals, its gap, and nothing else lost.
+    assert_eq!(n("malformed_batches"), c.malformed_batches, "{s}");
+    assert_eq!(n("malformed_transitions"), c.malformed_transitions, "{s}");
+    assert_eq!(n("transitions_lost"), c.lost, "{s}");
+    assert_eq!(n("transitions_sent"), sent_by_actors + c.sent, "{s}");
+    assert_eq!(n("transitions_received"), sent_by_actors + c.received, "{s}");
+    assert_eq!(n("transitions_dropped"), c.malformed_transitions + c.lost, "{s}");
+    assert_eq!(n("transitions_sent"), n("transitions_received") + n("transitions_dropped"));
+    assert_eq!((n("actor_deaths"), n("transitions_dropped_by_death"), n("skipped_transitions")), (0, 0, 0), "{s}");
+    // The rogue's episode never ended; every logged episode is an honest actor's.
+    let m = std::fs::read_to_string(&metrics).unwrap();
+    assert!(m.lines().skip(1).all(|l| matches!(l.split(',').nth(1), Some("0" | "1"))), "{m}");
+}
