@@ -144,7 +144,8 @@ pub struct Faults {
     /// when a new process takes over their index, or at the end.
     pub actor_deaths: u64,
     /// Of `transitions_dropped`, those sent by actor processes that died before their
-    /// final batch: the only drops the protocol allows.
+    /// final batch, beyond their refused and lost ones (dropped = malformed
+    /// transitions + transitions lost + these).
     pub transitions_dropped_by_death: u64,
     /// Transitions a resumed learner refused because the actor had sent them before it
     /// saw that the learner was replaced (they belong to the killed learner's books;
