@@ -49,7 +49,7 @@ out=${out:-runs/remote-bench-$(date +%Y%m%d-%H%M%S)}
 mkdir -p "$out"
 out=$(cd "$out" && pwd)
 
-cargo build --release -q -p learner -p actor -p bridge --features bridge/remote
+[[ -n "${ZCDQN_NO_BUILD:-}" ]] || cargo build --release -q -p learner -p actor -p bridge --features bridge/remote
 bin=$PWD/target/release
 hosts=rb$$
 hosts=${hosts:0:8}

@@ -75,7 +75,7 @@ if [[ -n "$only" ]]; then
 fi
 mkdir -p "$out" 2>/dev/null && [[ -w "$out" ]] || die "cannot write to --out directory '$out'"
 
-cargo build --release -q -p learner -p actor
+[[ -n "${ZCDQN_NO_BUILD:-}" ]] || cargo build --release -q -p learner -p actor
 threads=$(( $(nproc) / jobs ))
 (( threads >= 1 )) || threads=1
 

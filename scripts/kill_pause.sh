@@ -17,7 +17,7 @@ while [[ $# -gt 0 ]]; do
   esac
 done
 [[ "$runs" =~ ^[1-9][0-9]*$ ]] || { echo "kill_pause.sh: invalid value '$runs' for --runs: a whole number >= 1" >&2; exit 2; }
-cargo build --release -q -p learner -p actor
+[[ -n "${ZCDQN_NO_BUILD:-}" ]] || cargo build --release -q -p learner -p actor
 mkdir -p "$out"
 csv=$out/pause.csv
 echo "seed,kill_at_s,max_gap_before_s,max_gap_after_s" | tee "$csv"

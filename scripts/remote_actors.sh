@@ -19,6 +19,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 connect="" actors="" first="" run_id="" out="" link_timeout="" build=1
+[[ -z "${ZCDQN_NO_BUILD:-}" ]] || build=0  # ZCDQN_NO_BUILD=1: as --no-build
 actor_args=()
 usage_error() { echo "remote_actors.sh: $*" >&2; exit 2; }
 while [[ $# -gt 0 ]]; do

@@ -57,7 +57,7 @@ done
 out=${out:-runs/scaling-$(date +%Y%m%d-%H%M%S)}
 mkdir -p "$out" 2>/dev/null && [[ -w "$out" ]] || die "cannot write to --out directory '$out'"
 
-cargo build --release -q -p learner -p actor
+[[ -n "${ZCDQN_NO_BUILD:-}" ]] || cargo build --release -q -p learner -p actor
 bin=target/release
 
 # CPUs this script may use (taskset/cgroup limits included), for --pin.

@@ -49,7 +49,7 @@ out=${out:-runs/soak-$(date +%Y%m%d-%H%M%S)}
 mkdir -p "$out"
 log="$out/train.log"
 
-cargo build --release -q -p learner -p actor
+[[ -n "${ZCDQN_NO_BUILD:-}" ]] || cargo build --release -q -p learner -p actor
 now_ms() { local t=${EPOCHREALTIME/./}; echo $(( t / 1000 )); }
 to_ms() { awk -v s="$1" 'BEGIN { printf "%d", s * 1000 }'; }
 duration_ms=$(( $(to_ms "$minutes") * 60 ))

@@ -5,7 +5,8 @@
 #   scripts/train.sh [--actors N] [--max-restarts N] [learner train flags...]
 #   scripts/train.sh --resume DIR [--actors N] [--max-seconds S] [...]
 #   scripts/train.sh --remote-actors R --listen tcp/0.0.0.0:PORT [--actors L] [...]
-#   (any of them with --no-build: use the binaries in target/release as they are)
+#   (any of them with --no-build, or ZCDQN_NO_BUILD=1 set: use the binaries in
+#   target/release as they are; every script's build step honours ZCDQN_NO_BUILD)
 #
 # Builds release binaries if needed, starts `learner train` (all flags but --actors,
 # --max-restarts and --wait-for-learner are passed to it) and N `actor --run-id ID
@@ -43,7 +44,7 @@ max_restarts=5
 stop_given=0
 remote=""
 listen=""
-build=1
+build=1; [[ -z "${ZCDQN_NO_BUILD:-}" ]] || build=0  # ZCDQN_NO_BUILD=1: as --no-build
 args=()
 actor_args=()
 while [[ $# -gt 0 ]]; do

@@ -74,7 +74,7 @@ mkdir -p "$out"
 echo "$limits" >"$out/limits.txt"
 
 # Build outside the limits (compiling is not what is measured).
-cargo build --release -q -p learner -p actor
+[[ -n "${ZCDQN_NO_BUILD:-}" ]] || cargo build --release -q -p learner -p actor
 
 # The sweep runs in a child shell that first joins the cgroup, then narrows its CPUs.
 status=0

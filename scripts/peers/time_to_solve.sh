@@ -20,7 +20,7 @@ py=${2:-python3}
 peers=${PEERS:-ours sb3 original ours-original}
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
-cargo build --release -q -p learner -p actor
+[[ -n "${ZCDQN_NO_BUILD:-}" ]] || cargo build --release -q -p learner -p actor
 ours_line() { # peer seed dir
   "$py" -c "import json; d=json.load(open('$3/summary.json')); print(json.dumps({'peer':'$1','seed':$2,'episodes':d['episodes'],'env_steps':d['env_steps'],'updates':d['updates'],'wall_s':round(d['wall_s'],2),'s_per_update':d['wall_s']/max(d['updates'],1),'solved_at_s':d['solved_at_s'],'solved_at_env_steps':d['solved_at_env_steps'],'eval_mean_return':d['eval_mean_return']}))"
 }

@@ -4,6 +4,10 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
+/// Scripts use the binaries `cargo test` built: their own `cargo build` selects
+/// other features (no dev-dependencies) and would rebuild them under the test.
+const NO_BUILD: &str = "ZCDQN_NO_BUILD";
+
 use integration_tests::{read_json, unique_run_id, Proc, TempDir};
 
 const T: Duration = Duration::from_secs(90);
@@ -207,6 +211,7 @@ fn train_script_stops_every_child_on_ctrl_c() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
     // Its own process group, signalled as a whole: what Ctrl-C in a terminal does.
     let mut child = std::process::Command::new(root.join("scripts/train.sh"))
+        .env(NO_BUILD, "1")
         .args(["--actors", "2", "--max-seconds", "120", "--quiet", "--out", &out])
         .process_group(0)
         .spawn()
@@ -244,6 +249,7 @@ fn train_script_solves_cartpole() {
     let out = dir.join("run");
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
     let status = std::process::Command::new(root.join("scripts/train.sh"))
+        .env(NO_BUILD, "1")
         .args([
             "--actors",
             "2",

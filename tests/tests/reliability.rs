@@ -7,6 +7,10 @@ use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
+/// Scripts use the binaries `cargo test` built: their own `cargo build` selects
+/// other features (no dev-dependencies) and would rebuild them under the test.
+const NO_BUILD: &str = "ZCDQN_NO_BUILD";
+
 use integration_tests::{read_json, stderr_of, unique_run_id, wait_exit, Proc, TempDir};
 
 static SERIAL: Mutex<()> = Mutex::new(());
@@ -17,7 +21,12 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
 
 fn train_sh(args: &[&str]) -> Child {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
-    Command::new(root.join("scripts/train.sh")).args(args).stderr(Stdio::piped()).spawn().expect("spawn train.sh")
+    Command::new(root.join("scripts/train.sh"))
+        .env(NO_BUILD, "1")
+        .args(args)
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn train.sh")
 }
 
 /// Pids of `parent`'s children named `name` whose command line contains `arg`.
@@ -283,6 +292,7 @@ fn soak_script_reports_exact_books_under_kills() {
     let out = dir.join("soak");
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
     let res = Command::new(root.join("scripts/soak.sh"))
+        .env(NO_BUILD, "1")
         .args(["--minutes", "0.5", "--actor-kill-every", "4", "--learner-kill-every", "7", "--out", &out])
         .args(["--", "--checkpoint-every", "2"])
         .output()

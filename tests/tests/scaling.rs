@@ -10,6 +10,10 @@ use std::process::{Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
+/// Scripts use the binaries `cargo test` built: their own `cargo build` selects
+/// other features (no dev-dependencies) and would rebuild them under the test.
+const NO_BUILD: &str = "ZCDQN_NO_BUILD";
+
 use integration_tests::TempDir;
 
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
@@ -66,6 +70,7 @@ fn sweep_measures_every_mode_and_cleans_up() {
     let dir = TempDir::new("sweep");
     let out = dir.join("sweep");
     let result = Command::new(root().join("scripts/scale_actors.sh"))
+        .env(NO_BUILD, "1")
         .args(["--actors", "1 2", "--seconds", "1.5", "--out", &out])
         .output()
         .expect("run scale_actors.sh");
@@ -109,6 +114,7 @@ fn two_core_runs_the_sweep_under_limits_and_says_which() {
     let dir = TempDir::new("two-core");
     let out = dir.join("sweep");
     let result = Command::new(root().join("scripts/two_core.sh"))
+        .env(NO_BUILD, "1")
         .args(["--actors", "2", "--seconds", "1", "--out", &out])
         .output()
         .expect("run two_core.sh");
@@ -148,7 +154,8 @@ fn bad_flags_are_refused_with_the_flag_named() {
         let mut all = args.clone();
         let out = dir.join("never");
         all.extend(["--out", &out]);
-        let result = Command::new(root().join("scripts/scale_actors.sh")).args(&all).output().unwrap();
+        let result =
+            Command::new(root().join("scripts/scale_actors.sh")).env(NO_BUILD, "1").args(&all).output().unwrap();
         let stderr = String::from_utf8_lossy(&result.stderr);
         assert_eq!(result.status.code(), Some(2), "{args:?}: {stderr}");
         assert!(stderr.contains(needle), "{args:?}: {stderr}");
@@ -169,7 +176,8 @@ fn ctrl_c_stops_every_process_of_the_sweep() {
     let dir = TempDir::new("sweep-int");
     let out = dir.join("sweep");
     let mut cmd = Command::new(root().join("scripts/scale_actors.sh"));
-    cmd.args(["--actors", "2", "--seconds", "60", "--modes", "collect", "--out", &out])
+    cmd.env(NO_BUILD, "1")
+        .args(["--actors", "2", "--seconds", "60", "--modes", "collect", "--out", &out])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .process_group(0);

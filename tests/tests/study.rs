@@ -5,6 +5,10 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+/// Scripts use the binaries `cargo test` built: their own `cargo build` selects
+/// other features (no dev-dependencies) and would rebuild them under the test.
+const NO_BUILD: &str = "ZCDQN_NO_BUILD";
+
 use integration_tests::{run, TempDir};
 
 fn root() -> PathBuf {
@@ -12,7 +16,11 @@ fn root() -> PathBuf {
 }
 
 fn experiments(args: &[&str]) -> std::process::Output {
-    Command::new(root().join("scripts/experiments.sh")).args(args).output().expect("run experiments.sh")
+    Command::new(root().join("scripts/experiments.sh"))
+        .env(NO_BUILD, "1")
+        .args(args)
+        .output()
+        .expect("run experiments.sh")
 }
 
 #[test]
