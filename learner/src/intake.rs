@@ -84,6 +84,7 @@ impl ActorBook {
 struct Retired {
     sent: u64,
     received: u64,
+    lost: u64,
     deaths: u64,
     dropped_by_death: u64,
 }
@@ -177,7 +178,7 @@ impl Intake {
 
     /// Transitions of batches that never arrived, over every process.
     pub fn transitions_lost(&self) -> u64 {
-        self.books.iter().flatten().fold(0, |n, b| n.saturating_add(b.lost))
+        self.books.iter().flatten().fold(self.retired.lost, |n, b| n.saturating_add(b.lost))
     }
 
     /// Mean return of the last 20 finished episodes.
@@ -307,6 +308,7 @@ impl Intake {
                 let r = &mut self.retired;
                 r.sent = r.sent.saturating_add(old.sent());
                 r.received += old.received;
+                r.lost = r.lost.saturating_add(old.lost);
                 if old.final_sent.is_none() {
                     r.deaths += 1;
                     r.dropped_by_death = r.dropped_by_death.saturating_add(old.in_flight());

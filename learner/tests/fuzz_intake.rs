@@ -281,9 +281,15 @@ proptest! {
 }
 
 /// Ten thousand batches from processes that keep replacing each other on one slot
-/// (each a new incarnation) allocate no more than a hundred: the books are bounded.
+/// (each a new incarnation, some after a seq gap, some refused) allocate no more than
+/// a hundred: the books are bounded, and the totals of the folded ones stay exact.
 #[test]
 fn endless_new_processes_do_not_grow_the_books() {
-    let plan: Vec<_> = (0..10_000).map(|_| (0usize, 2u8, 1u32, true, Mutation::None)).collect();
+    let plan: Vec<_> = (0..10_000u32)
+        .map(|k| {
+            let m = if k % 7 == 3 { Mutation::Item { index: 0, field: 1, bits: 9 } } else { Mutation::None };
+            (0usize, 2u8, if k % 5 == 0 { 4 } else { 1 }, k % 3 == 2, m)
+        })
+        .collect();
     run(&plan);
 }
