@@ -395,7 +395,7 @@ fn act(
 ) -> Result<(), ActorError> {
     let index = sink.index;
     let mut record = match &opts.stack_record {
-        Some(path) => Some(StackRecord::append(path).map_err(|e| ActorError::Record(path.clone(), e))?),
+        Some(path) => Some((path, StackRecord::append(path).map_err(|e| ActorError::Record(path.clone(), e))?)),
         None => None,
     };
     let mut heartbeat = (0u64, Instant::now());
@@ -453,10 +453,10 @@ fn act(
         }
         // One step; the weights were refreshed at the poll above (`Actor::act` would
         // look on every step).
-        if let Some(r) = record.as_mut() {
+        if let Some((path, r)) = record.as_mut() {
             let (episode, step) = actor.position();
-            let path = opts.stack_record.clone().unwrap_or_default();
-            r.write(sink.incarnation, episode, step, actor.observation()).map_err(|e| ActorError::Record(path, e))?;
+            r.write(sink.incarnation, episode, step, actor.observation())
+                .map_err(|e| ActorError::Record(path.to_path_buf(), e))?;
         }
         let (t, end) = actor.step()?;
         sink.push(&t, end.is_some())?;

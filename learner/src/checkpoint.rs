@@ -285,8 +285,7 @@ impl Periodic {
     /// end), with the replay buffer under `--checkpoint-replay`.
     pub fn for_run(run: &shared::config::RunConfig, out: &Path) -> Self {
         // Validated by RunConfig::validate; a value no Duration holds means "never" here.
-        let every =
-            shared::config::seconds("--checkpoint-every", run.checkpoint_every, Some("")).ok().filter(|d| !d.is_zero());
+        let every = std::time::Duration::try_from_secs_f64(run.checkpoint_every).ok().filter(|d| !d.is_zero());
         Self {
             every,
             last: std::time::Instant::now(),
