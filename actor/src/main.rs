@@ -87,7 +87,7 @@ fn remote_options(cli: &Cli) -> Result<RemoteOptions, ConfigError> {
 fn run() -> Result<ExitCode> {
     let cli = Cli::parse();
     if cli.cleanup {
-        let n = shared::transport::cleanup_dead_processes().context("cleanup")?;
+        let n = link::cleanup_dead_processes().context("cleanup")?;
         println!("{{\"cleaned_dead_processes\":{n}}}");
         return Ok(ExitCode::SUCCESS);
     }

@@ -10,14 +10,15 @@
 
 use std::time::{Duration, Instant};
 
+use link::credit::Window;
+use link::wire::{WireConfig, BATCH_FINAL, MAX_SEND_BATCH};
+use link::{ActorLink, ActorPorts, BatchHeader, Names, TransportError, WeightPorts};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use shared::frames::StackRecord;
 use shared::mlp::{Layout, Mlp};
 use shared::sys::{monotonic_ns, process_cpu_seconds, run_queue_wait_seconds, Latencies, LatencySummary};
 use shared::transition::Transition;
-use shared::transport::{ActorLink, ActorPorts, BatchHeader, Names, TransportError, WeightPorts};
-use shared::wire::{WireConfig, BATCH_FINAL, MAX_SEND_BATCH};
 
 use crate::{Actor, TransitionSink, WeightSource};
 
@@ -139,66 +140,40 @@ fn check(cfg: &WireConfig, expect: &Expect) -> Result<Layout, ActorError> {
 }
 
 /// The shared-memory [`TransitionSink`]: writes transitions straight into the loaned
-/// batch sample and sends it when full. It wakes the learner only when half of the
-/// credit window is used up since the learner's last acknowledgement (or for the
-/// final batch): the learner polls its queues at least every millisecond anyway, so a
-/// wake-up per batch would only add system calls and context switches.
+/// batch sample and sends it when full; the [`Window`] says when credit is used up and
+/// when to wake the learner (see [`link::credit`]).
 struct ShmSink<'a> {
     link: &'a mut ActorLink,
     index: u32,
     incarnation: u64,
     send_batch: usize,
-    window: u64,
+    credit: Window,
     seq: u64,
-    sent_total: u64,
-    in_batch: usize,
     undelivered: u64,
-    /// The learner's last acknowledgement this actor has seen.
-    acked: u64,
-    /// `acked` when the learner was last woken (`None`: not since `acked` changed).
-    woken_at: Option<u64>,
     /// A batch went out since the loop last polled control and weights.
     just_sent: bool,
 }
 
 impl ShmSink<'_> {
     fn send(&mut self, flags: u32) -> Result<(), TransportError> {
-        self.sent_total += self.in_batch as u64;
-        let header = BatchHeader {
-            actor: self.index,
-            incarnation: self.incarnation,
-            seq: self.seq,
-            sent_total: self.sent_total,
-            flags,
-        };
+        let (sent_total, wake) = self.credit.send(flags & BATCH_FINAL != 0);
+        let header = BatchHeader { actor: self.index, incarnation: self.incarnation, seq: self.seq, sent_total, flags };
         self.undelivered += u64::from(!self.link.send(header)?);
         self.seq += 1;
-        self.in_batch = 0;
         self.just_sent = true;
-        let half_used = self.sent_total >= self.acked + self.window / 2;
-        if flags & BATCH_FINAL != 0 || (half_used && self.woken_at != Some(self.acked)) {
+        if wake {
             self.link.wake_learner()?;
-            self.woken_at = Some(self.acked);
         }
         Ok(())
-    }
-
-    /// Transitions sent or being written.
-    fn outstanding(&self) -> u64 {
-        self.sent_total + self.in_batch as u64
-    }
-
-    /// Whether the window is used up.
-    fn out_of_credit(&self) -> bool {
-        self.outstanding() >= self.acked + self.window
     }
 }
 
 impl TransitionSink for ShmSink<'_> {
     type Error = TransportError;
     fn push(&mut self, t: &Transition, _episode_end: bool) -> Result<(), TransportError> {
-        self.in_batch = self.link.push(t)?;
-        if self.in_batch >= self.send_batch {
+        let n = self.link.push(t)?;
+        self.credit.written(n);
+        if n >= self.send_batch {
             self.send(0)?;
         }
         Ok(())
@@ -206,13 +181,17 @@ impl TransitionSink for ShmSink<'_> {
 }
 
 /// The shared-memory [`WeightSource`]: the newest weights sample, checked against
-/// this actor's layout and loaded with one copy. The loop refreshes it at each of its
-/// polls (see [`POLL_INTERVAL`]), not every step.
+/// this actor's layout and loaded with one copy. [`Actor::act`] asks it every step,
+/// but it looks only when the loop has marked it `due` (at each of its polls, see
+/// [`POLL_INTERVAL`]): looking costs a shared-memory read, a step about 1 µs.
 struct ShmWeights<'a> {
     ports: &'a mut WeightPorts,
     layout: Layout,
     fingerprint: u64,
     latencies: Latencies,
+    due: bool,
+    /// Weight versions loaded by `refresh`.
+    loaded: u64,
 }
 
 impl ShmWeights<'_> {
@@ -241,8 +220,13 @@ impl ShmWeights<'_> {
 impl WeightSource for ShmWeights<'_> {
     type Error = ActorError;
     fn refresh(&mut self, actor: &mut Actor) -> Result<bool, ActorError> {
+        if !std::mem::take(&mut self.due) {
+            return Ok(false);
+        }
         let current = actor.policy_version();
-        Ok(self.load(actor, Some(current))?.is_some())
+        let loaded = self.load(actor, Some(current))?.is_some();
+        self.loaded += u64::from(loaded);
+        Ok(loaded)
     }
 }
 
@@ -329,7 +313,7 @@ fn session(
     });
     let fingerprint = layout.fingerprint();
     let latencies = std::mem::take(&mut state.latencies);
-    let mut weights = ShmWeights { ports: &mut weight_ports, layout, fingerprint, latencies };
+    let mut weights = ShmWeights { ports: &mut weight_ports, layout, fingerprint, latencies, due: false, loaded: 0 };
 
     // Weights and control: the learner keeps the newest of each as history, so they
     // are there at once (after its next round of serving late joiners).
@@ -365,26 +349,32 @@ fn session(
         index,
         incarnation: new_incarnation(),
         send_batch: cfg.send_batch as usize,
-        window: cfg.window,
+        credit: Window::new(cfg.window),
         seq: 0,
-        sent_total: 0,
-        in_batch: 0,
         undelivered: 0,
-        acked: 0,
-        woken_at: None,
         just_sent: true,
     };
     let result = act(actor, &mut sink, &mut weights, report, opts, joined.learner);
     report.env_steps += actor.steps() - steps_before;
-    report.transitions_sent += sink.sent_total;
+    report.transitions_sent += sink.credit.sent_total();
     report.batches_undelivered += sink.undelivered;
+    report.weight_updates += weights.loaded;
     report.policy_version = actor.policy_version();
     state.latencies = std::mem::take(&mut weights.latencies);
     result
 }
 
+/// What the loop does after looking at control.
+enum Next {
+    /// Act.
+    Go,
+    /// The learner said stop, or a signal arrived: send the final batch.
+    Stop,
+}
+
 /// The acting loop of one session, until the learner says stop (then the final
-/// batch goes out), a signal arrives, or the learner stops answering.
+/// batch goes out), a signal arrives, or the learner stops answering. Each step goes
+/// through [`Actor::act`] over the shared-memory sink and weight source.
 fn act(
     actor: &mut Actor,
     sink: &mut ShmSink<'_>,
@@ -393,76 +383,88 @@ fn act(
     opts: &RemoteOptions,
     learner: u64,
 ) -> Result<(), ActorError> {
-    let index = sink.index;
     let mut record = match &opts.stack_record {
         Some(path) => Some((path, StackRecord::append(path).map_err(|e| ActorError::Record(path.clone(), e))?)),
         None => None,
     };
-    let mut heartbeat = (0u64, Instant::now());
-    let mut last_poll = Instant::now();
+    let mut watch = Watch { learner, heartbeat: (0, Instant::now()), last_poll: Instant::now() };
     loop {
-        // Control: stop, heartbeat, credit — after each send, when out of credit, or
-        // every POLL_INTERVAL; weights are looked at on the same occasions.
+        // Control (stop, heartbeat, credit) and weights: after each send, when out of
+        // credit, or every POLL_INTERVAL.
         let now = Instant::now();
-        if sink.just_sent || sink.out_of_credit() || now.duration_since(last_poll) >= POLL_INTERVAL {
-            sink.just_sent = false;
-            last_poll = now;
-            if let Some(c) = sink.link.control()? {
-                if c.learner != learner {
-                    return Err(ActorError::LearnerReplaced);
-                }
-                if c.stop != 0 {
-                    break;
-                }
-                if c.heartbeat != heartbeat.0 {
-                    heartbeat = (c.heartbeat, now);
-                }
-                // Credit counts only if it was returned to this incarnation.
-                let i = index as usize;
-                let mine = c.incarnation.get(i) == Some(&sink.incarnation);
-                let acked = if mine { c.acked.get(i).copied().unwrap_or(0) } else { 0 };
-                if acked != sink.acked {
-                    sink.acked = acked;
-                    sink.woken_at = None;
-                }
-            }
-            if now.duration_since(heartbeat.1) > opts.learner_timeout {
-                return Err(ActorError::LearnerGone(now.duration_since(heartbeat.1)));
-            }
-            if sink.link.termination_requested() {
+        if sink.just_sent || sink.credit.out_of_credit() || now.duration_since(watch.last_poll) >= POLL_INTERVAL {
+            if let Next::Stop = watch.poll(sink, opts, now)? {
                 break;
             }
             // Also while out of credit, so a blocked actor still takes new weights.
-            let version = actor.policy_version();
-            weights.refresh(actor)?;
-            report.weight_updates += u64::from(actor.policy_version() != version);
-        }
-        if sink.out_of_credit() {
-            // Out of credit: send what we hold (which wakes the learner), then sleep
-            // until it hands some back.
-            if sink.in_batch > 0 {
-                sink.send(0)?;
-            } else if sink.woken_at != Some(sink.acked) {
-                sink.link.wake_learner()?;
-                sink.woken_at = Some(sink.acked);
+            weights.due = true;
+            if sink.credit.out_of_credit() {
+                weights.refresh(actor)?;
             }
-            let t0 = Instant::now();
-            sink.link.wait_for_control(Duration::from_millis(100))?;
-            report.blocked_s += t0.elapsed().as_secs_f64();
+        }
+        if sink.credit.out_of_credit() {
+            report.blocked_s += wait_for_credit(sink)?;
             continue;
         }
-        // One step; the weights were refreshed at the poll above (`Actor::act` would
-        // look on every step).
         if let Some((path, r)) = record.as_mut() {
             let (episode, step) = actor.position();
             r.write(sink.incarnation, episode, step, actor.observation())
                 .map_err(|e| ActorError::Record(path.to_path_buf(), e))?;
         }
-        let (t, end) = actor.step()?;
-        sink.push(&t, end.is_some())?;
+        let end = actor.act::<_, _, ActorError>(sink, weights)?;
         report.episodes += u64::from(end.is_some());
     }
     // The final batch carries what is left and the total, so the learner's accounting is exact.
     sink.send(BATCH_FINAL)?;
     Ok(())
+}
+
+/// Out of credit: sends what the batch holds (which may wake the learner) or wakes
+/// it once, then sleeps until it hands credit back; returns the seconds blocked.
+fn wait_for_credit(sink: &mut ShmSink<'_>) -> Result<f64, ActorError> {
+    if sink.credit.in_batch() > 0 {
+        sink.send(0)?;
+    } else if sink.credit.wake_when_blocked() {
+        sink.link.wake_learner()?;
+    }
+    let t0 = Instant::now();
+    sink.link.wait_for_control(Duration::from_millis(100))?;
+    Ok(t0.elapsed().as_secs_f64())
+}
+
+/// The actor's view of its learner: which one, when it was last heard of.
+struct Watch {
+    learner: u64,
+    heartbeat: (u64, Instant),
+    last_poll: Instant,
+}
+
+impl Watch {
+    /// Reads control: stop, the learner's identity and heartbeat, this incarnation's credit.
+    fn poll(&mut self, sink: &mut ShmSink<'_>, opts: &RemoteOptions, now: Instant) -> Result<Next, ActorError> {
+        sink.just_sent = false;
+        self.last_poll = now;
+        if let Some(c) = sink.link.control()? {
+            if c.learner != self.learner {
+                return Err(ActorError::LearnerReplaced);
+            }
+            if c.stop != 0 {
+                return Ok(Next::Stop);
+            }
+            if c.heartbeat != self.heartbeat.0 {
+                self.heartbeat = (c.heartbeat, now);
+            }
+            // Credit counts only if it was returned to this incarnation.
+            let i = sink.index as usize;
+            let mine = c.incarnation.get(i) == Some(&sink.incarnation);
+            sink.credit.acknowledge(if mine { c.acked.get(i).copied().unwrap_or(0) } else { 0 });
+        }
+        if now.duration_since(self.heartbeat.1) > opts.learner_timeout {
+            return Err(ActorError::LearnerGone(now.duration_since(self.heartbeat.1)));
+        }
+        if sink.link.termination_requested() {
+            return Ok(Next::Stop);
+        }
+        Ok(Next::Go)
+    }
 }

@@ -23,9 +23,9 @@ use std::collections::{HashMap, VecDeque};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+use link::wire::{Control, BATCH_FINAL, MAX_ACTORS};
+use link::{Capacity, LearnerPorts, Names};
 use serde::Serialize;
-use shared::transport::{Capacity, LearnerPorts, Names};
-use shared::wire::{Control, BATCH_FINAL, MAX_ACTORS};
 use zenoh::Wait;
 
 use crate::frame::{decode, encode_as, Frame, Join, Message, Welcome};
@@ -316,7 +316,7 @@ fn acknowledge(locals: &mut HashMap<usize, Local>, c: &Control, before: Option<&
 
 impl Local {
     /// Queues batch `b`, just put on the link as `bytes`.
-    fn sent(&mut self, b: &shared::wire::TransitionBatch, bytes: Vec<u8>, now: Instant) {
+    fn sent(&mut self, b: &link::wire::TransitionBatch, bytes: Vec<u8>, now: Instant) {
         self.incarnation = b.incarnation;
         self.finished = b.flags & BATCH_FINAL != 0;
         self.queue.push_back(Pending {
@@ -410,7 +410,7 @@ fn join(session: &zenoh::Session, opts: &ConnectOptions, run_sel: &str, host_id:
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared::wire::TransitionBatch;
+    use link::wire::TransitionBatch;
 
     fn send(l: &mut Local, incarnation: u64, sent_total: u64, at: Instant) {
         let b = TransitionBatch { incarnation, sent_total, count: 16, ..Default::default() };

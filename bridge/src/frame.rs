@@ -8,7 +8,7 @@
 //! | 4 | 2 | framing version (little-endian), [`FRAMING_VERSION`] |
 //! | 6 | 1 | kind ([`Kind`]) |
 //! | 7 | 1 | byte order of the payload: 1 little-endian, 2 big-endian |
-//! | 8 | 4 | `shared::wire::PROTOCOL_VERSION` of the sender (little-endian) |
+//! | 8 | 4 | `link::wire::PROTOCOL_VERSION` of the sender (little-endian) |
 //! | 12 | 4 | zero |
 //! | 16 | 8 | random id of the sending actor host's bridge, 0 from the learner's (little-endian) |
 //! | 24 | … | payload |
@@ -16,7 +16,7 @@
 //! A peer with another framing version, protocol version or byte order is refused
 //! with an error naming both sides' values.
 
-use shared::wire::{Control, Plain, TransitionBatch, WeightsHeader, WireConfig, PROTOCOL_VERSION};
+use link::wire::{Control, Plain, TransitionBatch, WeightsHeader, WireConfig, PROTOCOL_VERSION};
 
 /// Version of this framing; bumped on any change to the header or the payloads' layout.
 pub const FRAMING_VERSION: u16 = 1;
@@ -183,7 +183,7 @@ pub fn encode_as(host: u64, protocol: u32, message: &Message) -> Vec<u8> {
         Message::Batch(b) => {
             // A batch whose count is beyond the payload goes out as its header only, and
             // the receiver refuses it as malformed, as the learner would.
-            let bytes = b.used_bytes().unwrap_or(&b.as_bytes()[..shared::wire::BATCH_HEADER_BYTES]);
+            let bytes = b.used_bytes().unwrap_or(&b.as_bytes()[..link::wire::BATCH_HEADER_BYTES]);
             let mut v = header(Kind::Batch, host, protocol, bytes.len());
             v.extend_from_slice(bytes);
             v

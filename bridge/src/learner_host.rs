@@ -28,10 +28,10 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+use link::validate::{check_batch, check_transition, Malformed, Rules};
+use link::wire::{TransitionBatch, MAX_ACTORS};
+use link::{BridgeSlot, LearnerView, Names};
 use serde::Serialize;
-use shared::transport::{BridgeSlot, LearnerView, Names};
-use shared::validate::{check_batch, check_transition, Malformed, Rules};
-use shared::wire::{TransitionBatch, MAX_ACTORS};
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::Wait;
 

@@ -37,7 +37,7 @@ pub mod net;
 pub enum BridgeError {
     /// The local iceoryx2 side failed.
     #[error(transparent)]
-    Transport(#[from] shared::transport::TransportError),
+    Transport(#[from] link::TransportError),
     /// zenoh failed.
     #[error("zenoh: {what}: {detail}")]
     Zenoh {
@@ -72,7 +72,7 @@ impl BridgeError {
         match self {
             Self::Usage(_) => 2,
             Self::Refused(_) => 3,
-            Self::Transport(shared::transport::TransportError::Protocol { .. }) => 3,
+            Self::Transport(link::TransportError::Protocol { .. }) => 3,
             _ => 1,
         }
     }

@@ -48,7 +48,7 @@ struct Cli {
     #[arg(long, value_name = "FILE")]
     report: Option<PathBuf>,
     /// Claim this wire protocol version (for testing refusal of other versions).
-    #[arg(long, hide = true, default_value_t = shared::wire::PROTOCOL_VERSION)]
+    #[arg(long, hide = true, default_value_t = link::wire::PROTOCOL_VERSION)]
     protocol: u32,
 }
 

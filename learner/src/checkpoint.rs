@@ -195,11 +195,11 @@ impl Checkpoint {
         if ck.frames == 0 || ck.frames * 4 != layout.input() {
             return Err(corrupt(format!("{} frames do not match the input width of {layout}", ck.frames)));
         }
-        if ck.progress.actor_steps.len() > shared::wire::MAX_ACTORS {
+        if ck.progress.actor_steps.len() > link::wire::MAX_ACTORS {
             return Err(corrupt(format!(
                 "{} actors, at most {}",
                 ck.progress.actor_steps.len(),
-                shared::wire::MAX_ACTORS
+                link::wire::MAX_ACTORS
             )));
         }
         Ok(ck)

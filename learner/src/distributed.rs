@@ -16,17 +16,18 @@ use std::time::{Duration, Instant};
 
 use actor::evaluate;
 use crossbeam::channel::{self, Receiver, Sender, TryRecvError};
+use link::validate::Rules;
+use link::wire::{schedule_kind, Control, WireConfig, MAX_ACTORS, MAX_LAYER_SIZES, PROTOCOL_VERSION};
+use link::DistributedConfig;
+use link::{random_run_id, Capacity, LearnerPorts, Names, TransportError};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
-use shared::config::{DistributedConfig, TrainConfig, APEX_ALPHA, APEX_BASE};
+use shared::config::{TrainConfig, APEX_ALPHA, APEX_BASE};
 use shared::frames::StackRecord;
 use shared::mlp::{Layout, Mlp};
 use shared::schedule::EpsilonSchedule;
 use shared::seeds::{seed_for, Stream};
 use shared::sys::process_cpu_seconds;
-use shared::transport::{random_run_id, Capacity, LearnerPorts, Names, TransportError};
-use shared::validate::Rules;
-use shared::wire::{schedule_kind, Control, WireConfig, MAX_ACTORS, MAX_LAYER_SIZES, PROTOCOL_VERSION};
 
 use crate::checkpoint::{Checkpoint, RunProgress};
 use crate::dqn::DqnLearner;
@@ -112,7 +113,7 @@ const POLL_INTERVAL: Duration = Duration::from_millis(1);
 
 /// Reports the actors of this run among processes found dead (the books count a death
 /// when a new process replaces the dead one, or at the end).
-fn report_dead(dead: &[shared::transport::DeadProcess], names: &Names) {
+fn report_dead(dead: &[link::DeadProcess], names: &Names) {
     for d in dead {
         if let Some(i) = d.actor_of(names) {
             eprintln!(

@@ -7,9 +7,9 @@
 //! episode starts, and the transitions in between are skipped and counted. With one
 //! frame there is no history, so nothing is ever skipped.
 
+use link::wire::MAX_ACTORS;
 use shared::frames::FrameStack;
 use shared::transition::Transition;
-use shared::wire::MAX_ACTORS;
 
 #[derive(Debug)]
 struct ActorStack {

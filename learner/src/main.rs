@@ -20,7 +20,8 @@ use learner::checkpoint::Checkpoint;
 use learner::distributed::{run_id, run_learner};
 use learner::inline::{default_out_dir, run_inline};
 use learner::plot::learning_curve;
-use shared::config::{DistributedConfig, TrainConfig};
+use link::DistributedConfig;
+use shared::config::TrainConfig;
 
 /// DQN and Double DQN on CartPole-v1: the learner process.
 #[derive(Debug, Parser)]
@@ -147,7 +148,11 @@ fn run() -> Result<ExitCode> {
                 return Ok(ExitCode::from(2));
             }
             // Work out what the run needs before allocating any of it.
-            let actors = (!args.inline).then(|| (args.distributed.actors, args.distributed.actor_window()));
+            let actors = (!args.inline).then(|| shared::memory::Ports {
+                actors: args.distributed.actors,
+                window: args.distributed.actor_window(),
+                batch_bytes: std::mem::size_of::<link::wire::TransitionBatch>(),
+            });
             if let Some(available) = shared::memory::available_bytes() {
                 if let Err(e) = shared::memory::check_fits(&args.config, actors, available) {
                     eprintln!("error: {e}");

@@ -15,13 +15,13 @@ use learner::checkpoint::RunProgress;
 use learner::dqn::DqnLearner;
 use learner::intake::Intake;
 use learner::output::{CsvLog, METRICS_HEADER};
+use link::validate::Rules;
+use link::wire::{Plain, TransitionBatch, BATCH_FINAL, MAX_SEND_BATCH};
 use proptest::prelude::*;
 use rand::{rngs::StdRng, SeedableRng};
 use shared::config::DqnConfig;
 use shared::mlp::{Layout, Mlp};
 use shared::transition::Transition;
-use shared::validate::Rules;
-use shared::wire::{Plain, TransitionBatch, BATCH_FINAL, MAX_SEND_BATCH};
 
 /// Counts this thread's live heap bytes and their peak (other test threads' allocations
 /// are not counted).

@@ -30,7 +30,8 @@ pub struct ConfigError {
     pub expected: String,
 }
 
-fn invalid(flag: &'static str, value: impl ToString, expected: impl Into<String>) -> ConfigError {
+/// A [`ConfigError`] for `flag` given `value`, with what was expected.
+pub fn invalid(flag: &'static str, value: impl ToString, expected: impl Into<String>) -> ConfigError {
     ConfigError { flag, value: value.to_string(), expected: expected.into() }
 }
 
@@ -390,77 +391,6 @@ impl RunConfig {
             return Err(invalid("--eval-episodes", 0, "N >= 1"));
         }
         seconds("--checkpoint-every", self.checkpoint_every, Some("only at the end"))?;
-        Ok(())
-    }
-}
-
-/// The fewest send batches an actor's credit window holds. With less, an oversubscribed
-/// actor blocks every few dozen steps and context switches eat the CPU (measured: 16
-/// actors on 2 cores collected 40% more with 4 batches each than with 2).
-pub const MIN_WINDOW_BATCHES: u64 = 4;
-
-/// The multi-process system: run identity, actor count and transport knobs.
-#[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
-pub struct DistributedConfig {
-    /// Run id; every shared-memory service name is prefixed with it [default: random].
-    #[arg(long, value_name = "ID")]
-    pub run_id: Option<String>,
-    /// Actor processes the learner serves (they are started separately, e.g. by scripts/train.sh).
-    #[arg(long, default_value_t = 2, value_name = "N")]
-    pub actors: u32,
-    /// Transitions per shared-memory sample. A partly filled batch goes out only when the
-    /// actor runs out of credit or stops (not at episode ends).
-    #[arg(long, default_value_t = 16, value_name = "N")]
-    pub send_batch: u32,
-    /// Publish the online weights every N learner updates.
-    #[arg(long, default_value_t = 10, value_name = "N")]
-    pub publish_every: u64,
-    /// Transitions all actors together may have in flight beyond what the learner has
-    /// taken in; each actor gets an equal share, at least four `--send-batch`es. This bounds
-    /// the policy lag whatever the actor count.
-    #[arg(long, default_value_t = 256, value_name = "N")]
-    pub window: u64,
-    /// Benchmark mode: take transitions into the replay buffer but never train (and so
-    /// never publish new weights or evaluate); measures the transport alone.
-    #[arg(long)]
-    #[serde(default)]
-    pub collect_only: bool,
-    /// Debugging: append the frame stack rebuilt for every stored transition to FILE
-    /// (`shared::frames::StackRecord`; compare with the actors' `--stack-record`).
-    #[arg(long, hide = true, value_name = "FILE")]
-    #[serde(skip)]
-    pub stack_record: Option<PathBuf>,
-}
-
-impl DistributedConfig {
-    /// Each actor's share of `--window`, at least [`MIN_WINDOW_BATCHES`] send batches.
-    pub fn actor_window(&self) -> u64 {
-        (self.window / u64::from(self.actors.max(1))).max(MIN_WINDOW_BATCHES * u64::from(self.send_batch))
-    }
-
-    /// Checks every value, naming the first bad one.
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        let max_actors = crate::wire::MAX_ACTORS as u32 - 4;
-        if self.actors == 0 || self.actors > max_actors {
-            return Err(invalid("--actors", self.actors, format!("1 to {max_actors} actors")));
-        }
-        let max_batch = crate::wire::MAX_SEND_BATCH as u32;
-        if self.send_batch == 0 || self.send_batch > max_batch {
-            return Err(invalid("--send-batch", self.send_batch, format!("1 to {max_batch}")));
-        }
-        if self.publish_every == 0 {
-            return Err(invalid("--publish-every", 0, "N >= 1"));
-        }
-        if self.window > 4096 {
-            return Err(invalid("--window", self.window, "at most 4096 transitions"));
-        }
-        if self.window < u64::from(self.send_batch) {
-            return Err(invalid("--window", self.window, format!("at least --send-batch ({})", self.send_batch)));
-        }
-        if let Some(id) = &self.run_id {
-            crate::transport::Names::new(id)
-                .map_err(|_| invalid("--run-id", id, "1 to 64 letters, digits, '-' or '_'"))?;
-        }
         Ok(())
     }
 }

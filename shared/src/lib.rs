@@ -1,6 +1,7 @@
 //! # shared
 //!
-//! What both process roles use, and nothing about transport:
+//! What every role uses: the maths and the environment, nothing about transport (that
+//! is the `link` crate's):
 //!
 //! - [`cartpole`]: [`cartpole::CartPole`], a faithful port of Gymnasium's CartPole-v1.
 //! - [`frames`]: [`frames::FrameStack`], the last `k` states as one observation.
@@ -12,7 +13,6 @@
 //! - [`seeds`]: every random stream of a run, named in one place.
 //! - [`transition`]: [`transition::Transition`], what an actor emits per step.
 //! - [`sys`]: a machine-wide clock, process CPU time, latency percentiles.
-//! - [`validate`]: the checks every transition batch from another process passes.
 //! - [`config`]: [`config::TrainConfig`], the typed run configuration.
 //! - [`conformance`]: the reader and replayer of CartPole conformance fixtures.
 //!
@@ -33,6 +33,3 @@ pub mod schedule;
 pub mod seeds;
 pub mod sys;
 pub mod transition;
-pub mod transport;
-pub mod validate;
-pub mod wire;

@@ -12,7 +12,17 @@
 
 use crate::cartpole::STATE_DIM;
 use crate::config::{ConfigError, OptimizerKind, TrainConfig};
-use crate::wire::TransitionBatch;
+
+/// The shared-memory side of a multi-process learner, as [`Footprint::of`] needs it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Ports {
+    /// Actors the learner serves (`--actors`).
+    pub actors: u32,
+    /// Transitions each may have in flight (its share of `--window`).
+    pub window: u64,
+    /// Bytes of one transition batch sample (`link::wire::TransitionBatch`).
+    pub batch_bytes: usize,
+}
 
 /// Bytes of the large allocations of a run, by part.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -43,7 +53,7 @@ impl Footprint {
     /// What `cfg` needs: inline when `actors` is `None`, else for a multi-process
     /// learner serving that many actors with `window` transitions in flight each.
     /// Computed in saturating `u128` arithmetic from the flags, so no value overflows.
-    pub fn of(cfg: &TrainConfig, actors: Option<(u32, u64)>) -> Self {
+    pub fn of(cfg: &TrainConfig, actors: Option<Ports>) -> Self {
         let frames = cfg.network.frames as u128;
         let obs_dim = mul(STATE_DIM as u128, frames);
         let mut sizes: Vec<u128> = vec![obs_dim];
@@ -55,7 +65,7 @@ impl Footprint {
         let capacity = if d.no_replay { d.batch } else { d.buffer } as u128;
         let batch = d.batch as u128;
         let threads = d.learner_threads.max(1) as u128;
-        let ports = actors.map_or(1, |(n, _)| u128::from(n) + 4);
+        let ports = actors.map_or(1, |p| u128::from(p.actors) + 4);
         let stacks = mul(mul(ports, 4), mul(frames, obs_dim));
         let replay = mul(capacity.saturating_add(batch), transition_bytes(obs_dim)).saturating_add(stacks);
         let moments = match d.optimizer {
@@ -70,13 +80,13 @@ impl Footprint {
         // with activations and their gradients for every layer.
         let activations = mul(6, mul(batch, widths));
         let networks = mul(4, mul(copies, params).saturating_add(activations));
-        let shared_memory = actors.map_or(0, |(_, window)| {
+        let shared_memory = actors.map_or(0, |Ports { window, batch_bytes, .. }| {
             // The weights service preallocates about subscribers × (buffer 1 +
             // borrowed 2) + history 1 + loans 2 samples; each transitions service one
             // actor's batches in flight plus its loans.
             let weights = mul(mul(4, params), 3 * ports + 3);
             let batches = u128::from(window) + 2 + 4;
-            let transitions = ports * batches * std::mem::size_of::<TransitionBatch>() as u128;
+            let transitions = ports * batches * batch_bytes as u128;
             weights.saturating_add(transitions)
         });
         Self { replay, networks, shared_memory }
@@ -123,7 +133,7 @@ pub fn available_bytes() -> Option<u64> {
 /// Refuses `cfg` if its [`Footprint`] exceeds `available` bytes, naming the flag whose
 /// value weighs most (the one whose default would shrink the need most), the bytes
 /// needed and the bytes available. `actors` as in [`Footprint::of`].
-pub fn check_fits(cfg: &TrainConfig, actors: Option<(u32, u64)>, available: u64) -> Result<Footprint, ConfigError> {
+pub fn check_fits(cfg: &TrainConfig, actors: Option<Ports>, available: u64) -> Result<Footprint, ConfigError> {
     let need = Footprint::of(cfg, actors);
     if need.total() <= u128::from(available) {
         return Ok(need);
@@ -168,6 +178,9 @@ mod tests {
     use super::*;
     use clap::Parser;
 
+    /// Bytes of a protocol-2 transition batch (a 40-byte header and 64 transitions).
+    const BATCH: usize = 40 + 72 * 64;
+
     #[derive(Parser)]
     struct Cli {
         #[command(flatten)]
@@ -182,7 +195,7 @@ mod tests {
 
     #[test]
     fn defaults_need_little_and_fit() {
-        let f = check_fits(&cfg(&[]), Some((2, 128)), 1 << 30).unwrap();
+        let f = check_fits(&cfg(&[]), Some(Ports { actors: 2, window: 128, batch_bytes: BATCH }), 1 << 30).unwrap();
         // 50 000 transitions of 4 floats: 2.1 MB of replay; a 4-64-64-2 net is small.
         assert_eq!(f.replay, (50_000 + 64) * 38 + 6 * 4 * 4);
         assert!(f.networks < 1_000_000 && f.shared_memory < 10_000_000, "{f:?}");
@@ -207,7 +220,7 @@ mod tests {
     fn no_flag_overflows_the_sum() {
         let huge = usize::MAX.to_string();
         let c = cfg(&["--buffer", &huge, "--batch", &huge, "--frames", &huge, "--hidden", &format!("{huge},{huge}")]);
-        assert!(check_fits(&c, Some((60, 4096)), u64::MAX).is_err());
+        assert!(check_fits(&c, Some(Ports { actors: 60, window: 4096, batch_bytes: BATCH }), u64::MAX).is_err());
     }
 
     #[test]

@@ -6,14 +6,11 @@
 //! by `k`. The layout is `#[repr(C)]` with fixed-size fields only, ready to be
 //! written in place into shared memory.
 
-use iceoryx2::prelude::ZeroCopySend;
-
 use crate::cartpole::STATE_DIM;
 
 /// One environment step as the actor saw it.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("zcdqn::Transition")]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Transition {
     /// Policy version (learner update count of the weights) that chose `action`.
     pub policy_version: u64,

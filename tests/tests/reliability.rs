@@ -316,8 +316,8 @@ fn soak_script_reports_exact_books_under_kills() {
 
 #[test]
 fn malformed_batches_on_the_wire_are_counted_and_dropped() {
+    use link::{ActorPorts, BatchHeader, Names};
     use shared::transition::Transition;
-    use shared::transport::{ActorPorts, BatchHeader, Names};
     let _one = serial();
     let dir = TempDir::new("malformed");
     let run_id = unique_run_id("malformed");

@@ -214,7 +214,7 @@ fn a_peer_of_another_protocol_version_or_outside_the_learners_slots_is_refused()
     };
     let (code, err) = connect(&["--protocol", "1"]);
     assert_eq!(code, Some(3), "{err}");
-    let v = shared::wire::PROTOCOL_VERSION;
+    let v = link::wire::PROTOCOL_VERSION;
     assert!(err.contains(&format!("protocol version mismatch: this host speaks {v}, the peer 1")), "{err}");
     let (code, err) = connect(&["--first-index", "40"]);
     assert_eq!(code, Some(3), "{err}");

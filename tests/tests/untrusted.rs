@@ -7,9 +7,9 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use integration_tests::{bin, read_json, stderr_of, unique_run_id, wait_exit, Proc, TempDir};
+use link::wire::{TransitionBatch, BATCH_FINAL};
+use link::{BridgeSlot, Names};
 use shared::transition::Transition;
-use shared::transport::{BridgeSlot, Names};
-use shared::wire::{TransitionBatch, BATCH_FINAL};
 
 /// Transition `step` of episode 0 of actor 2, whose states chain step to step.
 fn step(k: u32) -> Transition {

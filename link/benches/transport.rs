@@ -9,19 +9,19 @@ use std::sync::{mpsc, Arc};
 use std::time::Duration;
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion, Throughput};
+use link::wire::{Control, WireConfig, MAX_SEND_BATCH};
+use link::{random_run_id, ActorPorts, BatchHeader, Capacity, LearnerPorts, Names};
 use shared::transition::Transition;
-use shared::transport::{random_run_id, ActorPorts, BatchHeader, Capacity, LearnerPorts, Names};
-use shared::wire::{Control, WireConfig, MAX_SEND_BATCH};
 
 /// The learner side, on its own thread: serves the actor's connection and drains.
 fn learner_thread(names: Names, stop: Arc<AtomicBool>, ready: mpsc::Sender<()>) -> std::thread::JoinHandle<u64> {
     std::thread::spawn(move || {
         let cap = Capacity { actors: 1, num_params: 16, batches_in_flight: 8192 };
         let learner = LearnerPorts::create(&names, cap).expect("learner");
-        let mut sizes = [0; shared::wire::MAX_LAYER_SIZES];
+        let mut sizes = [0; link::wire::MAX_LAYER_SIZES];
         sizes[..3].copy_from_slice(&[4, 8, 2]);
         let cfg = WireConfig {
-            protocol: shared::wire::PROTOCOL_VERSION,
+            protocol: link::wire::PROTOCOL_VERSION,
             frames: 1,
             num_sizes: 3,
             num_actors: 1,

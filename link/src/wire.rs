@@ -13,9 +13,9 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
-use crate::mlp::Layout;
-use crate::schedule::EpsilonSchedule;
-use crate::transition::Transition;
+use shared::mlp::Layout;
+use shared::schedule::EpsilonSchedule;
+use shared::transition::Transition;
 
 /// Bumped on any change to these types; peers of another version are refused.
 pub const PROTOCOL_VERSION: u32 = 2;
@@ -30,8 +30,7 @@ pub const BATCH_FINAL: u32 = 1;
 
 /// Up to [`MAX_SEND_BATCH`] transitions of one actor, written in place into shared memory.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("zcdqn::TransitionBatch")]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TransitionBatch {
     /// [`PROTOCOL_VERSION`] of the sender.
     pub protocol: u32,
@@ -152,7 +151,7 @@ impl WireConfig {
             schedule_kind::EXPONENTIAL => EpsilonSchedule::Exponential { start: a, end: b, decay: c },
             schedule_kind::LINEAR => EpsilonSchedule::Linear { start: a, end: b, duration: c as u64 },
             schedule_kind::APEX => EpsilonSchedule::Constant {
-                epsilon: crate::schedule::apex_epsilon(a, b, index as usize, self.num_actors as usize),
+                epsilon: shared::schedule::apex_epsilon(a, b, index as usize, self.num_actors as usize),
             },
             _ => return None,
         })
@@ -229,6 +228,16 @@ pub unsafe trait Plain: Copy + 'static {
         // SAFETY: the length is checked above, `read_unaligned` needs no alignment, and
         // every bit pattern is a valid `Self` (trait contract).
         Some(unsafe { std::ptr::read_unaligned(bytes.as_ptr().cast::<Self>()) })
+    }
+}
+
+// SAFETY: `#[repr(C)]`, fixed-size, no pointers or handles: integer fields and an array of
+// `Transition`, itself `#[repr(C)]` with integer/float fields only (sizes asserted above).
+// Written by hand rather than derived because `Transition` lives in `shared`, which has no
+// iceoryx2 dependency; the type name is the one the derive gave it before (protocol 2).
+unsafe impl ZeroCopySend for TransitionBatch {
+    unsafe fn type_name() -> &'static str {
+        "zcdqn::TransitionBatch"
     }
 }
 

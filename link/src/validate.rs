@@ -17,8 +17,8 @@
 //!
 //! A refusal is a [`Malformed`] that says what was wrong and what was expected.
 
-use crate::transition::Transition;
 use crate::wire::{TransitionBatch, BATCH_FINAL, MAX_SEND_BATCH, PROTOCOL_VERSION};
+use shared::transition::Transition;
 
 /// What the environment allows, which the checks hold transitions to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -32,7 +32,7 @@ pub struct Rules {
 impl Rules {
     /// CartPole-v1's: 2 actions, 500 steps.
     pub const CARTPOLE: Rules =
-        Rules { actions: crate::cartpole::NUM_ACTIONS, time_limit: crate::cartpole::MAX_EPISODE_STEPS };
+        Rules { actions: shared::cartpole::NUM_ACTIONS, time_limit: shared::cartpole::MAX_EPISODE_STEPS };
 }
 
 /// Why a batch or a transition was refused.
@@ -235,7 +235,7 @@ struct Last {
     episode: u64,
     step: u32,
     ended: bool,
-    next_state: [f32; crate::cartpole::STATE_DIM],
+    next_state: [f32; shared::cartpole::STATE_DIM],
 }
 
 /// One actor process's transition stream: whether each transition follows the last

@@ -1,0 +1,95 @@
+//! A bridge's ports on the learner's host: a reader beside the actors, and stand-ins
+//! for remote actors' slots.
+use std::time::Duration;
+
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+use crate::actor_ports::WeightPorts;
+use crate::error::{ipc, TransportError};
+use crate::names::Names;
+use crate::node::*;
+use crate::wire::{Control, TransitionBatch, WireConfig};
+
+/// control, as one more reader beside the actors (no actor index, no credit).
+pub struct LearnerView {
+    _node: Node<Svc>,
+    term: TermFlag,
+    config: WireConfig,
+    control: Subscriber<Svc, Control, ()>,
+    /// Weights in.
+    pub weights: WeightPorts,
+}
+
+impl std::fmt::Debug for LearnerView {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("LearnerView")
+    }
+}
+
+impl LearnerView {
+    /// Waits up to `timeout` for the learner of `names`' run, then subscribes to its
+    /// config, weights and control.
+    pub fn open(names: &Names, timeout: Duration) -> Result<Self, TransportError> {
+        let (node, term) = node(&format!("{}bridge", names.node_prefix()))?;
+        let (config_sub, config) = wait_for_config(&node, &term, names, timeout)?;
+        drop(config_sub);
+        let (weights, control) = open_readers(&node, names)?;
+        Ok(Self { _node: node, term, config, control, weights })
+    }
+
+    /// The learner's config.
+    pub fn config(&self) -> &WireConfig {
+        &self.config
+    }
+
+    /// The newest control message published since the last call, if any.
+    pub fn poll_control(&self) -> Result<Option<Control>, TransportError> {
+        newest_control(&self.control)
+    }
+
+    /// Whether SIGINT or SIGTERM arrived.
+    pub fn termination_requested(&self) -> bool {
+        self.term.raised()
+    }
+}
+
+/// A bridge's stand-in for one remote actor on the learner's host: it publishes that
+/// actor's batches, byte for byte as they came, on `transitions/<index>`. Its node is
+/// named like the actor's, so the learner reports the actor dead if the bridge dies.
+pub struct BridgeSlot {
+    _node: Node<Svc>,
+    transitions: Publisher<Svc, TransitionBatch, ()>,
+    transitions_ev: Notifier<Svc>,
+}
+
+impl std::fmt::Debug for BridgeSlot {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("BridgeSlot")
+    }
+}
+
+impl BridgeSlot {
+    /// Opens actor slot `index` of the learner's run (the learner must be up).
+    pub fn open(names: &Names, index: u32) -> Result<Self, TransportError> {
+        let (node, _) = node(&format!("{}actor-{index}", names.node_prefix()))?;
+        let transitions = open_transitions_publisher(&node, names, index)?;
+        let transitions_ev = open_transitions_notifier(&node, names)?;
+        Ok(Self { _node: node, transitions, transitions_ev })
+    }
+
+    /// Publishes `batch` unchanged; returns whether the learner got it.
+    pub fn forward(&self, batch: &TransitionBatch) -> Result<bool, TransportError> {
+        let sample = self.transitions.loan_uninit().map_err(ipc("loan transition batch"))?;
+        let delivered = sample.write_payload(*batch).send().map_err(ipc("send transition batch"))?;
+        Ok(delivered > 0)
+    }
+
+    /// Wakes the learner if it is waiting for data.
+    pub fn wake_learner(&self) -> Result<(), TransportError> {
+        self.transitions_ev.notify().map_err(ipc("notify transitions"))?;
+        Ok(())
+    }
+}

@@ -1,0 +1,264 @@
+//! What every role's ports share: the iceoryx2 node, the termination flag, dead-process
+//! cleanup and the service builders (QoS in one place).
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::node::NodeView;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+
+use crate::actor_ports::WeightPorts;
+use crate::error::{ipc, TransportError};
+use crate::names::{leaf, Names};
+use crate::wire::{Control, TransitionBatch, WeightsHeader, WireConfig, PROTOCOL_VERSION};
+
+pub(crate) type Svc = ipc::Service;
+
+/// Set by SIGINT or SIGTERM. iceoryx2's own handler hands a signal to whichever
+/// call asks first (and forgets it), so this process keeps its own flag instead.
+#[derive(Debug, Clone)]
+pub(crate) struct TermFlag(std::sync::Arc<std::sync::atomic::AtomicBool>);
+
+impl TermFlag {
+    pub(crate) fn register() -> Result<Self, TransportError> {
+        let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+            signal_hook::flag::register(sig, flag.clone()).map_err(ipc("install signal handler"))?;
+        }
+        Ok(Self(flag))
+    }
+
+    pub(crate) fn raised(&self) -> bool {
+        self.0.load(std::sync::atomic::Ordering::Relaxed)
+    }
+}
+
+pub(crate) fn node(name: &str) -> Result<(Node<Svc>, TermFlag), TransportError> {
+    // iceoryx2 warns on every start that no config file exists; errors still show.
+    set_log_level(LogLevel::Error);
+    let name = NodeName::new(name).map_err(ipc("node name"))?;
+    let node = NodeBuilder::new()
+        .name(&name)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Svc>()
+        .map_err(ipc("create node"))?;
+    let term = TermFlag::register()?;
+    // Creating a node already removes resources of dead nodes; do it explicitly too,
+    // so a crashed earlier run never blocks this one.
+    node.try_cleanup_dead_nodes();
+    Ok((node, term))
+}
+
+/// Removes the shared-memory files and service entries processes that died (e.g.
+/// killed with SIGKILL) left behind; returns how many dead processes were cleaned.
+/// Live runs are not touched.
+pub fn cleanup_dead_processes() -> Result<u64, TransportError> {
+    let (node, _) = node("cleanup")?;
+    Ok(node.try_cleanup_dead_nodes().cleanups)
+}
+
+/// A process of this machine's iceoryx2 world found dead and cleaned up.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DeadProcess {
+    /// Its node name (`zcdqn/<run id>/actor-<i>` for an actor of this project).
+    pub name: String,
+    /// Its process id.
+    pub pid: i32,
+}
+
+impl DeadProcess {
+    /// The actor index, if this was an actor of run `names`.
+    pub fn actor_of(&self, names: &Names) -> Option<u32> {
+        self.name.strip_prefix(&names.node_prefix())?.strip_prefix("actor-")?.parse().ok()
+    }
+}
+
+/// Lists the dead nodes, removes their resources and returns those removed (one whose
+/// removal failed, e.g. while another process cleans it, is left for the next call).
+pub(crate) fn cleanup_listing_dead() -> Vec<DeadProcess> {
+    let mut dead = Vec::new();
+    let _ = Node::<Svc>::list(Config::global_config(), |state| {
+        if let NodeState::Dead(view) = state {
+            let (name, pid) = view
+                .details()
+                .as_ref()
+                .map_or((String::new(), 0), |d| (d.name().as_str().to_string(), d.process_id().value()));
+            if view.try_remove_stale_resources().is_ok() {
+                dead.push(DeadProcess { name, pid });
+            }
+        }
+        CallbackProgression::Continue
+    });
+    dead
+}
+
+/// What the learner adds when an existing service of its run id does not fit it.
+pub(crate) const EXISTING: &str =
+    " (if this run id's services still exist, held by actors of an earlier learner that wait for \
+                        it with --wait-for-learner, they were made for that learner's --actors and --window: use \
+                        the same values, or stop those actors)";
+
+pub(crate) fn event(
+    node: &Node<Svc>,
+    names: &Names,
+    name: &str,
+    ports: usize,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, TransportError> {
+    node.service_builder(&names.service(name)?)
+        .event()
+        .max_notifiers(ports)
+        .max_listeners(ports)
+        .max_nodes(ports + 4)
+        .open_or_create()
+        .map_err(ipc(format!("open event service {name}{EXISTING}")))
+}
+
+/// The QoS every latest-value service (config, control, weights) uses: history 1 so
+/// late joiners get the newest sample, buffer 1 so slow readers see only the newest,
+/// one publisher. The learner creates with `ports` readers; actors open with `ports = 1`,
+/// which only states a minimum.
+pub(crate) fn latest_qos<P: std::fmt::Debug + IceoryxSend + ?Sized, H: std::fmt::Debug + ZeroCopySend>(
+    b: iceoryx2::service::builder::publish_subscribe::Builder<P, H, Svc>,
+    ports: usize,
+) -> iceoryx2::service::builder::publish_subscribe::Builder<P, H, Svc> {
+    b.history_size(1).subscriber_max_buffer_size(1).max_publishers(1).max_subscribers(ports).max_nodes(ports + 4)
+}
+
+pub(crate) fn latest_value_service<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<Svc>,
+    names: &Names,
+    name: &str,
+    ports: usize,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>, TransportError> {
+    latest_qos(node.service_builder(&names.service(name)?).publish_subscribe::<T>(), ports)
+        .open_or_create()
+        .map_err(ipc(format!("open {name} service{EXISTING}")))
+}
+
+/// An actor's ports, in two parts so the transition sink and the weight source
+/// can be borrowed apart.
+
+/// The newest control message `sub` received since it was last drained, if any.
+pub(crate) fn newest_control(sub: &Subscriber<Svc, Control, ()>) -> Result<Option<Control>, TransportError> {
+    let mut newest = None;
+    while let Some(s) = sub.receive().map_err(ipc("receive control"))? {
+        newest = Some(*s.payload());
+    }
+    Ok(newest)
+}
+
+/// A reader's weights and control subscribers (an actor's, or a bridge's).
+pub(crate) fn open_readers(
+    node: &Node<Svc>,
+    names: &Names,
+) -> Result<(WeightPorts, Subscriber<Svc, Control, ()>), TransportError> {
+    let weights = latest_qos(
+        node.service_builder(&names.service(leaf::WEIGHTS)?)
+            .publish_subscribe::<[f32]>()
+            .user_header::<WeightsHeader>(),
+        1,
+    )
+    .open()
+    .map_err(ipc("open weights service"))?
+    .subscriber_builder()
+    .create()
+    .map_err(ipc("create weights subscriber"))?;
+    let control = latest_qos(node.service_builder(&names.service(leaf::CONTROL)?).publish_subscribe::<Control>(), 1)
+        .open()
+        .map_err(ipc("open control service"))?
+        .subscriber_builder()
+        .create()
+        .map_err(ipc("create control subscriber"))?;
+    Ok((WeightPorts { weights }, control))
+}
+
+pub(crate) fn open_transitions_publisher(
+    node: &Node<Svc>,
+    names: &Names,
+    index: u32,
+) -> Result<Publisher<Svc, TransitionBatch, ()>, TransportError> {
+    let transitions = node
+        .service_builder(&names.service(&format!("{}/{index}", leaf::TRANSITIONS))?)
+        .publish_subscribe::<TransitionBatch>()
+        .enable_safe_overflow(false)
+        .subscriber_max_buffer_size(1)
+        .max_publishers(1)
+        .max_subscribers(1)
+        .max_nodes(1)
+        .open()
+        .map_err(ipc(format!(
+            "open transitions service of actor {index} (is --index below the learner's --actors + 4?)"
+        )))?
+        .publisher_builder()
+        .backpressure_strategy(BackpressureStrategy::DiscardData)
+        .create()
+        .map_err(ipc("create transitions publisher"))?;
+    transitions.update_connections().map_err(ipc("connect transitions"))?;
+    Ok(transitions)
+}
+
+pub(crate) fn open_transitions_notifier(node: &Node<Svc>, names: &Names) -> Result<Notifier<Svc>, TransportError> {
+    node.service_builder(&names.service(leaf::TRANSITIONS_EV)?)
+        .event()
+        .max_notifiers(1)
+        .max_listeners(1)
+        .max_nodes(1)
+        .open()
+        .map_err(ipc("open transitions events"))?
+        .notifier_builder()
+        .create()
+        .map_err(ipc("create transitions notifier"))
+}
+
+/// Waits up to `timeout` for the learner of `names`' run to publish its config;
+/// returns the subscriber (drop it once every other port is open) and the config.
+pub(crate) fn wait_for_config(
+    node: &Node<Svc>,
+    term: &TermFlag,
+    names: &Names,
+    timeout: Duration,
+) -> Result<(Subscriber<Svc, WireConfig, ()>, WireConfig), TransportError> {
+    let start = Instant::now();
+    let mut last;
+    let no_learner = |last: &str| TransportError::NoLearner {
+        run_id: names.run_id().to_string(),
+        waited: start.elapsed(),
+        last: last.to_string(),
+    };
+    // The learner creates the services; until then `open` fails.
+    let config_sub = loop {
+        let svc =
+            latest_qos(node.service_builder(&names.service(leaf::CONFIG)?).publish_subscribe::<WireConfig>(), 1).open();
+        match svc {
+            Ok(svc) => break svc.subscriber_builder().create().map_err(ipc("create config subscriber"))?,
+            Err(e) => last = format!("{e:?}"),
+        }
+        if start.elapsed() >= timeout {
+            return Err(no_learner(&last));
+        }
+        if term.raised() {
+            return Err(TransportError::Interrupted);
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let config = loop {
+        config_sub.update_connections().map_err(ipc("connect config"))?;
+        if let Some(s) = config_sub.receive().map_err(ipc("receive config"))? {
+            break *s.payload();
+        }
+        if start.elapsed() >= timeout {
+            return Err(no_learner("the config service exists but holds no config"));
+        }
+        if term.raised() {
+            return Err(TransportError::Interrupted);
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    if config.protocol != PROTOCOL_VERSION {
+        return Err(TransportError::Protocol { ours: PROTOCOL_VERSION, theirs: config.protocol });
+    }
+    Ok((config_sub, config))
+}
