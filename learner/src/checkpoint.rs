@@ -13,6 +13,7 @@ use shared::mlp::{Layout, Mlp};
 
 use crate::dqn::LearnerState;
 use crate::output::atomic_write;
+pub use crate::run::summary::RunProgress;
 
 const MAGIC: &[u8; 8] = b"ZCDQNCKP";
 /// Format version written by this build.
@@ -38,31 +39,6 @@ pub struct Checkpoint {
     pub progress: RunProgress,
     /// The run's config.json, verbatim.
     pub config_json: String,
-}
-
-/// Where a run stood at a checkpoint, beyond the learner itself: totals over every
-/// part of a resumed run, so its summary covers the whole run.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct RunProgress {
-    /// Wall-clock seconds of training so far, over all parts.
-    pub wall_s: f64,
-    /// Per actor index: env steps taken in from it (its ε-schedule position).
-    pub actor_steps: Vec<u64>,
-    /// Transitions actors sent, as far as the learner knows (see `Summary`).
-    pub transitions_sent: u64,
-    /// Transitions taken in.
-    pub transitions_received: u64,
-    /// Restarts, deaths, resumes and what they cost, over all parts (what
-    /// `summary.json` reports).
-    pub faults: crate::inline::Faults,
-    /// Greedy evaluations done (the next one's seed stream follows).
-    pub evals_done: u64,
-    /// Best periodic evaluation so far.
-    pub best_eval: Option<f64>,
-    /// (wall s, env steps, episodes) of the first solving evaluation.
-    pub solved: Option<(f64, u64, u64)>,
-    /// Weight versions published.
-    pub weights_published: u64,
 }
 
 /// What a checkpoint records besides the learner.

@@ -33,11 +33,9 @@ use link::wire::TransitionBatch;
 use shared::frames::StackRecord;
 use shared::transition::Transition;
 
-use crate::checkpoint::RunProgress;
 use crate::dqn::DqnLearner;
-use crate::inline::Faults;
-use crate::output::CsvLog;
-use crate::progress::RecentReturns;
+use crate::output::{CsvLog, EpisodeLog, EpisodeRow};
+use crate::run::summary::{Faults, RunProgress};
 
 /// Refusals whose reason is printed; the rest are only counted.
 const REASONS_PRINTED: u64 = 5;
@@ -56,10 +54,8 @@ pub struct Intake {
     rules: Rules,
     malformed_batches: u64,
     malformed_transitions: u64,
-    last20: RecentReturns,
-    metrics: CsvLog,
-    metrics_path: PathBuf,
-    io_error: Option<(PathBuf, std::io::Error)>,
+    /// metrics.csv: every finished episode.
+    log: EpisodeLog,
     /// Print the first refusals' reasons and restarts on stderr.
     echo: bool,
     /// Debugging: the stack of every stored transition.
@@ -87,10 +83,7 @@ impl Intake {
             rules,
             malformed_batches: 0,
             malformed_transitions: 0,
-            last20: RecentReturns::default(),
-            metrics_path: metrics.path().to_owned(),
-            metrics,
-            io_error: None,
+            log: EpisodeLog::new(metrics),
             echo: true,
             stack_record: None,
         }
@@ -129,7 +122,7 @@ impl Intake {
 
     /// Mean return of the last 20 finished episodes.
     pub fn mean_return_20(&self) -> f64 {
-        self.last20.mean()
+        self.log.mean_return_20()
     }
 
     /// Per slot: env steps taken in over the run.
@@ -155,12 +148,12 @@ impl Intake {
     /// The first error writing metrics.csv (or the stack record), if one happened
     /// (taken once), with the file.
     pub fn take_io_error(&mut self) -> Option<(PathBuf, std::io::Error)> {
-        self.io_error.take()
+        self.log.take_io_error()
     }
 
     /// metrics.csv, to flush.
-    pub fn metrics(&mut self) -> &mut CsvLog {
-        &mut self.metrics
+    pub fn metrics(&mut self) -> &mut EpisodeLog {
+        &mut self.log
     }
 
     fn refused(&mut self, slot: usize, what: &str, why: &Malformed) {
@@ -240,26 +233,23 @@ impl Intake {
         learner.observe(t);
         if let Some((path, r)) = self.stack_record.as_mut().filter(|_| learner.skipped() == skipped) {
             if let Err(e) = r.write(book.incarnation(), t.episode, t.step, learner.last_stacked_obs()) {
-                self.io_error.get_or_insert((path.clone(), e));
+                self.log.fail(path.clone(), e);
             }
         }
         book.episode_return += f64::from(t.reward);
         if t.is_last() {
-            self.last20.push(book.episode_return);
-            // The run's episode number (0-based): unique over actors, restarts and resumes.
-            let episode = learner.episodes() - 1;
-            let row = self.metrics.row_fmt(format_args!(
-                "{wall:.3},{slot},{episode},{},{},{:.5},{},{}",
-                book.episode_return,
-                t.step + 1,
-                t.epsilon,
-                t.policy_version,
-                learner.updates()
-            ));
-            if let Err(e) = row {
-                self.io_error.get_or_insert((self.metrics_path.clone(), e));
-            }
-            book.episode_return = 0.0;
+            let ret = std::mem::take(&mut book.episode_return);
+            self.log.episode(EpisodeRow {
+                wall,
+                actor: slot,
+                // The run's episode number (0-based): unique over actors, restarts and resumes.
+                episode: learner.episodes() - 1,
+                ret,
+                length: t.step + 1,
+                epsilon: f64::from(t.epsilon),
+                policy_version: t.policy_version,
+                updates: learner.updates(),
+            });
         }
         Ok(())
     }

@@ -6,9 +6,10 @@
 //! - [`ingest`]: [`ingest::Ingest`], rebuilding frame stacks from actors' single states.
 //! - [`targets`]: TD target, double-Q target and losses as pure functions.
 //! - [`dqn`]: [`dqn::DqnLearner`], observe → train_pending → update.
-//! - [`inline`]: [`inline::run_inline`], one actor and the learner in one process.
+//! - [`run`]: [`run::train`], the one training loop, over an [`run::Experience`]:
+//!   [`run::run_inline`] (one actor in this process) or [`run::run_learner`] (the
+//!   learner process, actors over iceoryx2).
 //! - [`intake`]: [`intake::Intake`], the checks and books every received batch passes.
-//! - [`distributed`]: [`distributed::run_learner`], the learner process over iceoryx2.
 //! - [`checkpoint`]: [`checkpoint::Checkpoint`], `checkpoint.bin` (networks, optimizer, counters).
 //! - [`scaling`]: the report of an actor-count sweep (`scripts/scale_actors.sh`).
 //! - [`stats`]: IQM, bootstrap confidence intervals, probability of improvement.
@@ -21,16 +22,15 @@
 #![forbid(unsafe_code)]
 
 pub mod checkpoint;
-pub mod distributed;
 pub mod dqn;
 pub mod ingest;
-pub mod inline;
 pub mod intake;
 pub mod output;
 pub mod plot;
 pub mod progress;
 pub mod record;
 pub mod replay;
+pub mod run;
 pub mod scaling;
 pub mod stats;
 pub mod study;

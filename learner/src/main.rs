@@ -17,9 +17,8 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use learner::checkpoint::Checkpoint;
-use learner::distributed::{run_id, run_learner};
-use learner::inline::{default_out_dir, run_inline};
 use learner::plot::learning_curve;
+use learner::run::{default_out_dir, run_id, run_inline, run_learner};
 use link::DistributedConfig;
 use shared::config::TrainConfig;
 

@@ -11,6 +11,8 @@ use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+use crate::progress::RecentReturns;
+
 pub use shared::files::{atomic_write, write_json};
 
 /// Longest a CSV row waits in memory before it is written out.
@@ -161,6 +163,82 @@ impl EvalLog {
             self.solved = Some((wall, env_steps, episodes));
         }
         Ok(first_solve)
+    }
+}
+
+/// One finished episode, as a row of `metrics.csv`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeRow {
+    /// Wall-clock seconds of the run.
+    pub wall: f64,
+    /// The actor (slot) that played it.
+    pub actor: usize,
+    /// Its episode number.
+    pub episode: u64,
+    /// Its return.
+    pub ret: f64,
+    /// Its steps.
+    pub length: u32,
+    /// ε of its last step.
+    pub epsilon: f64,
+    /// Policy version of its last step.
+    pub policy_version: u64,
+    /// Learner updates when it was logged.
+    pub updates: u64,
+}
+
+/// `metrics.csv` and what the run shows of it: the mean return of the last 20
+/// episodes and the first write error (kept, so logging an episode never fails the
+/// caller in the middle of a batch; the loop reports it).
+#[derive(Debug)]
+pub struct EpisodeLog {
+    log: CsvLog,
+    last20: RecentReturns,
+    io_error: Option<(PathBuf, io::Error)>,
+}
+
+impl EpisodeLog {
+    /// Logs episodes into `log` (a fresh or resumed `metrics.csv`).
+    pub fn new(log: CsvLog) -> Self {
+        Self { log, last20: RecentReturns::default(), io_error: None }
+    }
+
+    /// Logs one finished episode.
+    pub fn episode(&mut self, e: EpisodeRow) {
+        self.last20.push(e.ret);
+        let row = self.log.row_fmt(format_args!(
+            "{:.3},{},{},{},{},{:.5},{},{}",
+            e.wall, e.actor, e.episode, e.ret, e.length, e.epsilon, e.policy_version, e.updates
+        ));
+        if let Err(e) = row {
+            let path = self.log.path().to_owned();
+            self.fail(path, e);
+        }
+    }
+
+    /// Mean return of the last 20 finished episodes.
+    pub fn mean_return_20(&self) -> f64 {
+        self.last20.mean()
+    }
+
+    /// Writes what is buffered to disk.
+    pub fn flush(&mut self) -> io::Result<()> {
+        self.log.flush()
+    }
+
+    /// Where `metrics.csv` is.
+    pub fn path(&self) -> &Path {
+        self.log.path()
+    }
+
+    /// Keeps the first write error of the run's logs (this one or another's).
+    pub fn fail(&mut self, path: PathBuf, e: io::Error) {
+        self.io_error.get_or_insert((path, e));
+    }
+
+    /// The first write error, if one happened (taken once), with the file.
+    pub fn take_io_error(&mut self) -> Option<(PathBuf, io::Error)> {
+        self.io_error.take()
     }
 }
 

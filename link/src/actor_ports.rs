@@ -14,6 +14,8 @@ use crate::names::{leaf, Names};
 use crate::node::*;
 use crate::wire::{Control, TransitionBatch, WeightsHeader, WireConfig, PROTOCOL_VERSION};
 
+/// An actor's ports, in two parts so the transition sink and the weight source
+/// can be borrowed apart.
 #[derive(Debug)]
 pub struct ActorPorts {
     /// Transitions out, control in.

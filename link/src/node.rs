@@ -138,9 +138,6 @@ pub(crate) fn latest_value_service<T: std::fmt::Debug + ZeroCopySend + Copy + 's
         .map_err(ipc(format!("open {name} service{EXISTING}")))
 }
 
-/// An actor's ports, in two parts so the transition sink and the weight source
-/// can be borrowed apart.
-
 /// The newest control message `sub` received since it was last drained, if any.
 pub(crate) fn newest_control(sub: &Subscriber<Svc, Control, ()>) -> Result<Option<Control>, TransportError> {
     let mut newest = None;

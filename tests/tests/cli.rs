@@ -155,10 +155,10 @@ fn help_texts_say_what_the_code_does() {
     assert!(send_batch.contains("not at episode ends"), "a batch is not sent at episode ends: {train}");
 }
 
-/// Unsafe code lives only in `shared`, each block with a SAFETY comment; the other
-/// crates forbid it.
+/// Unsafe code lives only in `shared` (system calls) and `link` (the wire types'
+/// bytes), each block with a SAFETY comment; the other crates forbid it.
 #[test]
-fn unsafe_code_only_in_shared_and_each_block_explained() {
+fn unsafe_code_only_in_shared_and_link_and_each_block_explained() {
     let root = workspace();
     for krate in [
         "actor/src/lib.rs",
@@ -172,7 +172,8 @@ fn unsafe_code_only_in_shared_and_each_block_explained() {
         assert!(text.contains("#![forbid(unsafe_code)]"), "{krate} does not forbid unsafe code");
     }
     let mut blocks = 0;
-    for e in std::fs::read_dir(root.join("shared/src")).unwrap() {
+    let files = ["shared/src", "link/src"].into_iter().flat_map(|d| std::fs::read_dir(root.join(d)).unwrap());
+    for e in files {
         let p = e.unwrap().path();
         if p.extension().is_none_or(|x| x != "rs") {
             continue;

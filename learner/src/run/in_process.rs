@@ -1,0 +1,148 @@
+//! The in-process [`Experience`]: one [`actor::Actor`] in this process, stepped once
+//! per round of the loop, with the same `Actor` and `DqnLearner` code the
+//! multi-process system runs.
+//!
+//! Each round the actor takes the learner's newest weights if they changed (one copy,
+//! microseconds, so the policy is never stale, as in the original single-process
+//! code), acts once into an in-memory queue, and the learner observes it; the loop
+//! then runs the updates the replay ratio earned. The actor sees only the
+//! `TransitionSink` / `WeightSource` interfaces, as in the actor process. Evaluations
+//! run synchronously, so with a fixed `--seed` two runs are identical episode by episode.
+
+use std::collections::VecDeque;
+use std::path::Path;
+use std::time::Duration;
+
+use actor::memory::Latest;
+use actor::{Actor, EpisodeEnd};
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use shared::config::TrainConfig;
+use shared::mlp::Mlp;
+use shared::seeds::{seed_for, Stream};
+use shared::transition::Transition;
+
+use super::experience::{Experience, Part};
+use super::summary::{io_err, RunError, RunProgress, Summary};
+use super::{train, Evaluator, Options, Start};
+use crate::dqn::DqnLearner;
+use crate::output::{write_json, CsvLog, EpisodeLog, EpisodeRow, EvalLog, METRICS_HEADER};
+
+/// One actor in this process and the queue between it and the learner.
+#[derive(Debug)]
+pub struct InProcess {
+    actor: Actor,
+    queue: VecDeque<Transition>,
+    log: EpisodeLog,
+    /// The episode that ended this round, logged after the round's updates.
+    ended: Option<EpisodeEnd>,
+}
+
+impl InProcess {
+    /// `actor` feeding the learner, logging its episodes to `metrics`.
+    pub fn new(actor: Actor, metrics: CsvLog) -> Self {
+        Self { actor, queue: VecDeque::with_capacity(1), log: EpisodeLog::new(metrics), ended: None }
+    }
+}
+
+impl Experience for InProcess {
+    fn collect(&mut self, learner: &mut DqnLearner, _wall: f64, _collect_only: bool) -> Result<bool, RunError> {
+        let mut latest = Latest { version: learner.updates(), params: learner.online().params() };
+        self.ended = self.actor.act::<_, _, RunError>(&mut self.queue, &mut latest)?;
+        while let Some(t) = self.queue.pop_front() {
+            learner.observe(&t);
+        }
+        Ok(true)
+    }
+
+    fn env_steps(&self, _learner: &DqnLearner) -> u64 {
+        self.actor.steps()
+    }
+
+    fn publish_every(&self) -> Option<u64> {
+        // The actor reads the learner's weights itself at every step.
+        None
+    }
+
+    fn publish(&mut self, _version: u64, _params: &[f32]) -> Result<(), RunError> {
+        Ok(())
+    }
+
+    fn tick(&mut self, learner: &DqnLearner, _published: bool, wall: f64) -> Result<(), RunError> {
+        // The episode is logged with the updates its last step earned, as the
+        // single-process original did.
+        if let Some(e) = self.ended.take() {
+            self.log.episode(EpisodeRow {
+                wall,
+                actor: 0,
+                episode: e.episode,
+                ret: f64::from(e.ret),
+                length: e.length,
+                epsilon: e.epsilon,
+                policy_version: e.policy_version,
+                updates: learner.updates(),
+            });
+        }
+        Ok(())
+    }
+
+    fn idle(&mut self, _timeout: Duration) -> Result<(), RunError> {
+        Ok(())
+    }
+
+    fn stop_requested(&self) -> bool {
+        false
+    }
+
+    fn finish(&mut self, _learner: &mut DqnLearner, _wall: f64) -> Result<(), RunError> {
+        Ok(())
+    }
+
+    fn episodes(&mut self) -> &mut EpisodeLog {
+        &mut self.log
+    }
+
+    fn mean_return_20(&self) -> f64 {
+        self.log.mean_return_20()
+    }
+
+    fn epsilon(&self) -> f64 {
+        self.actor.epsilon()
+    }
+
+    fn progress(&self, learner: &DqnLearner, prior: &RunProgress, _ended: bool) -> RunProgress {
+        RunProgress {
+            transitions_sent: self.actor.steps(),
+            transitions_received: learner.transitions(),
+            ..prior.clone()
+        }
+    }
+
+    fn part(&self) -> Part {
+        Part { mode: "inline", actors: 1, ..Part::default() }
+    }
+}
+
+/// Runs inline training into `out` (created if missing) and returns the summary.
+pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<Summary, RunError> {
+    cfg.validate()?;
+    let layout = cfg.network.layout()?;
+    let schedule = cfg.exploration.schedule()?;
+    let (frames, seed) = (cfg.network.frames, cfg.run.seed);
+    std::fs::create_dir_all(out).map_err(io_err(out))?;
+    let config_path = out.join("config.json");
+    let config = serde_json::json!({ "train": cfg, "layout": layout.sizes(), "epsilon": schedule, "mode": "inline" });
+    write_json(&config_path, &config).map_err(io_err(&config_path))?;
+    let metrics_path = out.join("metrics.csv");
+    let metrics = CsvLog::create(&metrics_path, METRICS_HEADER).map_err(io_err(&metrics_path))?;
+    let evals_path = out.join("evals.csv");
+    let evals = EvalLog::create(&evals_path, cfg.run.solve_return).map_err(io_err(&evals_path))?;
+
+    let online = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(seed_for(seed, Stream::LearnerInit)));
+    let actor = Actor::new(0, seed, frames, online.clone(), schedule);
+    let learner = DqnLearner::new(&cfg.dqn, frames, online, seed_for(seed, Stream::ReplaySampling));
+    let evaluator = Evaluator::inline(layout, frames, cfg.run.eval_episodes, seed, 0);
+    let start = Start { learner, evals, evaluator, prior: RunProgress::default() };
+    let opts = Options { show_progress, collect_only: false };
+    train(cfg, out, &mut InProcess::new(actor, metrics), start, opts)
+}
