@@ -1,6 +1,7 @@
 //! # learner
 //!
-//! The learning half of DQN, and the inline training mode.
+//! The learning half of DQN and the training loop (inline or as the learner process).
+//! Reports (plots, study, scaling, GIFs) are the `report` crate's.
 //!
 //! - [`replay`]: [`replay::ReplayBuffer`], a fixed-capacity ring with uniform sampling.
 //! - [`ingest`]: [`ingest::Ingest`], rebuilding frame stacks from actors' single states.
@@ -11,11 +12,8 @@
 //!   learner process, actors over iceoryx2).
 //! - [`intake`]: [`intake::Intake`], the checks and books every received batch passes.
 //! - [`checkpoint`]: [`checkpoint::Checkpoint`], `checkpoint.bin` (networks, optimizer, counters).
-//! - [`scaling`]: the report of an actor-count sweep (`scripts/scale_actors.sh`).
-//! - [`stats`]: IQM, bootstrap confidence intervals, probability of improvement.
-//! - [`study`]: the report of the study reproduction (`scripts/experiments.sh`).
-//! - [`record`]: a greedy episode as an animated GIF.
 //! - [`output`]: run directory files (config, metrics, summary), written safely.
+//! - [`progress`]: the progress display of a run.
 //!
 //! Data flow: `Transition` → `Ingest` (stack) → `ReplayBuffer` → `DqnLearner::update`
 //! → online parameters → the actor's policy.
@@ -26,12 +24,7 @@ pub mod dqn;
 pub mod ingest;
 pub mod intake;
 pub mod output;
-pub mod plot;
 pub mod progress;
-pub mod record;
 pub mod replay;
 pub mod run;
-pub mod scaling;
-pub mod stats;
-pub mod study;
 pub mod targets;

@@ -17,7 +17,6 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use learner::checkpoint::Checkpoint;
-use learner::plot::learning_curve;
 use learner::run::{default_out_dir, run_id, run_inline, run_learner};
 use link::DistributedConfig;
 use shared::config::TrainConfig;
@@ -38,11 +37,11 @@ enum Command {
     Eval(EvalArgs),
     /// Draw learning_curve.png (return per episode, running mean, mean ± std) from a run's metrics.csv
     /// (and rss.png from a soak's rss.csv).
-    Plot(PlotArgs),
+    Plot(report::cli::PlotArgs),
     /// Report of an actor-count sweep: DIR/scaling.{csv,md,png} and broadcast.csv from DIR/<mode>-<n>/.
-    Scaling(ScalingArgs),
+    Scaling(report::cli::ScalingArgs),
     /// Report of the study reproduction: DIR/study.{csv,md} and DIR/<experiment>.png from DIR/<experiment>/<condition>/seed-<n>/.
-    Study(StudyArgs),
+    Study(report::cli::StudyArgs),
     /// Render one greedy episode of a checkpoint's policy as an animated GIF.
     Record(RecordArgs),
 }
@@ -64,20 +63,6 @@ struct RecordArgs {
 }
 
 #[derive(Debug, clap::Args)]
-struct ScalingArgs {
-    /// The sweep directory written by scripts/scale_actors.sh.
-    #[arg(long, value_name = "DIR")]
-    dir: PathBuf,
-}
-
-#[derive(Debug, clap::Args)]
-struct StudyArgs {
-    /// The study directory written by scripts/experiments.sh.
-    #[arg(long, value_name = "DIR")]
-    dir: PathBuf,
-}
-
-#[derive(Debug, clap::Args)]
 struct EvalArgs {
     /// A checkpoint.bin written by `learner train`.
     #[arg(long, value_name = "FILE")]
@@ -88,16 +73,6 @@ struct EvalArgs {
     /// Seed of the episodes' initial states.
     #[arg(long, default_value_t = 12345)]
     seed: u64,
-}
-
-#[derive(Debug, clap::Args)]
-struct PlotArgs {
-    /// The run directory (reads DIR/metrics.csv, writes DIR/learning_curve.png).
-    #[arg(long, value_name = "DIR")]
-    run: PathBuf,
-    /// Episodes in the running mean and std window.
-    #[arg(long, default_value_t = 20)]
-    window: usize,
 }
 
 #[derive(Debug, clap::Args)]
@@ -124,136 +99,123 @@ fn run() -> Result<ExitCode> {
     let matches = Cli::command().get_matches();
     let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
     match cli.command {
-        Command::Train(mut args) => {
+        Command::Train(args) => {
             let Some(("train", sub)) = matches.subcommand() else { unreachable!("the train subcommand") };
-            let mut resume = None;
-            if let Some(dir) = args.resume.clone() {
-                match resumed_config(&dir, sub, &mut args) {
-                    Ok(ck) => resume = Some(ck),
-                    Err(e) => {
-                        eprintln!("error: {e}");
-                        return Ok(ExitCode::from(2));
-                    }
-                }
-            } else {
-                args.config.apply_preset(sub);
-            }
-            if let Err(e) = args.config.validate() {
-                eprintln!("error: {e}");
-                return Ok(ExitCode::from(2));
-            }
-            if let Err(e) = args.distributed.validate() {
-                eprintln!("error: {e}");
-                return Ok(ExitCode::from(2));
-            }
-            // Work out what the run needs before allocating any of it.
-            let actors = (!args.inline).then(|| shared::memory::Ports {
-                actors: args.distributed.actors,
-                window: args.distributed.actor_window(),
-                batch_bytes: std::mem::size_of::<link::wire::TransitionBatch>(),
-            });
-            if let Some(available) = shared::memory::available_bytes() {
-                if let Err(e) = shared::memory::check_fits(&args.config, actors, available) {
-                    eprintln!("error: {e}");
-                    return Ok(ExitCode::from(2));
-                }
-            }
-            if let Some(out) = &args.config.run.out {
-                if let Err(e) = writable_dir(out) {
-                    eprintln!(
-                        "error: invalid value '{}' for --out: cannot write a run directory there ({e})",
-                        out.display()
-                    );
-                    return Ok(ExitCode::from(2));
-                }
-            }
-            let (summary, out) = if args.inline {
-                let out = args.config.run.out.clone().unwrap_or_else(|| default_out_dir(&args.config));
-                let summary = run_inline(&args.config, &out, !args.quiet)
-                    .with_context(|| format!("inline training into {}", out.display()))?;
-                (summary, out)
-            } else {
-                let id = run_id(&args.distributed);
-                let out = args.config.run.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(&id));
-                eprintln!(
-                    "learner: run id {id}, waiting for {} actor(s); output in {}",
-                    args.distributed.actors,
-                    out.display()
-                );
-                let summary = run_learner(&args.config, &args.distributed, &id, &out, !args.quiet, resume)
-                    .with_context(|| format!("learner of run {id} into {}", out.display()))?;
-                (summary, out)
-            };
-            plot_run(&out, 20)?;
-            println!(
-                "{}: {} episodes, {} env steps, {} updates in {:.1}s; greedy eval {:.1}; solved at {}",
-                out.display(),
-                summary.episodes,
-                summary.env_steps,
-                summary.updates,
-                summary.wall_s,
-                summary.eval_mean_return,
-                summary.solved_at_env_steps.map_or("never".to_string(), |s| format!("{s} env steps"))
-            );
-            Ok(ExitCode::SUCCESS)
+            train(args, sub)
         }
-        Command::Eval(args) => {
-            if args.episodes == 0 {
-                eprintln!("error: invalid value 0 for --episodes: N >= 1");
-                return Ok(ExitCode::from(2));
-            }
-            let ck = Checkpoint::load(&args.checkpoint)?;
-            let net = ck.policy_net().with_context(|| format!("checkpoint {}", args.checkpoint.display()))?;
-            let ev = actor::evaluate(&net, ck.frames, args.episodes, args.seed);
-            println!(
-                "{{\"checkpoint\":{:?},\"episodes\":{},\"mean_return\":{:.2},\"updates\":{}}}",
-                args.checkpoint.display().to_string(),
-                args.episodes,
-                ev.mean(),
-                ck.learner.updates
-            );
-            Ok(ExitCode::SUCCESS)
+        Command::Eval(args) => eval(&args),
+        Command::Record(args) => record(&args),
+        // The report commands, as `report plot|scaling|study` runs them.
+        Command::Plot(args) => Ok(args.execute().map(|()| ExitCode::SUCCESS)?),
+        Command::Scaling(args) => Ok(args.execute().map(|()| ExitCode::SUCCESS)?),
+        Command::Study(args) => Ok(args.execute().map(|()| ExitCode::SUCCESS)?),
+    }
+}
+
+/// Prints `error: <e>` and returns the usage-error exit code (2).
+fn usage_error(e: impl std::fmt::Display) -> Result<ExitCode> {
+    eprintln!("error: {e}");
+    Ok(ExitCode::from(2))
+}
+
+/// `learner train`: checks everything it can before allocating, then trains inline
+/// or as the learner process, draws the learning curve and prints a one-line result.
+fn train(mut args: Box<TrainArgs>, sub: &clap::ArgMatches) -> Result<ExitCode> {
+    let mut resume = None;
+    if let Some(dir) = args.resume.clone() {
+        match resumed_config(&dir, sub, &mut args) {
+            Ok(ck) => resume = Some(ck),
+            Err(e) => return usage_error(e),
         }
-        Command::Scaling(args) => {
-            let md = learner::scaling::write_report(&args.dir)?;
-            print!("{md}");
-            Ok(ExitCode::SUCCESS)
-        }
-        Command::Study(args) => {
-            let md = learner::study::write_report(&args.dir)?;
-            print!("{md}");
-            Ok(ExitCode::SUCCESS)
-        }
-        Command::Record(args) => {
-            if args.every == 0 {
-                eprintln!("error: invalid value 0 for --every: N >= 1");
-                return Ok(ExitCode::from(2));
-            }
-            let ck = Checkpoint::load(&args.checkpoint)?;
-            let net = ck.policy_net().with_context(|| format!("checkpoint {}", args.checkpoint.display()))?;
-            let rec = learner::record::play(&net, ck.frames, args.seed);
-            learner::record::write_gif(&rec, &args.out, args.every)?;
-            println!(
-                "{{\"out\":{:?},\"steps\":{},\"return\":{}}}",
-                args.out.display().to_string(),
-                rec.states.len() - 1,
-                rec.ret
-            );
-            Ok(ExitCode::SUCCESS)
-        }
-        Command::Plot(args) => {
-            let png = plot_run(&args.run, args.window)?;
-            println!("{}", png.display());
-            // A soak's memory record (scripts/soak.sh), if there is one.
-            let rss = args.run.join("rss.csv");
-            if rss.exists() {
-                let png = args.run.join("rss.png");
-                learner::plot::rss_curve(&rss, &png, "Learner memory during the soak")?;
-                println!("{}", png.display());
-            }
-            Ok(ExitCode::SUCCESS)
+    } else {
+        args.config.apply_preset(sub);
+    }
+    if let Err(e) = args.config.validate() {
+        return usage_error(e);
+    }
+    if let Err(e) = args.distributed.validate() {
+        return usage_error(e);
+    }
+    // Work out what the run needs before allocating any of it.
+    let actors = (!args.inline).then(|| shared::memory::Ports {
+        actors: args.distributed.actors,
+        window: args.distributed.actor_window(),
+        batch_bytes: std::mem::size_of::<link::wire::TransitionBatch>(),
+    });
+    if let Some(available) = shared::memory::available_bytes() {
+        if let Err(e) = shared::memory::check_fits(&args.config, actors, available) {
+            return usage_error(e);
         }
     }
+    if let Some(out) = &args.config.run.out {
+        if let Err(e) = writable_dir(out) {
+            let out = out.display();
+            return usage_error(format!("invalid value '{out}' for --out: cannot write a run directory there ({e})"));
+        }
+    }
+    let (summary, out) = if args.inline {
+        let out = args.config.run.out.clone().unwrap_or_else(|| default_out_dir(&args.config));
+        let summary = run_inline(&args.config, &out, !args.quiet)
+            .with_context(|| format!("inline training into {}", out.display()))?;
+        (summary, out)
+    } else {
+        let id = run_id(&args.distributed);
+        let out = args.config.run.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(&id));
+        let n = args.distributed.actors;
+        eprintln!("learner: run id {id}, waiting for {n} actor(s); output in {}", out.display());
+        let summary = run_learner(&args.config, &args.distributed, &id, &out, !args.quiet, resume)
+            .with_context(|| format!("learner of run {id} into {}", out.display()))?;
+        (summary, out)
+    };
+    report::plot::plot_run(&out, 20)?;
+    println!(
+        "{}: {} episodes, {} env steps, {} updates in {:.1}s; greedy eval {:.1}; solved at {}",
+        out.display(),
+        summary.episodes,
+        summary.env_steps,
+        summary.updates,
+        summary.wall_s,
+        summary.eval_mean_return,
+        summary.solved_at_env_steps.map_or("never".to_string(), |s| format!("{s} env steps"))
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `learner eval`: the greedy mean return of a checkpoint's policy, as one JSON line.
+fn eval(args: &EvalArgs) -> Result<ExitCode> {
+    if args.episodes == 0 {
+        return usage_error("invalid value 0 for --episodes: N >= 1");
+    }
+    let ck = Checkpoint::load(&args.checkpoint)?;
+    let net = ck.policy_net().with_context(|| format!("checkpoint {}", args.checkpoint.display()))?;
+    let ev = actor::evaluate(&net, ck.frames, args.episodes, args.seed);
+    println!(
+        "{{\"checkpoint\":{:?},\"episodes\":{},\"mean_return\":{:.2},\"updates\":{}}}",
+        args.checkpoint.display().to_string(),
+        args.episodes,
+        ev.mean(),
+        ck.learner.updates
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `learner record`: one greedy episode of a checkpoint's policy as a GIF
+/// (drawn by `report::record`).
+fn record(args: &RecordArgs) -> Result<ExitCode> {
+    if args.every == 0 {
+        return usage_error("invalid value 0 for --every: N >= 1");
+    }
+    let ck = Checkpoint::load(&args.checkpoint)?;
+    let net = ck.policy_net().with_context(|| format!("checkpoint {}", args.checkpoint.display()))?;
+    let rec = report::record::play(&net, ck.frames, args.seed);
+    report::record::write_gif(&rec, &args.out, args.every)?;
+    println!(
+        "{{\"out\":{:?},\"steps\":{},\"return\":{}}}",
+        args.out.display().to_string(),
+        rec.states.len() - 1,
+        rec.ret
+    );
+    Ok(ExitCode::SUCCESS)
 }
 
 /// Flags that may be given with `--resume` (the rest come from the checkpoint).
@@ -331,13 +293,6 @@ fn writable_dir(dir: &Path) -> std::io::Result<()> {
     let probe = dir.join(format!(".write-test-{}", std::process::id()));
     std::fs::write(&probe, b"")?;
     std::fs::remove_file(&probe)
-}
-
-fn plot_run(dir: &Path, window: usize) -> Result<PathBuf> {
-    let png = dir.join("learning_curve.png");
-    let title = format!("CartPole-v1: {}", dir.file_name().map(|n| n.to_string_lossy()).unwrap_or_default());
-    learning_curve(&dir.join("metrics.csv"), &png, &title, window)?;
-    Ok(png)
 }
 
 fn main() -> ExitCode {

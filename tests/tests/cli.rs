@@ -195,3 +195,29 @@ fn unsafe_code_only_in_shared_and_link_and_each_block_explained() {
     }
     assert!(blocks >= 5, "{blocks} unsafe blocks found");
 }
+
+/// `report plot|study|scaling` and their `learner` aliases are the same commands:
+/// the same figure from the same run, the same refusal of a directory with nothing
+/// to report on (exit 1, naming the directory, no panic).
+#[test]
+fn report_commands_and_their_learner_aliases_agree() {
+    let dir = TempDir::new("report-alias");
+    let run = dir.join("run");
+    let out = integration_tests::run("learner", &["train", "--inline", "--quiet", "--episodes", "30", "--out", &run]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let png = Path::new(&run).join("learning_curve.png");
+    let by_learner = std::fs::read(&png).unwrap();
+    std::fs::remove_file(&png).unwrap();
+    let out = integration_tests::run("report", &["plot", "--run", &run, "--window", "20"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), png.display().to_string());
+    assert_eq!(std::fs::read(&png).unwrap(), by_learner, "report plot draws what learner train drew");
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    for (name, sub) in [("report", "study"), ("learner", "study"), ("report", "scaling"), ("learner", "scaling")] {
+        let out = integration_tests::run(name, &[sub, "--dir", &empty]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{name} {sub}: {err}");
+        assert!(err.contains(&empty) && !err.contains("panicked"), "{name} {sub}: {err}");
+    }
+}

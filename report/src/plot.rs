@@ -59,7 +59,7 @@ impl ReportError {
 /// Writes the report file `dir/name` atomically.
 pub fn write_report_file(dir: &Path, name: &str, text: &str) -> Result<(), ReportError> {
     let path = dir.join(name);
-    crate::output::atomic_write(&path, text.as_bytes()).map_err(|source| ReportError::Io { path, source })
+    shared::files::atomic_write(&path, text.as_bytes()).map_err(|source| ReportError::Io { path, source })
 }
 
 /// Returns of every episode in `metrics.csv`, in file order (finish order).
@@ -151,6 +151,28 @@ pub fn learning_curve(metrics: &Path, out: &Path, title: &str, window: usize) ->
         .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], BLUE.stroke_width(2)));
     draw_legend(&mut chart, SeriesLabelPosition::UpperLeft).map_err(draw_err)?;
     root.present().map_err(|e| draw_err(e.to_string()))
+}
+
+/// Draws `dir/learning_curve.png` from `dir/metrics.csv` (what `learner train` does
+/// at the end of every run); returns the image's path.
+pub fn plot_run(dir: &Path, window: usize) -> Result<PathBuf, ReportError> {
+    let png = dir.join("learning_curve.png");
+    let title = format!("CartPole-v1: {}", dir.file_name().map(|n| n.to_string_lossy()).unwrap_or_default());
+    learning_curve(&dir.join("metrics.csv"), &png, &title, window)?;
+    Ok(png)
+}
+
+/// Every figure of a run directory: the learning curve, and `rss.png` from a soak's
+/// memory record (`rss.csv`, scripts/soak.sh) if there is one; returns their paths.
+pub fn run_figures(dir: &Path, window: usize) -> Result<Vec<PathBuf>, ReportError> {
+    let mut figures = vec![plot_run(dir, window)?];
+    let rss = dir.join("rss.csv");
+    if rss.exists() {
+        let png = dir.join("rss.png");
+        rss_curve(&rss, &png, "Learner memory during the soak")?;
+        figures.push(png);
+    }
+    Ok(figures)
 }
 
 /// The legend every figure of the project uses, at `pos`.

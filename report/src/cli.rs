@@ -1,0 +1,59 @@
+//! The report commands: `report plot|scaling|study` and their aliases
+//! `learner plot|scaling|study` take these arguments and do the same.
+
+use std::path::PathBuf;
+
+use crate::plot::ReportError;
+
+/// `plot`: a run's figures.
+#[derive(Debug, clap::Args)]
+pub struct PlotArgs {
+    /// The run directory (reads DIR/metrics.csv, writes DIR/learning_curve.png).
+    #[arg(long, value_name = "DIR")]
+    pub run: PathBuf,
+    /// Episodes in the running mean and std window.
+    #[arg(long, default_value_t = 20)]
+    pub window: usize,
+}
+
+impl PlotArgs {
+    /// Draws the figures and prints their paths.
+    pub fn execute(&self) -> Result<(), ReportError> {
+        for png in crate::plot::run_figures(&self.run, self.window)? {
+            println!("{}", png.display());
+        }
+        Ok(())
+    }
+}
+
+/// `scaling`: the report of an actor-count sweep.
+#[derive(Debug, clap::Args)]
+pub struct ScalingArgs {
+    /// The sweep directory written by scripts/scale_actors.sh.
+    #[arg(long, value_name = "DIR")]
+    pub dir: PathBuf,
+}
+
+impl ScalingArgs {
+    /// Writes the report files and prints the Markdown table.
+    pub fn execute(&self) -> Result<(), ReportError> {
+        print!("{}", crate::scaling::write_report(&self.dir)?);
+        Ok(())
+    }
+}
+
+/// `study`: the report of the study reproduction.
+#[derive(Debug, clap::Args)]
+pub struct StudyArgs {
+    /// The study directory written by scripts/experiments.sh.
+    #[arg(long, value_name = "DIR")]
+    pub dir: PathBuf,
+}
+
+impl StudyArgs {
+    /// Writes the report files and prints the Markdown report.
+    pub fn execute(&self) -> Result<(), ReportError> {
+        print!("{}", crate::study::write_report(&self.dir)?);
+        Ok(())
+    }
+}
