@@ -57,7 +57,7 @@ done
 out=${out:-runs/scaling-$(date +%Y%m%d-%H%M%S)}
 mkdir -p "$out" 2>/dev/null && [[ -w "$out" ]] || die "cannot write to --out directory '$out'"
 
-[[ -n "${ZCDQN_NO_BUILD:-}" ]] || cargo build --release -q -p learner -p actor
+[[ -n "${ZCDQN_NO_BUILD:-}" ]] || cargo build --release -q -p learner -p actor -p launcher
 bin=target/release
 
 # CPUs this script may use (taskset/cgroup limits included), for --pin.
@@ -85,9 +85,12 @@ wait_all() {
   local p
   for p in "$@"; do
     while kill -0 "$p" 2>/dev/null; do
-      if (( SECONDS > deadline )); then
-        echo "scale_actors.sh: process $p overran, killing it" >&2
+      if (( SECONDS > deadline + 5 )); then
         kill -KILL "$p" 2>/dev/null || true
+      elif (( SECONDS > deadline )); then
+        # TERM first: the launcher stops its learner and actors on it.
+        echo "scale_actors.sh: process $p overran, stopping it" >&2
+        kill -TERM "$p" 2>/dev/null || true
       fi
       sleep 0.2
     done
@@ -110,15 +113,14 @@ for n in $counts; do
         pids+=("$!")
       done
     else
-      run_id="scale-$$-$mode-$n-$RANDOM"
-      flags=(--quiet --run-id "$run_id" --actors "$n" --max-seconds "$seconds" --out "$dir" "${net[@]}")
+      # The learner and n actors, started by the launcher (no restarts: a point
+      # where a process died is not a measurement).
+      flags=(--quiet --run-id "scale-$$-$mode-$n-$RANDOM" --actors "$n" --max-restarts 0 --max-seconds "$seconds")
+      flags+=(--out "$dir" "${net[@]}")
+      (( pin )) && flags+=(--pin)
       [[ $mode == collect ]] && flags+=(--collect-only)
-      $(pin_cmd 0) "$bin/learner" train "${flags[@]}" "${extra[@]}" >"$dir/learner.log" 2>&1 &
+      "$bin/launch" train "${flags[@]}" "${extra[@]}" >"$dir/learner.log" 2>&1 &
       pids+=("$!")
-      for ((i = 0; i < n; i++)); do
-        $(pin_cmd $((i + 1))) "$bin/actor" --run-id "$run_id" --index "$i" >"$dir/actor-$i.json" 2>>"$dir/actors.log" &
-        pids+=("$!")
-      done
     fi
     wait_all "$grace" "${pids[@]}"
   done

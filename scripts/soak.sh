@@ -49,7 +49,7 @@ out=${out:-runs/soak-$(date +%Y%m%d-%H%M%S)}
 mkdir -p "$out"
 log="$out/train.log"
 
-[[ -n "${ZCDQN_NO_BUILD:-}" ]] || cargo build --release -q -p learner -p actor
+[[ -n "${ZCDQN_NO_BUILD:-}" ]] || cargo build --release -q -p learner -p actor -p launcher -p report
 now_ms() { local t=${EPOCHREALTIME/./}; echo $(( t / 1000 )); }
 to_ms() { awk -v s="$1" 'BEGIN { printf "%d", s * 1000 }'; }
 duration_ms=$(( $(to_ms "$minutes") * 60 ))
@@ -109,73 +109,13 @@ stop
 train_status=0
 wait "$train_pid" || train_status=$?
 
-# The books.
-field() { sed -n "s/^ *\"$1\": *\([^,]*\),\{0,1\}$/\1/p" "$out/summary.json" | head -n 1; }
+# The books: soak.json and soak.md, from the run's files (no JSON parsing here).
 [[ -f "$out/summary.json" ]] || { echo "soak.sh: no summary.json (train.sh exit $train_status); see $log" >&2; exit 1; }
-sent=$(field transitions_sent)
-received=$(field transitions_received)
-dropped=$(field transitions_dropped)
-by_death=$(field transitions_dropped_by_death)
-other=$(( dropped - by_death ))
 restarts=$(grep -c "train.sh: actor .* restarting it" "$log" || true)
-resumes=$(field learner_resumes)
-solved_at=$(field solved_at_env_steps)
-eval=$(field eval_mean_return)
-rss_start=$(awk -F, 'NR == 2 { print $3 }' "$out/rss.csv")
-rss_end=$(awk -F, 'NR > 1 && $3 != "" { v = $3 } END { print v }' "$out/rss.csv")
-rss_max=$(awk -F, 'NR > 1 && $3 > m { m = $3 } END { print m + 0 }' "$out/rss.csv")
-# What the replay buffer can take: capacity x (two stacked observations + action, reward, done).
-buffer=$(sed -n 's/^ *"buffer": *\([0-9]*\).*/\1/p' "$out/config.json" | head -n 1)
-obs=$(sed -n '/"layout"/,/]/p' "$out/config.json" | sed -n '2s/[^0-9]//gp')
-replay_kb=$(( buffer * (2 * obs * 4 + 6) / 1024 ))
-solved=false
-[[ "$solved_at" == null || -z "$solved_at" ]] || solved=true
-
-cat >"$out/soak.json" <<EOF
-{
-  "minutes": $minutes,
-  "actors": $actors,
-  "actor_kills": $actor_kills,
-  "learner_kills": $learner_kills,
-  "actor_restarts": $restarts,
-  "actor_restarts_seen_by_learner": $(field actor_restarts),
-  "actor_deaths_seen_by_learner": $(field actor_deaths),
-  "learner_resumes": $resumes,
-  "transitions_sent": $sent,
-  "transitions_received": $received,
-  "transitions_dropped": $dropped,
-  "transitions_dropped_by_death": $by_death,
-  "transitions_dropped_otherwise": $other,
-  "episodes_rolled_back": $(field episodes_rolled_back),
-  "env_steps": $(field env_steps),
-  "updates": $(field updates),
-  "episodes": $(field episodes),
-  "learner_rss_kb_start": ${rss_start:-null},
-  "learner_rss_kb_end": ${rss_end:-null},
-  "learner_rss_kb_max": ${rss_max:-null},
-  "replay_capacity_kb": $replay_kb,
-  "solved": $solved,
-  "solved_at_env_steps": ${solved_at:-null},
-  "final_eval_mean_return": ${eval:-null},
-  "train_exit": $train_status
-}
-EOF
-{
-  echo "# Soak: $minutes min, $actors actors"
-  echo
-  echo "| what | value |"
-  echo "|---|---|"
-  echo "| actor kills (SIGKILL every ${actor_every} s) / restarts by train.sh | $actor_kills / $restarts |"
-  echo "| learner kills (SIGKILL every ${learner_every} s) / resumes | $learner_kills / $resumes |"
-  echo "| transitions sent / received | $sent / $received |"
-  echo "| dropped: by process death / otherwise | $by_death / $other |"
-  echo "| episodes rolled back by learner kills | $(field episodes_rolled_back) |"
-  echo "| learner RSS start / end / max (KiB) | ${rss_start:-?} / ${rss_end:-?} / ${rss_max:-?} |"
-  echo "| replay buffer capacity (KiB) | $replay_kb |"
-  echo "| solved (first greedy eval >= 475) | $solved (at ${solved_at:-never} env steps) |"
-  echo "| final greedy eval | $eval |"
-} >"$out/soak.md"
+books=0
+target/release/report soak --run "$out" --minutes "$minutes" --actors "$actors" \
+  --actor-kill-every "$actor_every" --learner-kill-every "$learner_every" --actor-kills "$actor_kills" \
+  --learner-kills "$learner_kills" --actor-restarts "$restarts" --train-exit "$train_status" || books=$?
 target/release/learner plot --run "$out" >/dev/null || echo "soak.sh: could not draw the figures" >&2
-cat "$out/soak.md"
 (( train_status == 0 || train_status == 130 )) || { echo "soak.sh: train.sh failed (exit $train_status); see $log" >&2; exit 1; }
-(( other == 0 )) || { echo "soak.sh: $other transition(s) dropped other than by a process's death" >&2; exit 1; }
+(( books == 0 )) || { echo "soak.sh: the books do not add up (see above)" >&2; exit 1; }

@@ -7,6 +7,7 @@
 //!   mean ± std), `rss.png` of a soak; [`plot::ReportError`], the reports' error.
 //! - [`study`]: the report of the study reproduction (`scripts/experiments.sh`).
 //! - [`scaling`]: the report of an actor-count sweep (`scripts/scale_actors.sh`).
+//! - [`soak`]: the report of a soak under kills (`scripts/soak.sh`).
 //! - [`stats`]: IQM, bootstrap confidence intervals, probability of improvement.
 //! - [`record`]: a greedy episode of a policy network as an animated GIF.
 //! - [`cli`]: the report commands, shared by the `report` binary and `learner`'s aliases.
@@ -19,5 +20,6 @@ pub mod cli;
 pub mod plot;
 pub mod record;
 pub mod scaling;
+pub mod soak;
 pub mod stats;
 pub mod study;

@@ -4,6 +4,7 @@
 //! report plot --run DIR       # DIR/learning_curve.png (and rss.png of a soak)
 //! report scaling --dir DIR    # report of scripts/scale_actors.sh
 //! report study --dir DIR      # report of scripts/experiments.sh
+//! report soak --run DIR ...    # report of scripts/soak.sh
 //! ```
 //! `learner plot|scaling|study` are the same commands.
 #![forbid(unsafe_code)]
@@ -30,6 +31,8 @@ enum Command {
     Scaling(ScalingArgs),
     /// Report of the study reproduction: DIR/study.{csv,md} and DIR/<experiment>.png from DIR/<experiment>/<condition>/seed-<n>/.
     Study(StudyArgs),
+    /// Report of a soak (scripts/soak.sh): DIR/soak.{json,md} from the run's files and the script's counts.
+    Soak(report::soak::SoakArgs),
 }
 
 fn main() -> ExitCode {
@@ -37,6 +40,7 @@ fn main() -> ExitCode {
         Command::Plot(a) => a.execute(),
         Command::Scaling(a) => a.execute(),
         Command::Study(a) => a.execute(),
+        Command::Soak(a) => a.execute(),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

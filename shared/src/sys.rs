@@ -11,6 +11,19 @@ pub fn monotonic_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
+/// Sends signal `sig` (as `libc::SIGTERM`) to process `pid`: how a supervisor asks a
+/// child to stop cleanly (std's `Child::kill` only sends SIGKILL).
+pub fn send_signal(pid: u32, sig: i32) -> std::io::Result<()> {
+    let pid = i32::try_from(pid).map_err(|_| std::io::Error::from(std::io::ErrorKind::InvalidInput))?;
+    // SAFETY: kill(2) takes plain integers and touches no memory of this process.
+    let rc = unsafe { libc::kill(pid, sig) };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
 /// CPU seconds (user + system) this process used so far, over all its threads.
 pub fn process_cpu_seconds() -> f64 {
     // SAFETY: an all-zero rusage is a valid value for the kernel to overwrite.

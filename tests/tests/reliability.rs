@@ -409,3 +409,63 @@ fn an_actor_waiting_for_a_learner_that_never_returns_gives_up_saying_so() {
     assert!(err.contains("no learner for run id") && !err.contains("panicked"), "{err}");
     assert!(integration_tests::run("actor", &["--cleanup"]).status.success());
 }
+
+fn launch_train(args: &[&str]) -> Child {
+    Command::new(integration_tests::bin("launch"))
+        .arg("train")
+        .args(args)
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn launch")
+}
+
+/// The launcher's rules with real processes: an actor killed again after its last
+/// allowed restart stops the run (exit 1); one that refuses to run stops it at once
+/// with its status (2). The learner is stopped, and past the limit writes its files.
+#[test]
+fn the_launcher_stops_the_run_past_the_restart_limit_and_on_a_refusal() {
+    let _one = serial();
+    let dir = TempDir::new("launch-limit");
+    let out = dir.join("run");
+    let mut run =
+        launch_train(&["--actors", "2", "--max-restarts", "1", "--max-seconds", "60", "--quiet", "--out", &out]);
+    let err = stderr_of(&mut run);
+    wait_for_rows(&out, 10, Duration::from_secs(1));
+    let first = children(run.id(), "actor", "--index 1");
+    assert_eq!(first.len(), 1, "{first:?}");
+    sigkill(first[0]);
+    // Restarted after the first backoff (0.5 s): a new process on index 1.
+    let start = Instant::now();
+    let second = loop {
+        let now = children(run.id(), "actor", "--index 1");
+        if now.len() == 1 && now != first {
+            break now;
+        }
+        assert!(start.elapsed() < Duration::from_secs(10), "actor 1 was not restarted");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert!(start.elapsed() >= Duration::from_millis(400), "restarted before its backoff: {:?}", start.elapsed());
+    sigkill(second[0]);
+    let status = wait_exit(&mut run, Duration::from_secs(30));
+    let err = err.join().unwrap();
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("launch: actor 1 exited with status 137; restarting it in 0.5s (restart 1 in a row of at most 1)"),
+        "{err}"
+    );
+    assert!(err.contains("launch: actor 1 died again (exit 137) after 1 restart(s) in a row, the --max-restarts limit; stopping the run"), "{err}");
+    let summary = read_json(&Path::new(&out).join("summary.json"));
+    assert_eq!(summary["stop_reason"], "signal", "{summary}");
+    assert_books_exact(&summary);
+    assert!(children(run.id(), "actor", "--index").is_empty(), "actors left running");
+
+    let out = dir.join("refuse");
+    let mut run =
+        launch_train(&["--actors", "1", "--wait-for-learner", "-1", "--max-seconds", "60", "--quiet", "--out", &out]);
+    let err = stderr_of(&mut run);
+    let status = wait_exit(&mut run, Duration::from_secs(30));
+    let err = err.join().unwrap();
+    assert_eq!(status.code(), Some(2), "{err}");
+    assert!(err.contains("launch: actor 0 refused to run (exit 2); see its message above; stopping the run"), "{err}");
+    assert!(err.contains("--wait-for-learner"), "the actor's own message: {err}");
+}
