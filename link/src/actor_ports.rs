@@ -192,3 +192,28 @@ impl ActorLink {
         self.term.raised()
     }
 }
+
+/// A reader's weights and control subscribers (an actor's, or a bridge's).
+pub(crate) fn open_readers(
+    node: &Node<Svc>,
+    names: &Names,
+) -> Result<(WeightPorts, Subscriber<Svc, Control, ()>), TransportError> {
+    let weights = latest_qos(
+        node.service_builder(&names.service(leaf::WEIGHTS)?)
+            .publish_subscribe::<[f32]>()
+            .user_header::<WeightsHeader>(),
+        1,
+    )
+    .open()
+    .map_err(ipc("open weights service"))?
+    .subscriber_builder()
+    .create()
+    .map_err(ipc("create weights subscriber"))?;
+    let control = latest_qos(node.service_builder(&names.service(leaf::CONTROL)?).publish_subscribe::<Control>(), 1)
+        .open()
+        .map_err(ipc("open control service"))?
+        .subscriber_builder()
+        .create()
+        .map_err(ipc("create control subscriber"))?;
+    Ok((WeightPorts { weights }, control))
+}

@@ -7,7 +7,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
-use crate::actor_ports::WeightPorts;
+use crate::actor_ports::{open_readers, WeightPorts};
 use crate::error::{ipc, TransportError};
 use crate::names::Names;
 use crate::node::*;

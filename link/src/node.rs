@@ -10,10 +10,9 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 
-use crate::actor_ports::WeightPorts;
 use crate::error::{ipc, TransportError};
 use crate::names::{leaf, Names};
-use crate::wire::{Control, TransitionBatch, WeightsHeader, WireConfig, PROTOCOL_VERSION};
+use crate::wire::{Control, TransitionBatch, WireConfig, PROTOCOL_VERSION};
 
 pub(crate) type Svc = ipc::Service;
 
@@ -145,31 +144,6 @@ pub(crate) fn newest_control(sub: &Subscriber<Svc, Control, ()>) -> Result<Optio
         newest = Some(*s.payload());
     }
     Ok(newest)
-}
-
-/// A reader's weights and control subscribers (an actor's, or a bridge's).
-pub(crate) fn open_readers(
-    node: &Node<Svc>,
-    names: &Names,
-) -> Result<(WeightPorts, Subscriber<Svc, Control, ()>), TransportError> {
-    let weights = latest_qos(
-        node.service_builder(&names.service(leaf::WEIGHTS)?)
-            .publish_subscribe::<[f32]>()
-            .user_header::<WeightsHeader>(),
-        1,
-    )
-    .open()
-    .map_err(ipc("open weights service"))?
-    .subscriber_builder()
-    .create()
-    .map_err(ipc("create weights subscriber"))?;
-    let control = latest_qos(node.service_builder(&names.service(leaf::CONTROL)?).publish_subscribe::<Control>(), 1)
-        .open()
-        .map_err(ipc("open control service"))?
-        .subscriber_builder()
-        .create()
-        .map_err(ipc("create control subscriber"))?;
-    Ok((WeightPorts { weights }, control))
 }
 
 pub(crate) fn open_transitions_publisher(

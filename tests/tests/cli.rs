@@ -221,3 +221,99 @@ fn report_commands_and_their_learner_aliases_agree() {
         assert!(err.contains(&empty) && !err.contains("panicked"), "{name} {sub}: {err}");
     }
 }
+
+/// Lines of each function of `text` (from its `fn` line to its closing brace), with
+/// its name and first line. Strings and line comments are skipped when counting braces.
+fn function_lengths(text: &str) -> Vec<(String, usize, usize)> {
+    let lines: Vec<&str> = text.lines().collect();
+    let mut out = Vec::new();
+    for (i, l) in lines.iter().enumerate() {
+        let t = l.trim_start();
+        let head = t.trim_start_matches("pub ").trim_start_matches("pub(crate) ").trim_start_matches("const ");
+        let Some(rest) = head.strip_prefix("fn ") else { continue };
+        let name: String = rest.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect();
+        let (mut depth, mut opened) = (0i64, false);
+        for (j, line) in lines.iter().enumerate().skip(i) {
+            let code = line.split("//").next().unwrap_or("");
+            let mut in_str = false;
+            let mut prev = ' ';
+            for c in code.chars() {
+                match c {
+                    '"' if prev != '\\' => in_str = !in_str,
+                    '{' if !in_str => (depth, opened) = (depth + 1, true),
+                    '}' if !in_str => depth -= 1,
+                    _ => {}
+                }
+                prev = c;
+            }
+            if !opened && code.contains(';') {
+                break;
+            }
+            if opened && depth <= 0 {
+                out.push((name.clone(), i + 1, j - i + 1));
+                break;
+            }
+        }
+    }
+    out
+}
+
+/// No function of the roles, the transport or the launcher is longer than 80 lines:
+/// the loops read as phases.
+#[test]
+fn no_function_of_the_roles_is_longer_than_80_lines() {
+    let root = workspace();
+    let mut long = Vec::new();
+    let mut functions = 0;
+    let mut dirs: Vec<PathBuf> = ["actor/src", "learner/src", "link/src", "launcher/src"].map(|d| root.join(d)).into();
+    while let Some(d) = dirs.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                dirs.push(p);
+            } else if p.extension().is_some_and(|x| x == "rs") {
+                let text = std::fs::read_to_string(&p).unwrap();
+                // Unit tests are not the code this is about.
+                let code = text.split("#[cfg(test)]").next().unwrap_or("");
+                for (name, line, n) in function_lengths(code) {
+                    functions += 1;
+                    if n > 80 {
+                        long.push(format!("{}:{line}: {name} is {n} lines", p.display()));
+                    }
+                }
+            }
+        }
+    }
+    assert!(functions > 200, "only {functions} functions found: the scan is broken");
+    assert!(long.is_empty(), "{long:#?}");
+    let lengths = function_lengths("fn a() {\n    let s = \"}\";\n}\nfn b();\n");
+    assert_eq!(lengths, [("a".to_string(), 1, 3)]);
+}
+
+/// The crates' layering: `shared` has no IPC runtime, the reports read only files
+/// (nothing of the training loop or the transport), the launcher only starts binaries.
+#[test]
+fn shared_has_no_ipc_and_reports_and_launcher_reach_into_no_loop() {
+    let root = workspace();
+    let deps = |krate: &str| -> Vec<String> {
+        let text = std::fs::read_to_string(root.join(krate).join("Cargo.toml")).unwrap();
+        let section = text.split("[dependencies]").nth(1).unwrap_or("");
+        let section = section.split("\n[").next().unwrap_or("");
+        section
+            .lines()
+            .filter_map(|l| l.split(['.', ' ', '=']).next())
+            .filter(|n| !n.is_empty())
+            .map(String::from)
+            .collect()
+    };
+    let shared = deps("shared");
+    assert!(shared.contains(&"nalgebra".to_string()), "{shared:?}");
+    assert!(!shared.iter().any(|d| d.starts_with("iceoryx2") || d == "signal-hook"), "{shared:?}");
+    for krate in ["report", "launcher"] {
+        let d = deps(krate);
+        assert!(d.contains(&"shared".to_string()), "{krate}: {d:?}");
+        for loop_crate in ["learner", "actor", "link", "bridge", "iceoryx2"] {
+            assert!(!d.contains(&loop_crate.to_string()), "{krate} depends on {loop_crate}: {d:?}");
+        }
+    }
+}

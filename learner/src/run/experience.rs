@@ -2,9 +2,9 @@
 //! produces transitions, the counterpart of the actor's `TransitionSink` /
 //! `WeightSource` (Acme's Adder / VariableSource).
 //!
-//! Two implementations: [`InProcess`](super::in_process::InProcess) (one actor in
-//! this process, stepped on demand) and [`SharedMemory`](super::shared_memory::SharedMemory)
-//! (actor processes over iceoryx2). The loop in [`train`](super::train) sees only this.
+//! Two implementations: `run::in_process::InProcess` (one actor in this process,
+//! stepped on demand) and `run::shared_memory::SharedMemory` (actor processes over
+//! iceoryx2). The loop, `run::train::train`, sees only this trait.
 
 use std::time::Duration;
 

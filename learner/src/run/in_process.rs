@@ -10,21 +10,22 @@
 //! run synchronously, so with a fixed `--seed` two runs are identical episode by episode.
 
 use std::collections::VecDeque;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use actor::memory::Latest;
 use actor::{Actor, EpisodeEnd};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
-use shared::config::TrainConfig;
+use shared::config::{Algo, TrainConfig};
 use shared::mlp::Mlp;
 use shared::seeds::{seed_for, Stream};
 use shared::transition::Transition;
 
+use super::evaluator::Evaluator;
 use super::experience::{Experience, Part};
 use super::summary::{io_err, RunError, RunProgress, Summary};
-use super::{train, Evaluator, Options, Start};
+use super::train::{train, Options, Start};
 use crate::dqn::DqnLearner;
 use crate::output::{write_json, CsvLog, EpisodeLog, EpisodeRow, EvalLog, METRICS_HEADER};
 
@@ -121,6 +122,16 @@ impl Experience for InProcess {
     fn part(&self) -> Part {
         Part { mode: "inline", actors: 1, ..Part::default() }
     }
+}
+
+/// The default run directory name: `runs/cartpole__<algo>__<seed>__<unix time>`.
+pub fn default_out_dir(cfg: &TrainConfig) -> PathBuf {
+    let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    let algo = match cfg.dqn.algo {
+        Algo::Dqn => "dqn",
+        Algo::Ddqn => "ddqn",
+    };
+    PathBuf::from("runs").join(format!("cartpole__{algo}__{}__{t}", cfg.run.seed))
 }
 
 /// Runs inline training into `out` (created if missing) and returns the summary.

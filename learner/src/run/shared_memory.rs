@@ -27,9 +27,10 @@ use shared::mlp::{Layout, Mlp};
 use shared::schedule::EpsilonSchedule;
 use shared::seeds::{seed_for, Stream};
 
+use super::evaluator::Evaluator;
 use super::experience::{Experience, Part};
 use super::summary::{io_err, Faults, RunError, RunProgress, Summary};
-use super::{train, Evaluator, Options, Start};
+use super::train::{train, Options, Start};
 use crate::checkpoint::Checkpoint;
 use crate::dqn::DqnLearner;
 use crate::intake::Intake;

@@ -1,0 +1,313 @@
+//! The training loop: rounds of phases over an [`Experience`] until a stop, then the
+//! final evaluation, `summary.json` and the final checkpoint (see [`super`]).
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use actor::evaluate;
+use shared::config::TrainConfig;
+use shared::mlp::Mlp;
+use shared::seeds::{seed_for, Stream};
+use shared::sys::process_cpu_seconds;
+
+use crate::checkpoint::Periodic;
+use crate::dqn::DqnLearner;
+use crate::output::{write_json, EvalLog};
+use crate::progress::{Progress, Status};
+
+use super::evaluator::Evaluator;
+use super::experience::Experience;
+use super::summary::{io_err, RunError, RunProgress, StopReason, Summary};
+
+/// Longest the loop sleeps when a round did nothing. Actors wake it early when half
+/// their credit window is used, so this bounds only how long a partly filled window waits.
+const POLL_INTERVAL: Duration = Duration::from_millis(1);
+
+/// How often the progress display is refreshed at most, besides at episode ends.
+const SHOW_EVERY: Duration = Duration::from_millis(200);
+
+/// What a run starts from: the learner (fresh, or restored from a checkpoint), the
+/// evaluation log and evaluator, and where earlier parts of the run left it.
+#[derive(Debug)]
+pub struct Start {
+    /// The learner.
+    pub learner: DqnLearner,
+    /// evals.csv.
+    pub evals: EvalLog,
+    /// Runs the periodic evaluations.
+    pub evaluator: Evaluator,
+    /// Earlier parts of the run (default for a fresh one).
+    pub prior: RunProgress,
+}
+
+/// How the loop runs.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Options {
+    /// Show a progress display on stderr.
+    pub show_progress: bool,
+    /// Benchmark mode: take transitions in, never train.
+    pub collect_only: bool,
+}
+
+/// The loop's state between phases.
+struct Loop<'a, E: Experience> {
+    cfg: &'a TrainConfig,
+    exp: &'a mut E,
+    learner: DqnLearner,
+    evals: EvalLog,
+    evaluator: Evaluator,
+    checkpoints: Periodic,
+    prior: RunProgress,
+    opts: Options,
+    progress: Option<Progress>,
+    status: Status,
+    shown: (u64, Instant),
+    start: Instant,
+    next_eval: u64,
+    last_published: u64,
+    solving_policy: Option<Vec<f32>>,
+}
+
+/// Trains from `start` on `exp`'s transitions, writing the run directory `out`
+/// (its config.json is already there), and returns the summary.
+pub fn train<E: Experience>(
+    cfg: &TrainConfig,
+    out: &Path,
+    exp: &mut E,
+    start: Start,
+    opts: Options,
+) -> Result<Summary, RunError> {
+    let Start { learner, evals, evaluator, prior } = start;
+    let next_eval = learner.transitions() + cfg.run.eval_every;
+    let last_published = learner.updates();
+    let mut run = Loop {
+        cfg,
+        exp,
+        learner,
+        evals,
+        evaluator,
+        checkpoints: Periodic::for_run(&cfg.run, out),
+        prior,
+        opts,
+        progress: opts.show_progress.then(|| Progress::new(cfg.run.env_step_limit())),
+        status: Status::default(),
+        shown: (u64::MAX, Instant::now()),
+        start: Instant::now(),
+        next_eval,
+        last_published,
+        solving_policy: None,
+    };
+    let stop = run.rounds()?;
+    run.finish(out, stop)
+}
+
+impl<E: Experience> Loop<'_, E> {
+    /// Wall-clock seconds of the run: earlier parts' and this one's.
+    fn wall(&self) -> f64 {
+        self.prior.wall_s + self.start.elapsed().as_secs_f64()
+    }
+
+    /// Rounds of phases until a stop.
+    fn rounds(&mut self) -> Result<StopReason, RunError> {
+        loop {
+            let wall = self.wall();
+            let got = self.exp.collect(&mut self.learner, wall, self.opts.collect_only)?;
+            let n_updates = if self.opts.collect_only { 0 } else { self.learner.train_pending().0 };
+            let published = self.publish()?;
+            self.exp.tick(&self.learner, published, wall)?;
+            if self.evaluate(wall)? && self.cfg.run.until_solved {
+                return Ok(StopReason::Solved);
+            }
+            self.check_io()?;
+            self.show();
+            self.checkpoint(wall)?;
+            if let Some(stop) = self.stop() {
+                return Ok(stop);
+            }
+            if !got && n_updates == 0 {
+                self.exp.idle(POLL_INTERVAL)?;
+            }
+        }
+    }
+
+    /// Publishes the online weights if `--publish-every` updates passed; returns whether it did.
+    fn publish(&mut self) -> Result<bool, RunError> {
+        let Some(every) = self.exp.publish_every() else { return Ok(false) };
+        if self.learner.updates() < self.last_published + every {
+            return Ok(false);
+        }
+        self.exp.publish(self.learner.updates(), self.learner.online().params())?;
+        self.last_published = self.learner.updates();
+        Ok(true)
+    }
+
+    /// Submits an evaluation when one is due and logs a finished one; returns whether
+    /// it was the first to solve (its weights are kept: what `--until-solved` delivers).
+    fn evaluate(&mut self, wall: f64) -> Result<bool, RunError> {
+        let env_steps = self.exp.env_steps(&self.learner);
+        let every = self.cfg.run.eval_every;
+        if !self.opts.collect_only && every > 0 && env_steps >= self.next_eval && !self.evaluator.busy() {
+            self.evaluator.submit(env_steps, self.learner.online().params());
+            self.next_eval = env_steps + every;
+        }
+        let Some(r) = self.evaluator.poll() else { return Ok(false) };
+        let (updates, episodes) = (self.learner.updates(), self.learner.episodes());
+        let solved_now = match self.evals.record(wall, r.env_steps, updates, episodes, &r.returns) {
+            Ok(solved) => solved,
+            Err(source) => return Err(RunError::Io { path: self.evals.path().to_owned(), source }),
+        };
+        self.status.last_eval = self.evals.last;
+        if solved_now {
+            self.solving_policy = Some(r.params);
+        }
+        Ok(solved_now)
+    }
+
+    /// Fails the run on the first write error of metrics.csv (or the stack record).
+    fn check_io(&mut self) -> Result<(), RunError> {
+        match self.exp.episodes().take_io_error() {
+            Some((path, source)) => Err(RunError::Io { path, source }),
+            None => Ok(()),
+        }
+    }
+
+    /// Refreshes the progress display at episode ends, at most every [`SHOW_EVERY`] otherwise.
+    fn show(&mut self) {
+        let episodes = self.learner.episodes();
+        if self.progress.is_none() || (episodes == self.shown.0 && self.shown.1.elapsed() < SHOW_EVERY) {
+            return;
+        }
+        self.shown = (episodes, Instant::now());
+        self.status = self.status_now();
+        if let Some(p) = self.progress.as_mut() {
+            p.update(&self.status);
+        }
+    }
+
+    fn status_now(&self) -> Status {
+        Status {
+            env_steps: self.exp.env_steps(&self.learner),
+            episodes: self.learner.episodes(),
+            mean_return_20: self.exp.mean_return_20(),
+            updates: self.learner.updates(),
+            epsilon: self.exp.epsilon(),
+            last_eval: self.status.last_eval,
+            policy_lag: (self.exp.part().mode != "inline").then(|| self.learner.mean_policy_lag()),
+        }
+    }
+
+    /// Where the run stands now (what a checkpoint records).
+    fn snapshot(&self, wall_s: f64, ended: bool) -> RunProgress {
+        RunProgress {
+            wall_s,
+            evals_done: self.evaluator.done(),
+            best_eval: self.evals.best,
+            solved: self.evals.solved,
+            ..self.exp.progress(&self.learner, &self.prior, ended)
+        }
+    }
+
+    /// Writes a periodic checkpoint if one is due; every episode it counts is on disk
+    /// before, so a resume from it finds metrics.csv complete up to there.
+    fn checkpoint(&mut self, wall: f64) -> Result<(), RunError> {
+        if self.checkpoints.due() {
+            let path = self.exp.episodes().path().to_owned();
+            self.exp.episodes().flush().map_err(io_err(&path))?;
+            let now = self.snapshot(wall, false);
+            self.checkpoints.save(&self.learner, self.cfg.network.frames, now);
+        }
+        Ok(())
+    }
+
+    /// A stop, if one is due: a limit or a signal.
+    fn stop(&self) -> Option<StopReason> {
+        let r = &self.cfg.run;
+        let env_steps = self.exp.env_steps(&self.learner);
+        let done_episodes = r.episodes_done(self.learner.episodes(), env_steps);
+        let done_steps = r.env_step_limit().is_some_and(|n| env_steps >= n);
+        let done_time = r.max_seconds.is_some_and(|s| self.start.elapsed().as_secs_f64() >= s);
+        if done_episodes || done_steps || done_time {
+            Some(StopReason::Limit)
+        } else if self.exp.stop_requested() {
+            Some(StopReason::Signal)
+        } else {
+            None
+        }
+    }
+
+    /// Stops and drains the actors, pays the updates their last transitions earned,
+    /// runs the final evaluation and writes summary.json and the final checkpoint.
+    fn finish(mut self, out: &Path, stop: StopReason) -> Result<Summary, RunError> {
+        let part_wall = self.start.elapsed().as_secs_f64();
+        // CPU over the same span as `part_wall` (not the final evaluation and writes).
+        let train_cpu = process_cpu_seconds();
+        let wall_s = self.prior.wall_s + part_wall;
+        self.exp.finish(&mut self.learner, wall_s)?;
+        if !self.opts.collect_only {
+            // So the replay ratio holds exactly.
+            self.learner.train_pending();
+        }
+        let path = self.exp.episodes().path().to_owned();
+        self.exp.episodes().flush().map_err(io_err(&path))?;
+        self.check_io()?;
+        let run = self.snapshot(wall_s, true);
+        self.evaluator.shut_down();
+        // The delivered policy: the online network, or under --until-solved the weights
+        // that passed the solving evaluation (the learner may have trained on since).
+        let online = self.learner.online();
+        let policy = match self.solving_policy.take().filter(|_| stop == StopReason::Solved) {
+            Some(p) => Mlp::from_params(online.layout().clone(), p).unwrap_or_else(|_| online.clone()),
+            None => online.clone(),
+        };
+        let (frames, seed) = (self.cfg.network.frames, self.cfg.run.seed);
+        let final_eval = evaluate(&policy, frames, self.cfg.run.eval_episodes, seed_for(seed, Stream::FinalEvaluation));
+        let mut summary = self.summary(&run, stop, wall_s, train_cpu, final_eval.mean());
+        summary.checkpoint_written = self.checkpoints.write_final(&self.learner, policy.params(), frames, run);
+        let summary_path = out.join("summary.json");
+        write_json(&summary_path, &summary).map_err(io_err(&summary_path))?;
+        let status = Status { last_eval: Some(final_eval.mean()), ..self.status_now() };
+        if let Some(p) = self.progress.as_mut() {
+            p.finish(&status);
+        }
+        Ok(summary)
+    }
+
+    /// The summary of the run as `run` says it stands.
+    fn summary(&self, run: &RunProgress, stop: StopReason, wall_s: f64, cpu_s: f64, eval: f64) -> Summary {
+        let (l, part) = (&self.learner, self.exp.part());
+        let env_steps = self.exp.env_steps(l);
+        let per_s = |n: u64| n as f64 / wall_s.max(1e-9);
+        Summary {
+            mode: part.mode,
+            algo: self.cfg.dqn.algo,
+            actors: part.actors,
+            seed: self.cfg.run.seed,
+            episodes: l.episodes(),
+            env_steps,
+            updates: l.updates(),
+            wall_s,
+            env_steps_per_s: per_s(env_steps),
+            updates_per_s: per_s(l.updates()),
+            transitions_sent: run.transitions_sent,
+            transitions_received: run.transitions_received,
+            transitions_dropped: run.transitions_sent.saturating_sub(run.transitions_received),
+            mean_policy_lag: l.mean_policy_lag(),
+            mean_return_last_20: self.exp.mean_return_20(),
+            eval_mean_return: eval,
+            best_eval_mean_return: self.evals.best,
+            solved_at_s: self.evals.solved.map(|s| s.0),
+            solved_at_env_steps: self.evals.solved.map(|s| s.1),
+            solved_at_episode: self.evals.solved.map(|s| s.2),
+            malformed_batches: part.malformed_batches,
+            malformed_transitions: part.malformed_transitions,
+            transitions_lost: part.transitions_lost,
+            skipped_transitions: l.skipped(),
+            stop_reason: stop,
+            run_id: part.run_id,
+            cpu_s,
+            weights_published: run.weights_published,
+            checkpoint_written: false,
+            faults: run.faults.clone(),
+        }
+    }
+}
