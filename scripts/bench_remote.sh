@@ -49,7 +49,7 @@ out=${out:-runs/remote-bench-$(date +%Y%m%d-%H%M%S)}
 mkdir -p "$out"
 out=$(cd "$out" && pwd)
 
-[[ -n "${ZCDQN_NO_BUILD:-}" ]] || cargo build --release -q -p learner -p actor -p bridge --features bridge/remote
+[[ -n "${ZCDQN_NO_BUILD:-}" ]] || cargo build --release -q -p learner -p actor -p launcher -p bridge --features bridge/remote
 bin=$PWD/target/release
 hosts=rb$$
 hosts=${hosts:0:8}
@@ -76,12 +76,10 @@ for n in $counts; do
       echo "bench_remote.sh: $via, $mode, $n actor(s), ${seconds}s" >&2
       pids=()
       if [[ $via == ipc ]]; then
-        "$bin/learner" "${flags[@]}" >"$dir/learner.log" 2>&1 &
+        # The learner and n actors through the launcher (no restarts: a point where a
+        # process died is not a measurement).
+        "$bin/launch" train --max-restarts 0 "${flags[@]:1}" >"$dir/learner.log" 2>&1 &
         pids+=("$!")
-        for ((i = 0; i < n; i++)); do
-          "$bin/actor" --run-id "$run_id" --index "$i" >"$dir/actor-$i.json" 2>>"$dir/actors.log" &
-          pids+=("$!")
-        done
       else
         scripts/two_hosts.sh run "$hosts" learner "$bin/learner" "${flags[@]}" >"$dir/learner.log" 2>&1 &
         pids+=("$!")

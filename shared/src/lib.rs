@@ -12,8 +12,10 @@
 //! - [`schedule`]: exploration schedules as pure functions.
 //! - [`seeds`]: every random stream of a run, named in one place.
 //! - [`transition`]: [`transition::Transition`], what an actor emits per step.
-//! - [`sys`]: a machine-wide clock, process CPU time, latency percentiles.
-//! - [`config`]: [`config::TrainConfig`], the typed run configuration.
+//! - [`sys`]: a machine-wide clock, process CPU time, signals, latency percentiles.
+//! - [`config`]: [`config::TrainConfig`], the typed run configuration, one struct per
+//!   concern (network, exploration, dqn, run), each in its own file.
+//! - [`files`]: whole-file writes a crash cannot leave half done.
 //! - [`conformance`]: the reader and replayer of CartPole conformance fixtures.
 //!
 //! Data flow: an actor steps a `CartPole`, stacks frames, picks actions with its copy

@@ -1,0 +1,161 @@
+//! [`DqnConfig`]: the learner's hyperparameters.
+
+use clap::{Args, ValueEnum};
+use serde::{Deserialize, Serialize};
+
+use super::{invalid, ConfigError};
+use crate::optim::OptimizerSpec;
+
+/// DQN or Double DQN.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Algo {
+    /// Bootstrap from max_a Q_target(s', a).
+    Dqn,
+    /// Choose a' with the online network, value it with the target network (van Hasselt et al. 2016).
+    Ddqn,
+}
+
+/// The TD loss.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LossKind {
+    /// Σ δ² over the batch (the original study).
+    SumSquares,
+    /// Mean of δ² over the batch (CleanRL).
+    Mse,
+    /// Mean Huber loss with threshold 1 (smooth L1; Stable-Baselines3).
+    Huber,
+}
+
+/// The optimizer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum OptimizerKind {
+    /// Adam with PyTorch's defaults (betas 0.9/0.999, eps 1e-8).
+    Adam,
+    /// RMSprop with PyTorch's defaults (alpha 0.99, eps 1e-8, no momentum; the original study).
+    Rmsprop,
+}
+
+/// The DQN learner's hyperparameters.
+#[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
+pub struct DqnConfig {
+    /// Algorithm.
+    #[arg(long, value_enum, default_value_t = Algo::Ddqn)]
+    pub algo: Algo,
+    /// Discount factor γ.
+    #[arg(long, default_value_t = 0.99)]
+    pub gamma: f32,
+    /// Replay buffer capacity in transitions (the original: 5000).
+    #[arg(long, default_value_t = 50_000)]
+    pub buffer: usize,
+    /// Minibatch size (the original: 256).
+    #[arg(long, default_value_t = 64)]
+    pub batch: usize,
+    /// Transitions in the buffer before training starts (at least --batch).
+    #[arg(long, default_value_t = 1000)]
+    pub learning_starts: usize,
+    /// Learner updates per received env step (the original: 1).
+    #[arg(long, default_value_t = 1.0)]
+    pub updates_per_step: f64,
+    /// Copy the online network into the target every N updates [default: 500].
+    #[arg(long, value_name = "N", conflicts_with = "target_update_episodes")]
+    pub target_update_steps: Option<u64>,
+    /// Copy the online network into the target every N finished episodes (the original: 10).
+    #[arg(long, value_name = "N")]
+    pub target_update_episodes: Option<u64>,
+    /// Ablation: no target network, bootstrap from the online network.
+    #[arg(long)]
+    pub no_target: bool,
+    /// Ablation: no replay; each transition is trained on once, in consecutive batches of --batch.
+    #[arg(long)]
+    pub no_replay: bool,
+    /// Treat the 500-step truncation as terminal (no bootstrap), as the original did;
+    /// `--truncation-as-terminal=false` turns it off under `--preset original`.
+    #[arg(long, action = clap::ArgAction::Set, num_args = 0..=1, require_equals = true,
+          default_missing_value = "true", default_value_t = false, value_name = "BOOL")]
+    pub truncation_as_terminal: bool,
+    /// TD loss.
+    #[arg(long, value_enum, default_value_t = LossKind::Huber)]
+    pub loss: LossKind,
+    /// Clamp each gradient element to [-C, C] before the step; 0 disables (the original: 1).
+    #[arg(long, default_value_t = 10.0, value_name = "C")]
+    pub grad_clamp: f32,
+    /// Optimizer.
+    #[arg(long, value_enum, default_value_t = OptimizerKind::Adam)]
+    pub optimizer: OptimizerKind,
+    /// Learning rate (the original: 0.01 with RMSprop).
+    #[arg(long, default_value_t = 1e-3)]
+    pub lr: f32,
+    /// Threads for one update: the batch is split between them and the gradients summed.
+    /// Results are reproducible for a given thread count.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    pub learner_threads: usize,
+}
+
+/// When a target network is refreshed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TargetUpdate {
+    /// No target network.
+    None,
+    /// Every N learner updates.
+    Updates(u64),
+    /// Every N finished episodes.
+    Episodes(u64),
+}
+
+impl DqnConfig {
+    /// The optimizer with its hyperparameters.
+    pub fn optimizer_spec(&self) -> OptimizerSpec {
+        match self.optimizer {
+            OptimizerKind::Adam => OptimizerSpec::adam(self.lr),
+            OptimizerKind::Rmsprop => OptimizerSpec::rmsprop(self.lr),
+        }
+    }
+
+    /// The target refresh rule these flags describe.
+    pub fn target_update(&self) -> TargetUpdate {
+        match (self.no_target, self.target_update_episodes, self.target_update_steps) {
+            (true, _, _) => TargetUpdate::None,
+            (false, Some(n), _) => TargetUpdate::Episodes(n),
+            (false, None, n) => TargetUpdate::Updates(n.unwrap_or(500)),
+        }
+    }
+
+    /// Checks every value, naming the first bad one.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if !(0.0..=1.0).contains(&self.gamma) {
+            return Err(invalid("--gamma", self.gamma, "a discount in [0, 1]"));
+        }
+        if self.batch == 0 {
+            return Err(invalid("--batch", self.batch, "a batch size >= 1"));
+        }
+        if self.buffer == 0 {
+            return Err(invalid("--buffer", self.buffer, "a capacity >= 1"));
+        }
+        if self.batch > self.buffer {
+            return Err(invalid("--batch", self.batch, format!("at most --buffer ({})", self.buffer)));
+        }
+        if !(self.updates_per_step > 0.0 && self.updates_per_step.is_finite()) {
+            return Err(invalid("--updates-per-step", self.updates_per_step, "a number > 0"));
+        }
+        if self.target_update_steps == Some(0) {
+            return Err(invalid("--target-update-steps", 0, "N >= 1"));
+        }
+        if self.target_update_episodes == Some(0) {
+            return Err(invalid("--target-update-episodes", 0, "N >= 1"));
+        }
+        if !(self.lr > 0.0 && self.lr.is_finite()) {
+            return Err(invalid("--lr", self.lr, "a learning rate > 0"));
+        }
+        if self.learner_threads == 0 || self.learner_threads > 64 {
+            return Err(invalid("--learner-threads", self.learner_threads, "1 to 64 threads"));
+        }
+        if self.grad_clamp.is_nan() || self.grad_clamp < 0.0 {
+            return Err(invalid("--grad-clamp", self.grad_clamp, "C >= 0 (0 disables)"));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,38 @@
+//! [`NetworkConfig`]: the network's shape.
+
+use clap::Args;
+use serde::{Deserialize, Serialize};
+
+use super::{invalid, ConfigError};
+use crate::cartpole::{NUM_ACTIONS, STATE_DIM};
+use crate::mlp::Layout;
+
+/// Network shape.
+#[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
+pub struct NetworkConfig {
+    /// Hidden layer widths, comma-separated (ReLU). The original study: 200,200,200,200,200.
+    #[arg(long, value_delimiter = ',', default_value = "64,64", value_name = "W,W,...")]
+    pub hidden: Vec<usize>,
+    /// Past states stacked into one observation (k; input width 4·k). The original: 4.
+    #[arg(long, default_value_t = 1, value_name = "K")]
+    pub frames: usize,
+}
+
+impl NetworkConfig {
+    /// The MLP layout: `4·frames → hidden… → 2`.
+    pub fn layout(&self) -> Result<Layout, ConfigError> {
+        let input = STATE_DIM
+            .checked_mul(self.frames)
+            .ok_or_else(|| invalid("--frames", self.frames, "K small enough that 4·K is a width"))?;
+        Layout::new(input, &self.hidden, NUM_ACTIONS).map_err(|e| match e {
+            crate::mlp::MlpError::TooLarge(_) if self.hidden.iter().all(|&w| w > 0) => {
+                invalid("--hidden", self.hidden_str(), "widths whose parameter count a computer can hold")
+            }
+            _ => invalid("--hidden", self.hidden_str(), "a comma-separated list of positive widths, e.g. 64,64"),
+        })
+    }
+
+    fn hidden_str(&self) -> String {
+        self.hidden.iter().map(ToString::to_string).collect::<Vec<_>>().join(",")
+    }
+}
