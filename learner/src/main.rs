@@ -7,6 +7,7 @@
 //! learner plot --run DIR           # redraw a run's learning curve
 //! learner scaling --dir DIR        # report of scripts/scale_actors.sh
 //! learner study --dir DIR          # report of scripts/experiments.sh
+//! learner soak --run DIR ...        # report of scripts/soak.sh (plot/scaling/study/soak: the report crate's commands)
 //! learner record --checkpoint FILE --out episode.gif   # a greedy episode as a GIF
 //! ```
 #![forbid(unsafe_code)]
@@ -35,13 +36,9 @@ enum Command {
     Train(Box<TrainArgs>),
     /// Greedy evaluation of a checkpoint: prints the mean return.
     Eval(EvalArgs),
-    /// Draw learning_curve.png (return per episode, running mean, mean ± std) from a run's metrics.csv
-    /// (and rss.png from a soak's rss.csv).
-    Plot(report::cli::PlotArgs),
-    /// Report of an actor-count sweep: DIR/scaling.{csv,md,png} and broadcast.csv from DIR/<mode>-<n>/.
-    Scaling(report::cli::ScalingArgs),
-    /// Report of the study reproduction: DIR/study.{csv,md} and DIR/<experiment>.png from DIR/<experiment>/<condition>/seed-<n>/.
-    Study(report::cli::StudyArgs),
+    /// The report commands (`report plot|scaling|study|soak`, the same code).
+    #[command(flatten)]
+    Report(report::cli::Command),
     /// Render one greedy episode of a checkpoint's policy as an animated GIF.
     Record(RecordArgs),
 }
@@ -105,10 +102,7 @@ fn run() -> Result<ExitCode> {
         }
         Command::Eval(args) => eval(&args),
         Command::Record(args) => record(&args),
-        // The report commands, as `report plot|scaling|study` runs them.
-        Command::Plot(args) => Ok(args.execute().map(|()| ExitCode::SUCCESS)?),
-        Command::Scaling(args) => Ok(args.execute().map(|()| ExitCode::SUCCESS)?),
-        Command::Study(args) => Ok(args.execute().map(|()| ExitCode::SUCCESS)?),
+        Command::Report(command) => Ok(command.execute().map(|()| ExitCode::SUCCESS)?),
     }
 }
 

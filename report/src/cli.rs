@@ -1,9 +1,35 @@
-//! The report commands: `report plot|scaling|study` and their aliases
-//! `learner plot|scaling|study` take these arguments and do the same.
+//! The report commands: `report plot|scaling|study|soak`, and the same
+//! commands under `learner` (its `Command` flattens [`Command`] in).
 
 use std::path::PathBuf;
 
 use crate::plot::ReportError;
+
+/// The report commands.
+#[derive(Debug, clap::Subcommand)]
+pub enum Command {
+    /// Draw learning_curve.png (return per episode, running mean, mean ± std) from a run's metrics.csv
+    /// (and rss.png from a soak's rss.csv).
+    Plot(PlotArgs),
+    /// Report of an actor-count sweep: DIR/scaling.{csv,md,png} and broadcast.csv from DIR/<mode>-<n>/.
+    Scaling(ScalingArgs),
+    /// Report of the study reproduction: DIR/study.{csv,md} and DIR/<experiment>.png from DIR/<experiment>/<condition>/seed-<n>/.
+    Study(StudyArgs),
+    /// Report of a soak (scripts/soak.sh): DIR/soak.{json,md} from the run's files and the script's counts.
+    Soak(crate::soak::SoakArgs),
+}
+
+impl Command {
+    /// Runs the command.
+    pub fn execute(&self) -> Result<(), ReportError> {
+        match self {
+            Command::Plot(a) => a.execute(),
+            Command::Scaling(a) => a.execute(),
+            Command::Study(a) => a.execute(),
+            Command::Soak(a) => a.execute(),
+        }
+    }
+}
 
 /// `plot`: a run's figures.
 #[derive(Debug, clap::Args)]
