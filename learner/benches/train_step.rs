@@ -1,6 +1,7 @@
 //! One full learner update: sample 256 from replay, forward (online and target),
 //! backward, gradient clamp, RMSprop step; for the original and the small network.
-//! Also the replay buffer's insert and sample on their own.
+//! Also the replay buffer's insert and sample on their own, and the prioritized-replay
+//! sum tree's sample + update at capacity 1 000 000.
 //!
 //! `cargo bench -p learner --bench train_step`
 
@@ -84,5 +85,28 @@ fn replay(c: &mut Criterion) {
     c.bench_function("replay sample 256 (16 floats)", |b| b.iter(|| buf.sample_into(256, &mut rng, &mut batch)));
 }
 
-criterion_group!(benches, train_step, replay);
+/// Prioritized replay's sum tree at capacity 1 000 000: a stratified batch of 256 and
+/// the 256 priority updates after an update (issue 15's aim: ≤ 50 µs together).
+fn sum_tree(c: &mut Criterion) {
+    const N: usize = 1_000_000;
+    let mut rng = StdRng::seed_from_u64(3);
+    let mut tree = learner::sum_tree::SumTree::new(N);
+    for i in 0..N {
+        tree.set(i, rng.random_range(0.01..2.0));
+    }
+    let mut slots = Vec::with_capacity(256);
+    let mut updates = Vec::with_capacity(256);
+    c.bench_function("sum tree sample 256 + update 256 (capacity 1e6)", |b| {
+        b.iter(|| {
+            slots.clear();
+            tree.sample_stratified(256, &mut rng, &mut slots);
+            updates.clear();
+            updates.extend(slots.iter().map(|&i| (i, rng.random_range(0.01..2.0))));
+            tree.set_many(&updates);
+            black_box(tree.total())
+        })
+    });
+}
+
+criterion_group!(benches, train_step, replay, sum_tree);
 criterion_main!(benches);

@@ -4,6 +4,8 @@
 //! Reports (plots, study, scaling, GIFs) are the `report` crate's.
 //!
 //! - [`replay`]: [`replay::ReplayBuffer`], a fixed-capacity ring with uniform sampling.
+//! - [`sum_tree`]: [`sum_tree::SumTree`], sum and min trees for prioritized replay (not
+//!   yet used in training).
 //! - [`ingest`]: [`ingest::Ingest`], rebuilding frame stacks from actors' single states.
 //! - [`targets`]: TD target, double-Q target and losses as pure functions.
 //! - [`dqn`]: [`dqn::DqnLearner`], observe → train_pending → update.
@@ -27,4 +29,5 @@ pub mod output;
 pub mod progress;
 pub mod replay;
 pub mod run;
+pub mod sum_tree;
 pub mod targets;
