@@ -192,7 +192,8 @@ impl<E: Experience> Loop<'_, E> {
             updates: self.learner.updates(),
             epsilon: self.exp.epsilon(),
             last_eval: self.status.last_eval,
-            policy_lag: (self.exp.part().mode != "inline").then(|| self.learner.mean_policy_lag()),
+            // Lag means something where actors act on published (so older) weights.
+            policy_lag: self.exp.publish_every().map(|_| self.learner.mean_policy_lag()),
         }
     }
 
