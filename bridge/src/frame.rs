@@ -1,5 +1,5 @@
 //! What crosses the network: a small versioned header, then the same `#[repr(C)]`
-//! bytes the processes exchange in shared memory (`shared::wire`), with no second
+//! bytes the processes exchange in shared memory (`link::wire`), with no second
 //! schema. A batch carries only its header and its `count` transitions.
 //!
 //! | offset | bytes | field |

@@ -19,7 +19,7 @@
 //!   comes (the actor host resends it) later ones are held back, and counted.
 //!
 //! What arrives over the network is untrusted: every batch passes the checks the
-//! learner applies ([`shared::validate`]) before it is judged. One with a bad header
+//! learner applies ([`link::validate`]) before it is judged. One with a bad header
 //! is refused; one with a bad transition is refused whole but booked as passed, so
 //! the learner sees a `seq` gap and counts its transitions as dropped, exactly like
 //! the host's `transitions_malformed`. A peer cannot crash either process.
@@ -84,7 +84,7 @@ pub struct HostReport {
     pub delivery_failures: u64,
     /// Batches naming an actor index outside the host's block, dropped.
     pub foreign_index: u64,
-    /// Batches refused by the checks the learner applies (`shared::validate`): a bad
+    /// Batches refused by the checks the learner applies (`link::validate`): a bad
     /// header (not booked), or a bad transition in it (booked as passed, not
     /// forwarded: the learner sees the gap and counts its transitions as dropped).
     pub batches_malformed: u64,

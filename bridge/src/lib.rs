@@ -12,7 +12,7 @@
 //!   actors (creates the run's services, publishes config, weights and control) and
 //!   forwards their batches.
 //!
-//! Messages are the `shared::wire` bytes behind a small versioned header
+//! Messages are the `link::wire` bytes behind a small versioned header
 //! ([`frame`]). Flow control stays end to end: an actor's credit comes from the
 //! learner's control, which the bridges pass on unchanged but for the heartbeat.
 //! Nothing is lost silently: see [`actor_host`] for resending over a link that

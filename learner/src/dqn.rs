@@ -308,7 +308,7 @@ impl DqnLearner {
     /// is trained on here, before this transition takes a slot, so however many
     /// transitions a caller hands in between updates, each is trained on exactly once.
     ///
-    /// Callers hand in checked transitions (`shared::validate`); an action beyond the
+    /// Callers hand in checked transitions (`link::validate`); an action beyond the
     /// network's outputs is still refused here (returns false, nothing changes),
     /// since it would index another sample's Q-value in the update.
     pub fn observe(&mut self, t: &Transition) -> bool {
