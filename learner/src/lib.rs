@@ -4,6 +4,8 @@
 //! Reports (plots, study, scaling, GIFs) are the `report` crate's.
 //!
 //! - [`replay`]: [`replay::ReplayBuffer`], a fixed-capacity ring with uniform sampling.
+//! - [`nstep`]: [`nstep::NStep`], n-step returns over one actor's stream (not yet used
+//!   in training).
 //! - [`sum_tree`]: [`sum_tree::SumTree`], sum and min trees for prioritized replay (not
 //!   yet used in training).
 //! - [`ingest`]: [`ingest::Ingest`], rebuilding frame stacks from actors' single states.
@@ -25,6 +27,7 @@ pub mod checkpoint;
 pub mod dqn;
 pub mod ingest;
 pub mod intake;
+pub mod nstep;
 pub mod output;
 pub mod progress;
 pub mod replay;

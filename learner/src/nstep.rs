@@ -1,0 +1,226 @@
+//! n-step returns over one actor's stream of stacked transitions: the building block
+//! of `--n-step` (issue 15), not yet wired into training.
+//!
+//! A window of the last `n` steps of one actor process. Each step that leaves the
+//! window becomes one transition
+//! `(s_t, a_t, Σ_{k<m} γ^k r_{t+k}, s_{t+m}, discount)`, where the learner's target
+//! is `reward + discount · max_a Q(s_{t+m}, a)`:
+//!
+//! - a full window: `m = n`, `discount = γ^n`;
+//! - the episode terminated at step `t + m − 1`: the sum ends there, `discount = 0`
+//!   (no bootstrap);
+//! - the episode was truncated at step `t + m − 1`: bootstrap from the true final
+//!   observation with `discount = γ^m`.
+//!
+//! At an episode's end every step still in the window is emitted, so each step gives
+//! exactly one transition. Streams of different actors must not mix: keep one
+//! [`NStep`] per actor process (the learner already keeps a frame stack per actor).
+//! With `n = 1` the transitions are the one-step ones.
+
+use std::collections::VecDeque;
+
+/// One step of a stream, with stacked observations.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Step<'a> {
+    /// Observation before the action.
+    pub obs: &'a [f32],
+    /// The action.
+    pub action: u8,
+    /// The reward.
+    pub reward: f32,
+    /// Observation after the action (the true final one on truncation).
+    pub next_obs: &'a [f32],
+    /// The episode terminated with this step (no bootstrap past it).
+    pub terminated: bool,
+    /// The episode was cut at the time limit with this step (bootstrap from `next_obs`).
+    pub truncated: bool,
+}
+
+/// An n-step transition, ready for the replay buffer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NStepTransition {
+    /// Observation of the first step.
+    pub obs: Vec<f32>,
+    /// Action of the first step.
+    pub action: u8,
+    /// Discounted sum of the rewards of the steps it spans.
+    pub reward: f32,
+    /// Observation after its last step.
+    pub next_obs: Vec<f32>,
+    /// What the bootstrap value is multiplied by: `γ^m`, or 0 after a termination.
+    pub discount: f32,
+}
+
+/// The window of one actor stream.
+#[derive(Debug, Clone)]
+pub struct NStep {
+    n: usize,
+    gamma: f32,
+    /// (obs, action, reward) of the steps not yet emitted, oldest first.
+    window: VecDeque<(Vec<f32>, u8, f32)>,
+}
+
+impl NStep {
+    /// A window of `n ≥ 1` steps, discount `gamma`.
+    pub fn new(n: usize, gamma: f32) -> Self {
+        assert!(n >= 1, "n-step needs n >= 1");
+        Self { n, gamma, window: VecDeque::with_capacity(n) }
+    }
+
+    /// Steps waiting in the window.
+    pub fn pending(&self) -> usize {
+        self.window.len()
+    }
+
+    /// Takes the stream's next step; appends to `out` the transitions it completes.
+    pub fn push(&mut self, s: Step<'_>, out: &mut Vec<NStepTransition>) {
+        self.window.push_back((s.obs.to_vec(), s.action, s.reward));
+        if s.terminated || s.truncated {
+            while !self.window.is_empty() {
+                let discount = if s.terminated { 0.0 } else { self.gamma.powi(self.window.len() as i32) };
+                out.push(self.emit(s.next_obs, discount));
+            }
+        } else if self.window.len() == self.n {
+            let discount = self.gamma.powi(self.n as i32);
+            out.push(self.emit(s.next_obs, discount));
+        }
+    }
+
+    /// The oldest step's transition over the whole window, which it leaves.
+    fn emit(&mut self, next_obs: &[f32], discount: f32) -> NStepTransition {
+        let reward = self.window.iter().rev().fold(0.0, |acc, (_, _, r)| r + self.gamma * acc);
+        let (obs, action, _) = self.window.pop_front().unwrap_or_default();
+        NStepTransition { obs, action, reward, next_obs: next_obs.to_vec(), discount }
+    }
+
+    /// A gap in the stream (a step missing): the steps waiting cannot be completed
+    /// and are dropped; returns how many.
+    pub fn clear(&mut self) -> usize {
+        let n = self.window.len();
+        self.window.clear();
+        n
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const G: f32 = 0.5;
+
+    /// An episode of `len` steps whose step `t` has observation `[t]`, reward `t + 1`,
+    /// ending with `end` (terminated or truncated) at its last step.
+    fn episode(w: &mut NStep, base: f32, len: usize, truncated: bool, out: &mut Vec<NStepTransition>) {
+        for t in 0..len {
+            let (obs, next) = ([base + t as f32], [base + t as f32 + 1.0]);
+            let last = t + 1 == len;
+            let step = Step {
+                obs: &obs,
+                action: (t % 2) as u8,
+                reward: (t + 1) as f32,
+                next_obs: &next,
+                terminated: last && !truncated,
+                truncated: last && truncated,
+            };
+            w.push(step, out);
+        }
+    }
+
+    #[test]
+    fn full_windows_bootstrap_with_gamma_to_the_n_and_a_termination_ends_the_sum() {
+        let mut w = NStep::new(3, G);
+        let mut out = Vec::new();
+        episode(&mut w, 0.0, 5, false, &mut out);
+        assert_eq!(out.len(), 5, "one transition per step");
+        let expect = [
+            // (obs, reward, next_obs, discount)
+            (0.0, 1.0 + G * 2.0 + G * G * 3.0, 3.0, G * G * G),
+            (1.0, 2.0 + G * 3.0 + G * G * 4.0, 4.0, G * G * G),
+            (2.0, 3.0 + G * 4.0 + G * G * 5.0, 5.0, 0.0),
+            (3.0, 4.0 + G * 5.0, 5.0, 0.0),
+            (4.0, 5.0, 5.0, 0.0),
+        ];
+        for (t, (o, e)) in out.iter().zip(expect).enumerate() {
+            assert_eq!((o.obs[0], o.reward, o.next_obs[0], o.discount), e, "step {t}");
+            assert_eq!(o.action, (t % 2) as u8);
+        }
+        assert_eq!(w.pending(), 0);
+    }
+
+    #[test]
+    fn a_truncated_episode_bootstraps_from_its_final_observation() {
+        let mut w = NStep::new(3, G);
+        let mut out = Vec::new();
+        episode(&mut w, 10.0, 2, true, &mut out);
+        assert_eq!(out.len(), 2);
+        assert_eq!(
+            (out[0].obs[0], out[0].reward, out[0].next_obs[0], out[0].discount),
+            (10.0, 1.0 + G * 2.0, 12.0, G * G)
+        );
+        assert_eq!((out[1].obs[0], out[1].reward, out[1].next_obs[0], out[1].discount), (11.0, 2.0, 12.0, G));
+    }
+
+    #[test]
+    fn interleaved_actors_keep_their_own_windows() {
+        // Two streams pushed alternately give what each gives alone.
+        let (mut alone_a, mut alone_b) = (NStep::new(2, G), NStep::new(2, G));
+        let (mut out_a, mut out_b) = (Vec::new(), Vec::new());
+        episode(&mut alone_a, 0.0, 4, false, &mut out_a);
+        episode(&mut alone_b, 100.0, 3, true, &mut out_b);
+        let (mut a, mut b) = (NStep::new(2, G), NStep::new(2, G));
+        let (mut got_a, mut got_b) = (Vec::new(), Vec::new());
+        for t in 0..4 {
+            let o = [t as f32];
+            let n = [t as f32 + 1.0];
+            let sa = Step {
+                obs: &o,
+                action: (t % 2) as u8,
+                reward: (t + 1) as f32,
+                next_obs: &n,
+                terminated: t == 3,
+                truncated: false,
+            };
+            a.push(sa, &mut got_a);
+            if t < 3 {
+                let (o, n) = ([100.0 + t as f32], [101.0 + t as f32]);
+                let sb = Step {
+                    obs: &o,
+                    action: (t % 2) as u8,
+                    reward: (t + 1) as f32,
+                    next_obs: &n,
+                    terminated: false,
+                    truncated: t == 2,
+                };
+                b.push(sb, &mut got_b);
+            }
+        }
+        assert_eq!((got_a, got_b), (out_a, out_b));
+    }
+
+    #[test]
+    fn one_step_is_the_plain_transition() {
+        let mut w = NStep::new(1, 0.99);
+        let mut out = Vec::new();
+        episode(&mut w, 0.0, 3, false, &mut out);
+        let got: Vec<(f32, f32, f32, f32)> =
+            out.iter().map(|o| (o.obs[0], o.reward, o.next_obs[0], o.discount)).collect();
+        assert_eq!(got, [(0.0, 1.0, 1.0, 0.99), (1.0, 2.0, 2.0, 0.99), (2.0, 3.0, 3.0, 0.0)]);
+    }
+
+    #[test]
+    fn a_gap_drops_what_is_waiting() {
+        let mut w = NStep::new(4, G);
+        let mut out = Vec::new();
+        let o = [0.0];
+        for _ in 0..3 {
+            w.push(
+                Step { obs: &o, action: 0, reward: 1.0, next_obs: &o, terminated: false, truncated: false },
+                &mut out,
+            );
+        }
+        assert!(out.is_empty());
+        assert_eq!(w.clear(), 3);
+        episode(&mut w, 0.0, 1, false, &mut out);
+        assert_eq!(out.len(), 1, "the next episode starts afresh");
+    }
+}
