@@ -403,9 +403,12 @@ fn no_replay_trains_on_every_received_transition_once() {
     let run_id = unique_run_id("no-replay");
     let out = dir.join("run");
     let extra = ["--no-replay", "--batch", "20", "--send-batch", "16", "--env-steps", "4000", "--eval-every", "0"];
-    let learner = Proc::spawn("learner", &learner_args(&run_id, &out, "2", &extra));
+    // The actors first: they wait for the learner, so both join at its first round of
+    // serving late joiners. Started after it, one could join only after a run this
+    // short was over (seen once in CI under load: it then timed out waiting for weights).
     let actors: Vec<Proc> =
         (0..2).map(|i| Proc::spawn("actor", &["--run-id", &run_id, "--index", &i.to_string()])).collect();
+    let learner = Proc::spawn("learner", &learner_args(&run_id, &out, "2", &extra));
     let (status, _) = learner.wait(T);
     assert!(status.success(), "learner failed");
     for a in actors {
