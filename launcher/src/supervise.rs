@@ -289,14 +289,19 @@ impl Run<'_> {
             .count()
     }
 
-    /// Ctrl-C or SIGTERM: stops every child, cleans the shared memory, exits 130.
-    fn interrupted(&mut self) -> ! {
-        let n = self.alive();
-        self.env.say(format!("stopping {n} process(es)"));
+    /// Sends every running child SIGTERM and waits for each.
+    fn stop_all(&mut self) {
         self.all().for_each(Proc::terminate);
         self.all_mut().for_each(|p| {
             p.wait();
         });
+    }
+
+    /// Ctrl-C or SIGTERM: stops every child, cleans the shared memory, exits 130.
+    fn interrupted(&mut self) -> ! {
+        let n = self.alive();
+        self.env.say(format!("stopping {n} process(es)"));
+        self.stop_all();
         self.env.cleanup_shm();
         std::process::exit(130);
     }
@@ -308,10 +313,7 @@ impl Run<'_> {
         while self.alive() > 0 && start.elapsed() < GRACE {
             std::thread::sleep(Duration::from_millis(100));
         }
-        self.all().for_each(Proc::terminate);
-        self.all_mut().for_each(|p| {
-            p.wait();
-        });
+        self.stop_all();
         if self.actor_restarts > 0 {
             self.env.say(format!("restarted actors {} time(s)", self.actor_restarts));
         }

@@ -56,6 +56,12 @@ impl ReportError {
     }
 }
 
+/// Reads a JSON file a run wrote (`summary.json`, `config.json`).
+pub(crate) fn read_json(path: &Path) -> Result<serde_json::Value, ReportError> {
+    let text = std::fs::read_to_string(path).map_err(ReportError::io(path))?;
+    serde_json::from_str(&text).map_err(|e| ReportError::Format { path: path.to_owned(), problem: e.to_string() })
+}
+
 /// Writes the report file `dir/name` atomically.
 pub fn write_report_file(dir: &Path, name: &str, text: &str) -> Result<(), ReportError> {
     let path = dir.join(name);

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{json, Value};
 
-use crate::plot::{write_report_file, ReportError};
+use crate::plot::{read_json, write_report_file, ReportError};
 
 /// What the soak script did and counted (the run directory says the rest).
 #[derive(Debug, Clone, clap::Args)]
@@ -38,11 +38,6 @@ pub struct SoakArgs {
     /// The supervisor's exit status.
     #[arg(long)]
     pub train_exit: i32,
-}
-
-fn read_json(path: &Path) -> Result<Value, ReportError> {
-    let text = std::fs::read_to_string(path).map_err(ReportError::io(path))?;
-    serde_json::from_str(&text).map_err(|e| ReportError::Format { path: path.to_owned(), problem: e.to_string() })
 }
 
 /// The learner's resident memory (KiB) at the first and last sample and its maximum.

@@ -20,7 +20,7 @@ use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
 use serde_json::Value;
 
-use crate::plot::{draw_legend, running_stats, ReportError};
+use crate::plot::{draw_legend, read_json, running_stats, ReportError};
 use crate::stats::{bootstrap, curve_band, iqm, mean, prob_improvement_ci, std, Estimate};
 
 /// Bootstrap resamples for every interval.
@@ -110,11 +110,6 @@ impl Run {
             .count();
         mean(&self.returns[n.saturating_sub(WINDOW)..n])
     }
-}
-
-fn read_json(path: &Path) -> Result<Value, ReportError> {
-    let text = std::fs::read_to_string(path).map_err(ReportError::io(path))?;
-    serde_json::from_str(&text).map_err(|e| ReportError::Format { path: path.to_owned(), problem: e.to_string() })
 }
 
 fn read_metrics(path: &Path) -> Result<(Vec<f64>, Vec<u64>), ReportError> {

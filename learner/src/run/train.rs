@@ -163,6 +163,12 @@ impl<E: Experience> Loop<'_, E> {
         Ok(solved_now)
     }
 
+    /// Writes what metrics.csv has buffered to disk.
+    fn flush_episodes(&mut self) -> Result<(), RunError> {
+        let log = self.exp.episodes();
+        log.flush().map_err(|source| RunError::Io { path: log.path().to_owned(), source })
+    }
+
     /// Fails the run on the first write error of metrics.csv (or the stack record).
     fn check_io(&mut self) -> Result<(), RunError> {
         match self.exp.episodes().take_io_error() {
@@ -212,8 +218,7 @@ impl<E: Experience> Loop<'_, E> {
     /// before, so a resume from it finds metrics.csv complete up to there.
     fn checkpoint(&mut self, wall: f64) -> Result<(), RunError> {
         if self.checkpoints.due() {
-            let path = self.exp.episodes().path().to_owned();
-            self.exp.episodes().flush().map_err(io_err(&path))?;
+            self.flush_episodes()?;
             let now = self.snapshot(wall, false);
             self.checkpoints.save(&self.learner, self.cfg.network.frames, now);
         }
@@ -248,8 +253,7 @@ impl<E: Experience> Loop<'_, E> {
             // So the replay ratio holds exactly.
             self.learner.train_pending();
         }
-        let path = self.exp.episodes().path().to_owned();
-        self.exp.episodes().flush().map_err(io_err(&path))?;
+        self.flush_episodes()?;
         self.check_io()?;
         let run = self.snapshot(wall_s, true);
         self.evaluator.shut_down();
