@@ -117,6 +117,8 @@ pub struct Actor {
     step_in_episode: u32,
     ret: f32,
     state: [f32; 4],
+    /// γ, when this actor computes the priorities of its transitions (`--per-init actor`).
+    priority_gamma: Option<f32>,
 }
 
 impl Actor {
@@ -144,7 +146,15 @@ impl Actor {
             step_in_episode: 0,
             ret: 0.0,
             state,
+            priority_gamma: None,
         }
+    }
+
+    /// Computes each transition's replay priority with discount `gamma` (`Some`), as
+    /// Ape-X's actors do, or sends 0 (`None`): its own network's one-step |TD error|
+    /// `|r + γ·max_a Q(s′, a) − Q(s, a)|` (no bootstrap after a termination).
+    pub fn set_priorities(&mut self, gamma: Option<f32>) {
+        self.priority_gamma = gamma;
     }
 
     /// Goes on as the actor that already took `steps` steps (a restarted actor, or one
@@ -223,7 +233,29 @@ impl Actor {
         } else {
             self.policy.argmax(self.frames.as_slice(), &mut self.ws) as u32
         };
+        let q_sa =
+            self.priority_gamma.map(|_| self.policy.forward(self.frames.as_slice(), 1, &mut self.ws)[action as usize]);
         let out = self.env.step(action)?;
+        let priority = match (self.priority_gamma, q_sa) {
+            (Some(gamma), Some(q_sa)) => {
+                let bootstrap = if out.terminated {
+                    0.0
+                } else {
+                    let mut next = self.frames.clone();
+                    next.push(&out.obs);
+                    let q_next = self.policy.forward(next.as_slice(), 1, &mut self.ws);
+                    gamma * q_next.iter().copied().fold(f32::NEG_INFINITY, f32::max)
+                };
+                let p = (out.reward + bootstrap - q_sa).abs();
+                // A diverged network must not make the learner refuse the step.
+                if p.is_finite() {
+                    p
+                } else {
+                    0.0
+                }
+            }
+            _ => 0.0,
+        };
         let t = Transition {
             policy_version: self.policy_version,
             episode: self.episode,
@@ -236,7 +268,8 @@ impl Actor {
             action: action as u8,
             terminated: u8::from(out.terminated),
             truncated: u8::from(out.truncated),
-            _pad: [0; 5],
+            _pad: 0,
+            priority,
         };
         self.steps += 1;
         self.ret += out.reward;
@@ -378,5 +411,36 @@ mod tests {
         // Weights of another layout are refused.
         let mut bad = memory::Latest { version: 4, params: &[0.0; 3] };
         assert!(a.act::<_, _, Box<dyn std::error::Error>>(&mut queue, &mut bad).is_err());
+    }
+
+    /// `set_priorities`: each transition carries |r + γ·max Q(s′) − Q(s, a)| of the
+    /// actor's own network (by hand from its forward passes; no bootstrap after a
+    /// termination), the actions are those of an actor without priorities, and
+    /// without it the priority is 0.
+    #[test]
+    fn actor_priorities_are_one_step_td_errors() {
+        let (mut with, mut without) = (actor(2, 0.3), actor(2, 0.3));
+        with.set_priorities(Some(0.9));
+        let net = with.policy.clone();
+        let q = |obs: &[f32]| net.forward(obs, 1, &mut Workspace::default()).to_vec();
+        let mut terminal = 0;
+        for _ in 0..300 {
+            let obs = with.observation().to_vec();
+            let (t, _) = with.step().unwrap();
+            let (u, _) = without.step().unwrap();
+            assert_eq!((t.action, t.state, t.next_state), (u.action, u.state, u.next_state));
+            assert_eq!(u.priority, 0.0);
+            let mut next = obs[4..].to_vec();
+            next.extend_from_slice(&t.next_state);
+            let bootstrap = if t.terminated == 1 {
+                terminal += 1;
+                0.0
+            } else {
+                0.9 * q(&next).into_iter().fold(f32::NEG_INFINITY, f32::max)
+            };
+            let expected = (t.reward + bootstrap - q(&obs)[usize::from(t.action)]).abs();
+            assert!((t.priority - expected).abs() < 1e-5, "{} vs {expected}", t.priority);
+        }
+        assert!(terminal > 0, "the check covered terminations");
     }
 }

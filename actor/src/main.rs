@@ -14,6 +14,7 @@ use actor::remote::{run_remote, ActorError, Expect, RemoteOptions};
 use actor::Actor;
 use anyhow::{Context, Result};
 use clap::Parser;
+use link::TransportError;
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use shared::config::{positive_seconds, ConfigError, ExplorationConfig, NetworkConfig};
@@ -116,7 +117,12 @@ fn run() -> Result<ExitCode> {
             println!("{}", serde_json::to_string(&report).context("report")?);
             Ok(ExitCode::SUCCESS)
         }
-        Err(e @ ActorError::Mismatch { .. }) => {
+        // Refusals (another configuration or protocol): exit 3, so a supervisor does
+        // not start the actor again.
+        Err(
+            e @ (ActorError::Mismatch { .. }
+            | ActorError::Transport(TransportError::Protocol { .. } | TransportError::WireTypes { .. })),
+        ) => {
             eprintln!("actor {}: error: {e}", cli.index);
             Ok(ExitCode::from(3))
         }
@@ -128,7 +134,11 @@ fn run() -> Result<ExitCode> {
 }
 
 fn local(cli: &Cli) -> Result<ExitCode> {
-    let network = NetworkConfig { hidden: cli.hidden.clone().unwrap_or(vec![64, 64]), frames: cli.frames.unwrap_or(1) };
+    let network = NetworkConfig {
+        hidden: cli.hidden.clone().unwrap_or(vec![64, 64]),
+        frames: cli.frames.unwrap_or(1),
+        dueling: true,
+    };
     let (layout, schedule) = match network.layout().and_then(|l| cli.exploration.schedule().map(|s| (l, s))) {
         Ok(v) => v,
         Err(e) => return usage_error(e),

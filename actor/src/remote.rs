@@ -132,7 +132,8 @@ fn check(cfg: &WireConfig, expect: &Expect) -> Result<Layout, ActorError> {
         }
     }
     if let Some(l) = &expect.layout {
-        if *l != layout {
+        // The sizes: an actor's flags do not say which head the learner chose.
+        if l.sizes() != layout.sizes() {
             return Err(ActorError::Mismatch { what: "layout", ours: l.to_string(), theirs: layout.to_string() });
         }
     }
@@ -311,6 +312,7 @@ fn session(
         let policy = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(0));
         Actor::new(index, cfg.seed, cfg.frames as usize, policy, schedule)
     });
+    actor.set_priorities((cfg.actor_priorities == 1).then_some(cfg.gamma as f32));
     let fingerprint = layout.fingerprint();
     let latencies = std::mem::take(&mut state.latencies);
     let mut weights = ShmWeights { ports: &mut weight_ports, layout, fingerprint, latencies, due: false, loaded: 0 };

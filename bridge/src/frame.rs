@@ -314,6 +314,9 @@ mod tests {
             send_batch: 16,
             eps: [0.09, 0.0, 0.0],
             window: 128,
+            dueling: 0,
+            actor_priorities: 0,
+            gamma: 0.99,
         };
         round_trip(Message::Welcome(Welcome { first_index: 2, run_id: "run-1".into(), config }));
         let mut b =

@@ -16,8 +16,9 @@ use crate::output::atomic_write;
 pub use crate::run::summary::RunProgress;
 
 const MAGIC: &[u8; 8] = b"ZCDQNCKP";
-/// Format version written by this build.
-pub const FORMAT_VERSION: u32 = 2;
+/// Format version written by this build (3: the network's head, and a replay buffer
+/// with bootstrap discounts and prioritized replay's priorities).
+pub const FORMAT_VERSION: u32 = 3;
 const HEADER: usize = 8 + 4 + 8 + 8;
 
 /// What a checkpoint holds.
@@ -25,8 +26,10 @@ const HEADER: usize = 8 + 4 + 8 + 8;
 pub struct Checkpoint {
     /// Layer sizes, input first.
     pub sizes: Vec<usize>,
-    /// [`Layout::fingerprint`] of `sizes`.
+    /// [`Layout::fingerprint`] of `sizes` and the head.
     pub fingerprint: u64,
+    /// The network has a dueling head.
+    pub dueling: bool,
     /// Stacked frames the network expects.
     pub frames: usize,
     /// The delivered policy (what `learner eval` evaluates): the online network, or
@@ -96,6 +99,7 @@ impl Checkpoint {
         Self {
             sizes: layout.sizes().to_vec(),
             fingerprint: layout.fingerprint(),
+            dueling: layout.is_dueling(),
             frames,
             policy: policy.to_vec(),
             learner: learner.state(replay),
@@ -153,7 +157,7 @@ impl Checkpoint {
             .with_limit(payload.len() as u64)
             .deserialize(payload)
             .map_err(|e| corrupt(e.to_string()))?;
-        let layout = Layout::from_sizes(ck.sizes.clone()).map_err(|e| corrupt(e.to_string()))?;
+        let layout = ck.layout().map_err(|e| corrupt(e.to_string()))?;
         if layout.fingerprint() != ck.fingerprint {
             return Err(corrupt(format!("layout {layout} does not match its fingerprint")));
         }
@@ -181,9 +185,14 @@ impl Checkpoint {
         Ok(ck)
     }
 
+    /// The network's layout.
+    pub fn layout(&self) -> Result<Layout, shared::mlp::MlpError> {
+        Layout::from_sizes(self.sizes.clone())?.with_dueling(self.dueling)
+    }
+
     /// The delivered policy network.
     pub fn policy_net(&self) -> Result<Mlp, shared::mlp::MlpError> {
-        Mlp::from_params(Layout::from_sizes(self.sizes.clone())?, self.policy.clone())
+        Mlp::from_params(self.layout()?, self.policy.clone())
     }
 }
 

@@ -2,8 +2,10 @@
 //! optimizer, and the replay-ratio bookkeeping that decides when to update.
 //!
 //! Reading order: [`DqnLearner::observe`] takes one actor transition (rebuilding its
-//! frame stack and storing it), [`DqnLearner::train_pending`] runs the updates the
-//! replay ratio has earned, and [`DqnLearner::update`] is one gradient step.
+//! frame stack, folding it into its actor's n-step window and storing what that
+//! completes), [`DqnLearner::train_pending`] runs the updates the replay ratio has
+//! earned, and [`DqnLearner::update`] is one gradient step (with prioritized replay:
+//! importance-weighted, and the batch's priorities set from its new TD errors).
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
@@ -14,6 +16,7 @@ use shared::optim::{clamp_gradients, Optimizer};
 use shared::transition::Transition;
 
 use crate::ingest::Ingest;
+use crate::nstep::{NStepTransition, Step, Streams};
 use crate::replay::{Batch, ReplayBuffer, StackedRef};
 use crate::targets::{double_q_next_value, dqn_next_value, loss_and_grad, td_target};
 
@@ -70,6 +73,10 @@ pub struct DqnLearner {
     opt: Optimizer,
     replay: ReplayBuffer,
     ingest: Ingest,
+    /// n-step windows, one per actor stream.
+    nstep: Streams,
+    /// Env steps over which β is annealed to its end value.
+    beta_budget: u64,
     /// Replay sampling (ChaCha12, the algorithm behind `StdRng`, which can be saved).
     rng: ChaCha12Rng,
     updates: u64,
@@ -82,6 +89,8 @@ pub struct DqnLearner {
     batch: Batch,
     obs: Vec<f32>,
     next_obs: Vec<f32>,
+    emitted: Vec<NStepTransition>,
+    abs_td: Vec<f32>,
     /// One per learner thread; shard `k` computes the gradient of the `k`-th slice of the batch.
     shards: Vec<Shard>,
 }
@@ -106,7 +115,6 @@ struct UpdateCtx<'a> {
     online: &'a Mlp,
     boot: &'a Mlp,
     algo: Algo,
-    gamma: f32,
     loss: shared::config::LossKind,
     batch: &'a Batch,
 }
@@ -135,13 +143,14 @@ impl Shard {
                 Some(qo) => double_q_next_value(&qo[k * na..(k + 1) * na], next_t),
                 None => dqn_next_value(next_t),
             };
-            let y = td_target(b.rewards[i], cx.gamma, next_value, b.dones[i]);
+            let y = td_target(b.rewards[i], b.discounts[i], next_value);
             let qa = q[k * na + usize::from(b.actions[i])];
             self.q_sum += qa;
             self.delta.push(qa - y);
         }
         self.d_delta.resize(n, 0.0);
-        self.loss = loss_and_grad(cx.loss, &self.delta, n_total, &mut self.d_delta);
+        let weights = b.weights.get(range.clone());
+        self.loss = loss_and_grad(cx.loss, &self.delta, weights, n_total, &mut self.d_delta);
         self.d_out.clear();
         self.d_out.resize(n * na, 0.0);
         for (k, i) in range.enumerate() {
@@ -160,13 +169,21 @@ impl DqnLearner {
         let obs_dim = layout.input();
         let capacity = if cfg.no_replay { cfg.batch } else { cfg.buffer };
         let n = online.params().len();
+        let per = &cfg.priority;
+        let replay = if per.per {
+            ReplayBuffer::prioritized(capacity, obs_dim, per.per_alpha, per.per_eps)
+        } else {
+            ReplayBuffer::new(capacity, obs_dim)
+        };
         Self {
             target_rule: cfg.target_update(),
             cfg: cfg.clone(),
             target: online.clone(),
             opt: Optimizer::new(cfg.optimizer_spec(), n),
-            replay: ReplayBuffer::new(capacity, obs_dim),
+            replay,
             ingest: Ingest::new(frames),
+            nstep: Streams::new(cfg.n_step, cfg.gamma),
+            beta_budget: 100_000,
             rng: ChaCha12Rng::seed_from_u64(seed),
             updates: 0,
             transitions: 0,
@@ -177,9 +194,28 @@ impl DqnLearner {
             batch: Batch::default(),
             obs: vec![0.0; obs_dim],
             next_obs: vec![0.0; obs_dim],
+            emitted: Vec::new(),
+            abs_td: Vec::new(),
             shards: (0..cfg.learner_threads.max(1)).map(|_| Shard { grad: vec![0.0; n], ..Shard::default() }).collect(),
             online,
         }
+    }
+
+    /// Anneals prioritized replay's β from its start to its end value over `env_steps`
+    /// transitions taken in (the run's budget; 100000 unless set).
+    pub fn with_beta_budget(mut self, env_steps: u64) -> Self {
+        self.beta_budget = env_steps;
+        self
+    }
+
+    /// β of the next update.
+    pub fn beta(&self) -> f64 {
+        self.cfg.priority.beta(self.transitions, self.beta_budget)
+    }
+
+    /// The replay buffer.
+    pub fn replay(&self) -> &ReplayBuffer {
+        &self.replay
     }
 
     /// A copy of the state a resumed run needs (with the replay buffer if `replay`).
@@ -218,6 +254,9 @@ impl DqnLearner {
             r.check(layout.input()).map_err(|d| fail(&d))?;
             if r.capacity() != self.replay.capacity() {
                 return Err(fail("the saved replay buffer has another capacity than --buffer"));
+            }
+            if r.is_prioritized() != self.replay.is_prioritized() {
+                return Err(fail("the saved replay buffer was saved with another --per"));
             }
         }
         self.online.load(&state.online).map_err(|e| fail(&e.to_string()))?;
@@ -282,6 +321,11 @@ impl DqnLearner {
         self.ingest.skipped()
     }
 
+    /// Steps dropped from n-step windows by gaps in their actor's stream.
+    pub fn nstep_dropped(&self) -> u64 {
+        self.nstep.dropped()
+    }
+
     /// Mean policy lag: learner updates done when a transition was taken in, minus the
     /// version of the weights that chose its action, averaged over transitions.
     pub fn mean_policy_lag(&self) -> f64 {
@@ -301,11 +345,13 @@ impl DqnLearner {
         }
     }
 
-    /// Takes one transition: stacks and stores it, counts finished episodes (and
-    /// refreshes the target on the episode rule), and earns replay-ratio credit.
+    /// Takes one transition: stacks it, folds it into its actor's n-step window, stores
+    /// what the window completes (with `--n-step 1`, the transition itself), counts
+    /// finished episodes (and refreshes the target on the episode rule), and earns
+    /// replay-ratio credit for each transition stored.
     ///
     /// Without replay the store holds exactly one batch: when it is full, that batch
-    /// is trained on here, before this transition takes a slot, so however many
+    /// is trained on here, before the next transition takes a slot, so however many
     /// transitions a caller hands in between updates, each is trained on exactly once.
     ///
     /// Callers hand in checked transitions (`link::validate`); an action beyond the
@@ -319,20 +365,24 @@ impl DqnLearner {
         self.lag_sum += self.updates.saturating_sub(t.policy_version) as f64;
         self.lag_count += 1;
         if self.ingest.stack(t, &mut self.obs, &mut self.next_obs) {
-            if self.cfg.no_replay && self.ready() {
-                self.update();
-            }
-            let done = t.terminated != 0 || (self.cfg.truncation_as_terminal && t.truncated != 0);
-            self.replay.push(StackedRef {
+            let terminated = t.terminated != 0 || (self.cfg.truncation_as_terminal && t.truncated != 0);
+            let step = Step {
                 obs: &self.obs,
-                next_obs: &self.next_obs,
                 action: t.action,
                 reward: t.reward,
-                done,
-            });
-            if self.ready() && !self.cfg.no_replay {
-                self.credit += self.cfg.updates_per_step;
+                next_obs: &self.next_obs,
+                terminated,
+                truncated: !terminated && t.truncated != 0,
+                priority: t.priority,
+            };
+            let mut emitted = std::mem::take(&mut self.emitted);
+            self.nstep.push(t.actor as usize, t.episode, t.step, step, &mut emitted);
+            for e in emitted.drain(..) {
+                self.store(&e);
             }
+            self.emitted = emitted;
+        } else {
+            self.nstep.gap(t.actor as usize);
         }
         if t.is_last() {
             self.episodes += 1;
@@ -343,6 +393,20 @@ impl DqnLearner {
             }
         }
         true
+    }
+
+    /// Stores one (n-step) transition and earns its credit.
+    fn store(&mut self, e: &NStepTransition) {
+        if self.cfg.no_replay && self.ready() {
+            self.update();
+        }
+        let t =
+            StackedRef { obs: &e.obs, next_obs: &e.next_obs, action: e.action, reward: e.reward, discount: e.discount };
+        let priority = self.cfg.priority.actor_priorities().then_some(e.priority);
+        self.replay.push(t, priority);
+        if self.ready() && !self.cfg.no_replay {
+            self.credit += self.cfg.updates_per_step;
+        }
     }
 
     /// Updates earned but not yet run.
@@ -383,10 +447,17 @@ impl DqnLearner {
         if self.cfg.no_replay {
             self.replay.drain_into(&mut self.batch);
         } else {
-            self.replay.sample_into(self.cfg.batch, &mut self.rng, &mut self.batch);
+            let beta = self.beta();
+            self.replay.sample_into(self.cfg.batch, &mut self.rng, beta, &mut self.batch);
         }
         let n = self.batch.len();
         let (loss, q_sum) = self.gradient();
+        if self.replay.is_prioritized() {
+            self.abs_td.clear();
+            let parts = self.shards.len().min(n).max(1);
+            self.abs_td.extend(self.shards[..parts].iter().flat_map(|s| s.delta.iter().map(|d| d.abs())));
+            self.replay.update_priorities(&self.batch.slots, &self.abs_td);
+        }
         let grad = &mut self.shards[0].grad;
         if self.cfg.grad_clamp > 0.0 {
             clamp_gradients(grad, self.cfg.grad_clamp);
@@ -406,14 +477,7 @@ impl DqnLearner {
     fn gradient(&mut self) -> (f32, f32) {
         let n = self.batch.len();
         let boot = if self.target_rule == TargetUpdate::None { &self.online } else { &self.target };
-        let cx = UpdateCtx {
-            online: &self.online,
-            boot,
-            algo: self.cfg.algo,
-            gamma: self.cfg.gamma,
-            loss: self.cfg.loss,
-            batch: &self.batch,
-        };
+        let cx = UpdateCtx { online: &self.online, boot, algo: self.cfg.algo, loss: self.cfg.loss, batch: &self.batch };
         // Split the batch into one contiguous slice per thread; shard 0 runs here.
         // The gradients are summed in shard order, so a run is reproducible for a
         // given thread count.
@@ -456,8 +520,13 @@ mod tests {
         dqn: DqnConfig,
     }
 
+    /// The config of `args`, one-step unless they give `--n-step` (the tests count
+    /// stored transitions one per step).
     fn cfg(args: &[&str]) -> DqnConfig {
         let mut v = vec!["x"];
+        if !args.contains(&"--n-step") {
+            v.extend(["--n-step", "1"]);
+        }
         v.extend_from_slice(args);
         Cli::parse_from(v).dqn
     }
@@ -637,7 +706,7 @@ mod tests {
             b.next_obs.extend((0..d).map(|_| rng.random_range(-1.0f32..1.0)));
             b.actions.push(rng.random_range(0..2u8));
             b.rewards.push(rng.random_range(-1.0f32..2.0));
-            b.dones.push(k % 3 == 0);
+            b.discounts.push(if k % 3 == 0 { 0.0 } else { 0.9 });
         }
         b
     }
@@ -698,7 +767,7 @@ mod tests {
     /// from it: (Q(s, a) − y)², so the target y the update used is read back exactly.
     fn loss_of(l: &mut DqnLearner, t: &Transition) -> f32 {
         l.observe(t);
-        l.replay.sample_into(1, &mut StdRng::seed_from_u64(0), &mut l.batch);
+        l.replay.sample_into(1, &mut StdRng::seed_from_u64(0), 1.0, &mut l.batch);
         l.gradient().0
     }
 
@@ -746,11 +815,22 @@ mod tests {
     /// parameters), for each loss, DQN and DDQN.
     #[test]
     fn the_gradient_of_the_whole_loss_matches_finite_differences() {
-        let layout = Layout::new(8, &[12, 10], 2).unwrap();
-        for loss in ["sum-squares", "mse", "huber"] {
+        let plain = Layout::new(8, &[12, 10], 2).unwrap();
+        let dueling = plain.clone().with_dueling(true).unwrap();
+        let cases = [
+            ("sum-squares", &plain, false),
+            ("mse", &plain, true),
+            ("huber", &plain, false),
+            ("huber", &dueling, true),
+        ];
+        for (loss, layout, weighted) in cases {
             for algo in ["dqn", "ddqn"] {
                 let mut l = learner_with(&["--loss", loss, "--algo", algo, "--gamma", "0.9"], layout.clone(), 5);
                 l.batch = random_batch(8, 8, 9);
+                if weighted {
+                    // Prioritized replay's importance weights.
+                    l.batch.weights = (0..8).map(|k| 1.0 / (1.0 + k as f32)).collect();
+                }
                 l.gradient();
                 let grad = l.shards[0].grad.clone();
                 let at = l.online.params().to_vec();
@@ -766,8 +846,95 @@ mod tests {
                     let fd = ((eval(at[i] + eps) - eval(at[i] - eps)) / (2.0 * f64::from(eps))) as f32;
                     worst = worst.max((fd - grad[i]).abs() / (1.0 + grad[i].abs()));
                 }
-                assert!(worst < 2e-3, "{loss} {algo}: finite differences differ by {worst}");
+                assert!(
+                    worst < 2e-3,
+                    "{loss} {layout} {algo} weighted {weighted}: finite differences differ by {worst}"
+                );
             }
         }
+    }
+
+    /// `--n-step 3` through the learner: each stored transition sums three rewards
+    /// and bootstraps with γ³, the episode's tail is cut at its termination, and the
+    /// update's target is r + γ³·max Q_target(s_{t+3}) (DQN; online Q = [1, 3],
+    /// target Q = [5, 2] everywhere).
+    #[test]
+    fn n_step_transitions_reach_the_replay_and_the_target() {
+        let args = ["--loss", "sum-squares", "--gamma", "0.5", "--n-step", "3", "--algo", "dqn"];
+        let mut l = constant_q([1.0, 3.0], [5.0, 2.0], &args);
+        for s in 0..5 {
+            let mut t = transition(s, s == 4);
+            t.reward = (s + 1) as f32;
+            t.action = 0;
+            l.observe(&t);
+            assert_eq!(l.replay.len(), [0, 0, 1, 2, 5][s as usize], "after step {s}");
+        }
+        let held: Vec<(f32, f32)> =
+            (0..5).rev().map(|a| l.replay.get(a).map(|t| (t.reward, t.discount)).unwrap()).collect();
+        let g = 0.5f32;
+        assert_eq!(
+            held,
+            [
+                (1.0 + g * 2.0 + g * g * 3.0, g * g * g),
+                (2.0 + g * 3.0 + g * g * 4.0, g * g * g),
+                (3.0 + g * 4.0 + g * g * 5.0, 0.0),
+                (4.0 + g * 5.0, 0.0),
+                (5.0, 0.0)
+            ]
+        );
+        // The oldest transition alone in a batch: (Q(s, 0) − y)², y = its sum + γ³·5.
+        l.batch = Batch::default();
+        let t = l.replay.get(4).unwrap();
+        l.batch.obs.extend_from_slice(t.obs);
+        l.batch.next_obs.extend_from_slice(t.next_obs);
+        l.batch.actions.push(t.action);
+        l.batch.rewards.push(t.reward);
+        l.batch.discounts.push(t.discount);
+        let y = held[0].0 + g * g * g * 5.0;
+        assert_eq!(l.gradient().0, (1.0 - y) * (1.0 - y));
+    }
+
+    /// With `--per` an update draws by priority, weights the loss, and sets each drawn
+    /// slot's priority to (|δ| + ε)^α from that update's TD errors; β anneals over the
+    /// budget.
+    #[test]
+    fn prioritized_updates_set_priorities_from_td_errors() {
+        let args = ["--batch", "8", "--learning-starts", "8", "--per", "--per-alpha", "0.5", "--per-eps", "0.01"];
+        let mut l = DqnLearner::new(&cfg(&args), 1, net(), 0).with_beta_budget(100);
+        assert!(l.replay.is_prioritized());
+        assert!((l.beta() - 0.4).abs() < 1e-12);
+        for s in 0..8 {
+            l.observe(&transition(s, false));
+        }
+        // Every new transition took the initial largest priority, 1.
+        assert!((0..8).all(|i| l.replay.priority(i) == Some(1.0)));
+        assert!((l.beta() - (0.4 + 0.6 * 0.08)).abs() < 1e-12);
+        l.update();
+        assert_eq!(l.batch.weights.len(), 8);
+        let deltas: Vec<f32> = l.shards[0].delta.iter().map(|d| d.abs()).collect();
+        for (&slot, d) in l.batch.slots.iter().zip(&deltas) {
+            let p = (f64::from(*d) + 0.01).sqrt();
+            assert!((l.replay.priority(slot).unwrap() - p).abs() < 1e-9, "slot {slot}");
+        }
+        // A resumed learner keeps the priorities.
+        let mut b = DqnLearner::new(&cfg(&args), 1, net(), 1);
+        b.restore(l.state(true)).unwrap();
+        assert_eq!(b.replay, l.replay);
+        // And one saved without --per is refused by one with it (and back).
+        let uniform = DqnLearner::new(&cfg(&["--batch", "8", "--learning-starts", "8"]), 1, net(), 0);
+        assert!(b.restore(uniform.state(true)).unwrap_err().to_string().contains("--per"));
+    }
+
+    /// `--per-init actor`: a new transition's priority is the one the actor sent.
+    #[test]
+    fn actor_priorities_seed_the_replay() {
+        let args = ["--batch", "4", "--per", "--per-init", "actor", "--per-alpha", "1", "--per-eps", "0.5"];
+        let mut l = DqnLearner::new(&cfg(&args), 1, net(), 0);
+        for s in 0..3 {
+            let mut t = transition(s, false);
+            t.priority = s as f32 * 2.0;
+            l.observe(&t);
+        }
+        assert_eq!((0..3).map(|i| l.replay.priority(i).unwrap()).collect::<Vec<_>>(), [0.5, 2.5, 4.5]);
     }
 }

@@ -1,5 +1,4 @@
-//! n-step returns over one actor's stream of stacked transitions: the building block
-//! of `--n-step` (issue 15), not yet wired into training.
+//! n-step returns over each actor's stream of stacked transitions (`--n-step`).
 //!
 //! A window of the last `n` steps of one actor process. Each step that leaves the
 //! window becomes one transition
@@ -13,9 +12,10 @@
 //!   observation with `discount = γ^m`.
 //!
 //! At an episode's end every step still in the window is emitted, so each step gives
-//! exactly one transition. Streams of different actors must not mix: keep one
-//! [`NStep`] per actor process (the learner already keeps a frame stack per actor).
-//! With `n = 1` the transitions are the one-step ones.
+//! exactly one transition. Streams of different actors must not mix: [`Streams`]
+//! keeps one [`NStep`] per actor (beside the learner's frame stack per actor) and
+//! drops a window whose stream has a gap. With `n = 1` the transitions are the
+//! one-step ones, bit for bit.
 
 use std::collections::VecDeque;
 
@@ -34,6 +34,8 @@ pub struct Step<'a> {
     pub terminated: bool,
     /// The episode was cut at the time limit with this step (bootstrap from `next_obs`).
     pub truncated: bool,
+    /// The actor's |TD error| for this step (`--per-init actor`), else 0.
+    pub priority: f32,
 }
 
 /// An n-step transition, ready for the replay buffer.
@@ -49,6 +51,8 @@ pub struct NStepTransition {
     pub next_obs: Vec<f32>,
     /// What the bootstrap value is multiplied by: `γ^m`, or 0 after a termination.
     pub discount: f32,
+    /// The first step's [`Step::priority`].
+    pub priority: f32,
 }
 
 /// The window of one actor stream.
@@ -56,8 +60,8 @@ pub struct NStepTransition {
 pub struct NStep {
     n: usize,
     gamma: f32,
-    /// (obs, action, reward) of the steps not yet emitted, oldest first.
-    window: VecDeque<(Vec<f32>, u8, f32)>,
+    /// (obs, action, reward, priority) of the steps not yet emitted, oldest first.
+    window: VecDeque<(Vec<f32>, u8, f32, f32)>,
 }
 
 impl NStep {
@@ -74,7 +78,7 @@ impl NStep {
 
     /// Takes the stream's next step; appends to `out` the transitions it completes.
     pub fn push(&mut self, s: Step<'_>, out: &mut Vec<NStepTransition>) {
-        self.window.push_back((s.obs.to_vec(), s.action, s.reward));
+        self.window.push_back((s.obs.to_vec(), s.action, s.reward, s.priority));
         if s.terminated || s.truncated {
             while !self.window.is_empty() {
                 let discount = if s.terminated { 0.0 } else { self.gamma.powi(self.window.len() as i32) };
@@ -88,9 +92,9 @@ impl NStep {
 
     /// The oldest step's transition over the whole window, which it leaves.
     fn emit(&mut self, next_obs: &[f32], discount: f32) -> NStepTransition {
-        let reward = self.window.iter().rev().fold(0.0, |acc, (_, _, r)| r + self.gamma * acc);
-        let (obs, action, _) = self.window.pop_front().unwrap_or_default();
-        NStepTransition { obs, action, reward, next_obs: next_obs.to_vec(), discount }
+        let reward = self.window.iter().rev().fold(0.0, |acc, (_, _, r, _)| r + self.gamma * acc);
+        let (obs, action, _, priority) = self.window.pop_front().unwrap_or_default();
+        NStepTransition { obs, action, reward, next_obs: next_obs.to_vec(), discount, priority }
     }
 
     /// A gap in the stream (a step missing): the steps waiting cannot be completed
@@ -99,6 +103,52 @@ impl NStep {
         let n = self.window.len();
         self.window.clear();
         n
+    }
+}
+
+/// One [`NStep`] window per actor, each following its stream's position: a step
+/// that does not follow the last one of its actor (a lost or refused step between)
+/// drops what waits before it is taken.
+#[derive(Debug, Clone)]
+pub struct Streams {
+    n: usize,
+    gamma: f32,
+    /// Per actor index: its window and the (episode, step) expected next.
+    actors: Vec<(NStep, Option<(u64, u32)>)>,
+    dropped: u64,
+}
+
+impl Streams {
+    /// Windows of `n` steps, discount `gamma`.
+    pub fn new(n: usize, gamma: f32) -> Self {
+        Self { n, gamma, actors: Vec::new(), dropped: 0 }
+    }
+
+    /// Steps dropped from windows by gaps.
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+
+    /// Takes step `step` of episode `episode` of actor `actor` (an index below
+    /// `link::wire::MAX_ACTORS`, checked by the caller); appends what it completes.
+    pub fn push(&mut self, actor: usize, episode: u64, step: u32, s: Step<'_>, out: &mut Vec<NStepTransition>) {
+        if actor >= self.actors.len() {
+            self.actors.resize_with(actor + 1, || (NStep::new(self.n, self.gamma), None));
+        }
+        let (window, expected) = &mut self.actors[actor];
+        if *expected != Some((episode, step)) {
+            self.dropped += window.clear() as u64;
+        }
+        window.push(s, out);
+        *expected = if s.terminated || s.truncated { None } else { Some((episode, step + 1)) };
+    }
+
+    /// Actor `actor`'s stream has a gap here (a step that could not be taken).
+    pub fn gap(&mut self, actor: usize) {
+        if let Some((window, expected)) = self.actors.get_mut(actor) {
+            self.dropped += window.clear() as u64;
+            *expected = None;
+        }
     }
 }
 
@@ -121,6 +171,7 @@ mod tests {
                 next_obs: &next,
                 terminated: last && !truncated,
                 truncated: last && truncated,
+                priority: t as f32,
             };
             w.push(step, out);
         }
@@ -160,41 +211,70 @@ mod tests {
         assert_eq!((out[1].obs[0], out[1].reward, out[1].next_obs[0], out[1].discount), (11.0, 2.0, 12.0, G));
     }
 
+    /// Two actors' steps interleaved in one [`Streams`] give what each stream gives
+    /// alone; each transition keeps its first step's priority.
     #[test]
     fn interleaved_actors_keep_their_own_windows() {
-        // Two streams pushed alternately give what each gives alone.
         let (mut alone_a, mut alone_b) = (NStep::new(2, G), NStep::new(2, G));
         let (mut out_a, mut out_b) = (Vec::new(), Vec::new());
         episode(&mut alone_a, 0.0, 4, false, &mut out_a);
         episode(&mut alone_b, 100.0, 3, true, &mut out_b);
-        let (mut a, mut b) = (NStep::new(2, G), NStep::new(2, G));
-        let (mut got_a, mut got_b) = (Vec::new(), Vec::new());
+        let mut streams = Streams::new(2, G);
+        let mut got = Vec::new();
+        let step = |base: f32, t: u32, len: u32, truncated: bool| {
+            let last = t + 1 == len;
+            (
+                [base + t as f32],
+                [base + t as f32 + 1.0],
+                (t % 2) as u8,
+                (t + 1) as f32,
+                last && !truncated,
+                last && truncated,
+            )
+        };
         for t in 0..4 {
-            let o = [t as f32];
-            let n = [t as f32 + 1.0];
-            let sa = Step {
-                obs: &o,
-                action: (t % 2) as u8,
-                reward: (t + 1) as f32,
-                next_obs: &n,
-                terminated: t == 3,
-                truncated: false,
-            };
-            a.push(sa, &mut got_a);
-            if t < 3 {
-                let (o, n) = ([100.0 + t as f32], [101.0 + t as f32]);
-                let sb = Step {
-                    obs: &o,
-                    action: (t % 2) as u8,
-                    reward: (t + 1) as f32,
-                    next_obs: &n,
-                    terminated: false,
-                    truncated: t == 2,
-                };
-                b.push(sb, &mut got_b);
+            for (actor, base, len, truncated) in [(0, 0.0, 4, false), (3, 100.0, 3, true)] {
+                if t < len {
+                    let (o, n, action, reward, terminated, truncated) = step(base, t, len, truncated);
+                    let s = Step { obs: &o, action, reward, next_obs: &n, terminated, truncated, priority: t as f32 };
+                    let mut out = Vec::new();
+                    streams.push(actor, 7, t, s, &mut out);
+                    got.extend(out.into_iter().map(|o| (actor, o)));
+                }
             }
         }
-        assert_eq!((got_a, got_b), (out_a, out_b));
+        let of = |a: usize| got.iter().filter(|(actor, _)| *actor == a).map(|(_, o)| o.clone()).collect::<Vec<_>>();
+        assert_eq!((of(0), of(3)), (out_a.clone(), out_b));
+        assert_eq!(out_a.iter().map(|o| o.priority).collect::<Vec<_>>(), [0.0, 1.0, 2.0, 3.0]);
+        assert_eq!(streams.dropped(), 0);
+    }
+
+    /// A step that does not follow its actor's last one (here step 2 after step 0)
+    /// drops the window first: no transition sums across the hole.
+    #[test]
+    fn streams_drop_a_window_across_a_gap() {
+        let mut streams = Streams::new(3, G);
+        let mut out = Vec::new();
+        let s = |o: &'static [f32], r: f32| Step {
+            obs: o,
+            action: 0,
+            reward: r,
+            next_obs: o,
+            terminated: false,
+            truncated: false,
+            priority: 0.0,
+        };
+        streams.push(0, 0, 0, s(&[0.0], 1.0), &mut out);
+        streams.push(0, 0, 2, s(&[2.0], 3.0), &mut out);
+        streams.push(0, 0, 3, s(&[3.0], 4.0), &mut out);
+        streams.push(0, 0, 4, s(&[4.0], 5.0), &mut out);
+        assert_eq!(streams.dropped(), 1);
+        assert_eq!(out.len(), 1);
+        assert_eq!((out[0].obs[0], out[0].reward), (2.0, 3.0 + G * 4.0 + G * G * 5.0));
+        // An explicit gap (a step the learner could not stack) drops the rest.
+        streams.gap(0);
+        assert_eq!(streams.dropped(), 3);
+        streams.gap(9);
     }
 
     #[test]
@@ -214,7 +294,15 @@ mod tests {
         let o = [0.0];
         for _ in 0..3 {
             w.push(
-                Step { obs: &o, action: 0, reward: 1.0, next_obs: &o, terminated: false, truncated: false },
+                Step {
+                    obs: &o,
+                    action: 0,
+                    reward: 1.0,
+                    next_obs: &o,
+                    terminated: false,
+                    truncated: false,
+                    priority: 0.0,
+                },
                 &mut out,
             );
         }

@@ -1,6 +1,14 @@
-//! A fixed-capacity ring of stacked transitions with uniform sampling.
+//! A fixed-capacity ring of stacked transitions, sampled uniformly or, with
+//! [`ReplayBuffer::prioritized`], in proportion to priorities kept in a sum tree over
+//! the ring's slots (Schaul et al. 2016).
+//!
+//! Each transition stores the multiplier of its bootstrap value, `discount`: γ for a
+//! one-step transition, γ^m for an n-step one that spans m steps, 0 after a
+//! termination (no bootstrap), so one-step and n-step transitions train the same way.
 
 use rand::Rng;
+
+use crate::sum_tree::{importance_weight, SumTree};
 
 /// One stacked transition as the learner trains on it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -11,10 +19,10 @@ pub struct StackedRef<'a> {
     pub next_obs: &'a [f32],
     /// Action taken.
     pub action: u8,
-    /// Reward.
+    /// Reward (the discounted sum of the rewards it spans).
     pub reward: f32,
-    /// No bootstrap from `next_obs`.
-    pub done: bool,
+    /// What the bootstrap value from `next_obs` is multiplied by; 0: none (terminal).
+    pub discount: f32,
 }
 
 /// A sampled minibatch, laid out for the network (sample after sample).
@@ -28,8 +36,13 @@ pub struct Batch {
     pub actions: Vec<u8>,
     /// Rewards.
     pub rewards: Vec<f32>,
-    /// Terminal flags (no bootstrap).
-    pub dones: Vec<bool>,
+    /// Bootstrap multipliers (0: terminal).
+    pub discounts: Vec<f32>,
+    /// The ring slot of each sample (for priority updates).
+    pub slots: Vec<usize>,
+    /// Importance-sampling weights, one per sample, at most 1; empty when sampling is
+    /// uniform (every weight 1).
+    pub weights: Vec<f32>,
 }
 
 impl Batch {
@@ -48,7 +61,9 @@ impl Batch {
         self.next_obs.clear();
         self.actions.clear();
         self.rewards.clear();
-        self.dones.clear();
+        self.discounts.clear();
+        self.slots.clear();
+        self.weights.clear();
     }
 }
 
@@ -64,7 +79,26 @@ pub struct ReplayBuffer {
     next_obs: Vec<f32>,
     actions: Vec<u8>,
     rewards: Vec<f32>,
-    dones: Vec<bool>,
+    discounts: Vec<f32>,
+    /// Prioritized replay's priorities, if any.
+    priorities: Option<Priorities>,
+}
+
+/// Priorities of the slots: `p_i = (|δ_i| + ε)^α` in a sum tree.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Priorities {
+    tree: SumTree,
+    alpha: f64,
+    eps: f64,
+    /// The largest `p_i` given so far (new transitions get it under `--per-init max`).
+    max: f64,
+}
+
+impl Priorities {
+    /// `(|δ| + ε)^α`.
+    fn of(&self, abs_td: f64) -> f64 {
+        (abs_td + self.eps).powf(self.alpha)
+    }
 }
 
 impl ReplayBuffer {
@@ -80,8 +114,26 @@ impl ReplayBuffer {
             next_obs: vec![0.0; capacity * obs_dim],
             actions: vec![0; capacity],
             rewards: vec![0.0; capacity],
-            dones: vec![false; capacity],
+            discounts: vec![0.0; capacity],
+            priorities: None,
         }
+    }
+
+    /// An empty prioritized buffer: sampling probability `p_i / Σ p`, with
+    /// `p_i = (|δ_i| + eps)^alpha`.
+    pub fn prioritized(capacity: usize, obs_dim: usize, alpha: f64, eps: f64) -> Self {
+        let priorities = Priorities { tree: SumTree::new(capacity), alpha, eps, max: 1.0 };
+        Self { priorities: Some(priorities), ..Self::new(capacity, obs_dim) }
+    }
+
+    /// Whether sampling follows priorities.
+    pub fn is_prioritized(&self) -> bool {
+        self.priorities.is_some()
+    }
+
+    /// Slot `i`'s priority `p_i` (`None` for a uniform buffer).
+    pub fn priority(&self, slot: usize) -> Option<f64> {
+        self.priorities.as_ref().map(|p| p.tree.get(slot))
     }
 
     /// Checks a restored buffer (a checkpoint's) holds together: sizes match its
@@ -95,8 +147,12 @@ impl ReplayBuffer {
             && c.checked_mul(obs_dim).is_some_and(|n| self.obs.len() == n && self.next_obs.len() == n)
             && self.actions.len() == c
             && self.rewards.len() == c
-            && self.dones.len() == c
-            && self.actions.iter().all(|&a| a < 2);
+            && self.discounts.len() == c
+            && self.discounts.iter().all(|d| (0.0..=1.0).contains(d))
+            && self.actions.iter().all(|&a| a < 2)
+            && self.priorities.as_ref().is_none_or(|p| {
+                p.tree.capacity() == c && p.max.is_finite() && p.max > 0.0 && p.tree.total().is_finite()
+            });
         if ok {
             Ok(())
         } else {
@@ -123,17 +179,27 @@ impl ReplayBuffer {
     pub fn clear(&mut self) {
         self.len = 0;
         self.head = 0;
+        if let Some(p) = &mut self.priorities {
+            *p = Priorities { tree: SumTree::new(self.capacity), max: 1.0, ..*p };
+        }
     }
 
-    /// Appends one transition, overwriting the oldest when full.
-    pub fn push(&mut self, t: StackedRef<'_>) {
+    /// Appends one transition, overwriting the oldest when full. A prioritized buffer
+    /// gives it the priority of `abs_td` (an actor's |TD error|), or without one the
+    /// largest priority so far.
+    pub fn push(&mut self, t: StackedRef<'_>, abs_td: Option<f32>) {
         let d = self.obs_dim;
         let i = self.head;
         self.obs[i * d..(i + 1) * d].copy_from_slice(t.obs);
         self.next_obs[i * d..(i + 1) * d].copy_from_slice(t.next_obs);
         self.actions[i] = t.action;
         self.rewards[i] = t.reward;
-        self.dones[i] = t.done;
+        self.discounts[i] = t.discount;
+        if let Some(p) = &mut self.priorities {
+            let priority = abs_td.map_or(p.max, |d| p.of(f64::from(d)));
+            p.max = p.max.max(priority);
+            p.tree.set(i, priority);
+        }
         self.head = (self.head + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
     }
@@ -153,22 +219,46 @@ impl ReplayBuffer {
             next_obs: &self.next_obs[i * d..(i + 1) * d],
             action: self.actions[i],
             reward: self.rewards[i],
-            done: self.dones[i],
+            discount: self.discounts[i],
         }
     }
 
-    /// Fills `out` with `n` transitions drawn uniformly with replacement.
+    /// Fills `out` with `n` transitions drawn with replacement: uniformly, or from a
+    /// prioritized buffer one from each of `n` equal segments of the priority mass,
+    /// with importance-sampling weights of exponent `beta` (normalised by the largest
+    /// possible weight, that of the smallest priority held, so all are ≤ 1).
     ///
     /// # Panics
     /// If the buffer is empty.
-    pub fn sample_into<R: Rng + ?Sized>(&self, n: usize, rng: &mut R, out: &mut Batch) {
+    pub fn sample_into<R: Rng + ?Sized>(&self, n: usize, rng: &mut R, beta: f64, out: &mut Batch) {
         assert!(self.len > 0, "sample from an empty replay buffer");
         out.clear();
-        for _ in 0..n {
-            let i = rng.random_range(0..self.len);
-            // Slots 0..len are all filled: before wrap-around len == head.
-            self.append(i, out);
+        match &self.priorities {
+            None => {
+                for _ in 0..n {
+                    // Slots 0..len are all filled: before wrap-around len == head.
+                    out.slots.push(rng.random_range(0..self.len));
+                }
+            }
+            Some(p) => {
+                // Slots never filled have priority 0, so they are never drawn.
+                p.tree.sample_stratified(n, rng, &mut out.slots);
+                let min = p.tree.min();
+                out.weights.extend(out.slots.iter().map(|&i| importance_weight(p.tree.get(i), min, beta) as f32));
+            }
         }
+        for k in 0..out.slots.len() {
+            self.append(out.slots[k], out);
+        }
+    }
+
+    /// Sets the priorities of `slots` (as a sampled batch's) from their new |TD
+    /// errors. Nothing for a uniform buffer.
+    pub fn update_priorities(&mut self, slots: &[usize], abs_td: &[f32]) {
+        let Some(p) = &mut self.priorities else { return };
+        let updates: Vec<(usize, f64)> = slots.iter().zip(abs_td).map(|(&i, &d)| (i, p.of(f64::from(d)))).collect();
+        p.max = updates.iter().fold(p.max, |m, u| m.max(u.1));
+        p.tree.set_many(&updates);
     }
 
     /// Fills `out` with every transition held, oldest first (the no-replay ablation).
@@ -176,6 +266,7 @@ impl ReplayBuffer {
         out.clear();
         for age in (0..self.len).rev() {
             let i = (self.head + self.capacity - 1 - age) % self.capacity;
+            out.slots.push(i);
             self.append(i, out);
         }
         self.clear();
@@ -187,7 +278,7 @@ impl ReplayBuffer {
         out.next_obs.extend_from_slice(t.next_obs);
         out.actions.push(t.action);
         out.rewards.push(t.reward);
-        out.dones.push(t.done);
+        out.discounts.push(t.discount);
     }
 }
 
@@ -200,7 +291,8 @@ mod tests {
         for k in from..to {
             let o = [k as f32, 0.0];
             let n = [k as f32 + 0.5, 0.0];
-            buf.push(StackedRef { obs: &o, next_obs: &n, action: (k % 2) as u8, reward: k as f32, done: k % 3 == 0 });
+            let discount = if k % 3 == 0 { 0.0 } else { 0.9 };
+            buf.push(StackedRef { obs: &o, next_obs: &n, action: (k % 2) as u8, reward: k as f32, discount }, None);
         }
     }
 
@@ -216,7 +308,7 @@ mod tests {
         assert_eq!(held, [9.0, 8.0, 7.0, 6.0]);
         assert!(buf.get(4).is_none());
         let t = buf.get(1).unwrap();
-        assert_eq!((t.obs, t.next_obs, t.action, t.done), (&[8.0, 0.0][..], &[8.5, 0.0][..], 0, false));
+        assert_eq!((t.obs, t.next_obs, t.action, t.discount), (&[8.0, 0.0][..], &[8.5, 0.0][..], 0, 0.9));
     }
 
     #[test]
@@ -227,7 +319,8 @@ mod tests {
         let mut batch = Batch::default();
         let mut counts = [0usize; 5];
         for _ in 0..200 {
-            buf.sample_into(50, &mut rng, &mut batch);
+            buf.sample_into(50, &mut rng, 1.0, &mut batch);
+            assert!(batch.weights.is_empty(), "uniform sampling has no weights");
             assert_eq!(batch.len(), 50);
             assert_eq!(batch.obs.len(), 100);
             for (k, &r) in batch.rewards.iter().enumerate() {
@@ -240,6 +333,90 @@ mod tests {
         }
         // 10000 draws over 5 slots: each near 2000.
         assert!(counts.iter().all(|&c| (1800..2200).contains(&c)), "{counts:?}");
+    }
+
+    /// A prioritized buffer of `rewards.len()` transitions whose |TD error| given at
+    /// push is `abs_td[k]`; reward k identifies the transition.
+    fn prioritized(capacity: usize, abs_td: &[f32], alpha: f64) -> ReplayBuffer {
+        let mut buf = ReplayBuffer::prioritized(capacity, 2, alpha, 0.0);
+        for (k, &d) in abs_td.iter().enumerate() {
+            let o = [k as f32, 0.0];
+            buf.push(StackedRef { obs: &o, next_obs: &o, action: 0, reward: k as f32, discount: 0.9 }, Some(d));
+        }
+        buf
+    }
+
+    /// Sampling frequencies follow p_i^α / Σ p^α: a chi-square test over 5 slots (4
+    /// degrees of freedom; 18.5 is its 0.999 quantile), with α = 1 and α = 0.5.
+    #[test]
+    fn prioritized_sampling_frequencies_match_priorities() {
+        let abs_td = [1.0f32, 2.0, 4.0, 0.5, 8.0];
+        for alpha in [1.0, 0.5] {
+            let buf = prioritized(5, &abs_td, alpha);
+            let p: Vec<f64> = abs_td.iter().map(|&d| f64::from(d).powf(alpha)).collect();
+            let total: f64 = p.iter().sum();
+            let mut rng = StdRng::seed_from_u64(1);
+            let mut batch = Batch::default();
+            let mut counts = [0f64; 5];
+            let draws = 400 * 64;
+            for _ in 0..400 {
+                buf.sample_into(64, &mut rng, 0.4, &mut batch);
+                for (&slot, &r) in batch.slots.iter().zip(&batch.rewards) {
+                    assert_eq!(r, slot as f32, "a sample's fields come from its slot");
+                    counts[slot] += 1.0;
+                }
+            }
+            let chi2: f64 = (0..5)
+                .map(|i| {
+                    let expected = draws as f64 * p[i] / total;
+                    (counts[i] - expected).powi(2) / expected
+                })
+                .sum();
+            assert!(chi2 < 18.5, "alpha {alpha}: chi-square {chi2}, counts {counts:?}");
+        }
+    }
+
+    /// Importance weights by hand: w_i = (p_i / p_min)^−β, so the smallest priority
+    /// has weight 1 and the others less.
+    #[test]
+    fn importance_weights_are_normalised_by_the_smallest_priority() {
+        let buf = prioritized(4, &[1.0, 4.0, 2.0, 0.5], 1.0);
+        let mut batch = Batch::default();
+        buf.sample_into(64, &mut StdRng::seed_from_u64(3), 0.5, &mut batch);
+        assert_eq!(batch.weights.len(), 64);
+        for (&slot, &w) in batch.slots.iter().zip(&batch.weights) {
+            let p = [1.0f64, 4.0, 2.0, 0.5][slot];
+            assert!((f64::from(w) - (p / 0.5).powf(-0.5)).abs() < 1e-6, "slot {slot}: {w}");
+        }
+        assert!(batch.slots.contains(&3) && batch.weights.contains(&1.0));
+    }
+
+    /// After the ring wraps, new transitions take the largest priority so far unless
+    /// given one, and a batch's priority updates land on the slots it was drawn from.
+    #[test]
+    fn priority_updates_land_on_their_slots_after_the_ring_wraps() {
+        let mut buf = prioritized(4, &[1.0, 3.0, 2.0, 1.0, 5.0, 0.25], 1.0);
+        // 6 pushes into 4 slots: slots 0 and 1 now hold transitions 4 and 5.
+        assert_eq!((buf.get(0).unwrap().reward, buf.get(1).unwrap().reward), (5.0, 4.0));
+        assert_eq!(
+            (0..4).map(|i| buf.priority(i).unwrap()).collect::<Vec<_>>(),
+            [5.0, 0.25, 2.0, 1.0],
+            "each slot has its own transition's priority"
+        );
+        let o = [9.0, 0.0];
+        buf.push(StackedRef { obs: &o, next_obs: &o, action: 1, reward: 9.0, discount: 0.0 }, None);
+        assert_eq!(buf.priority(2), Some(5.0), "a new transition gets the largest priority so far");
+        let mut batch = Batch::default();
+        buf.sample_into(8, &mut StdRng::seed_from_u64(2), 1.0, &mut batch);
+        let new_td: Vec<f32> = batch.rewards.iter().map(|r| r + 0.5).collect();
+        buf.update_priorities(&batch.slots, &new_td);
+        for (&slot, &r) in batch.slots.iter().zip(&batch.rewards) {
+            assert_eq!(buf.slot(slot).reward, r);
+            assert_eq!(buf.priority(slot), Some(f64::from(r) + 0.5), "slot {slot}");
+        }
+        // The largest priority follows the updates (reward 9 + 0.5, if it was drawn).
+        let max = (0..4).map(|i| buf.priority(i).unwrap()).fold(0.0, f64::max);
+        assert!(buf.priorities.as_ref().unwrap().max >= max);
     }
 
     #[test]

@@ -35,6 +35,9 @@ fn short_run(out: &str, seed: &str) -> Output {
         "2500",
         "--learning-starts",
         "300",
+        // One stored transition per step, so the update count is exact.
+        "--n-step",
+        "1",
         "--eval-every",
         "1000",
         "--eval-episodes",
@@ -70,6 +73,15 @@ fn bad_flags_exit_2_naming_the_flag() {
         (&["--lr=-0.1"][..], "--lr"),
         (&["--epsilon=-0.1"][..], "--epsilon"),
         (&["--env-steps", "0"][..], "--env-steps"),
+        (&["--n-step", "0"][..], "--n-step"),
+        (&["--n-step", "501"][..], "--n-step"),
+        (&["--per", "--per-alpha", "1.5"][..], "--per-alpha"),
+        (&["--per", "--per-beta", "0.4"][..], "--per-beta"),
+        (&["--per", "--per-beta", "0.4,1.5"][..], "--per-beta"),
+        (&["--per", "--per-eps", "0"][..], "--per-eps"),
+        (&["--per-init", "actor"][..], "--per-init"),
+        (&["--per", "--per-init", "oracle"][..], "--per-init"),
+        (&["--per", "--no-replay"][..], "--per"),
     ] {
         let mut full = vec!["train", "--inline"];
         full.extend_from_slice(args);
@@ -113,6 +125,63 @@ fn inline_run_writes_its_run_directory() {
     assert_eq!(config["train"]["run"]["seed"], 3);
     assert_eq!(config["layout"], serde_json::json!([4, 64, 64, 2]));
     assert!(std::fs::metadata(dir.0.join("learning_curve.png")).unwrap().len() > 1000);
+}
+
+/// Prioritized replay with actor priorities, 3-step returns and a dueling head in one
+/// run: config.json records every new flag, summary.json says which ran, and the
+/// final checkpoint (a dueling network) evaluates.
+#[test]
+fn apex_options_are_recorded_and_their_checkpoint_evaluates() {
+    let dir = Dir::new("apex");
+    let out = learner(&[
+        "train",
+        "--inline",
+        "--quiet",
+        "--env-steps",
+        "2500",
+        "--learning-starts",
+        "300",
+        "--eval-every",
+        "0",
+        "--eval-episodes",
+        "3",
+        "--per",
+        "--per-init",
+        "actor",
+        "--per-beta",
+        "0.5,0.9",
+        "--n-step",
+        "3",
+        "--dueling",
+        "--out",
+        dir.s(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let read = |f: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.0.join(f)).unwrap()).unwrap()
+    };
+    let config = read("config.json");
+    let dqn = &config["train"]["dqn"];
+    assert_eq!(dqn["n_step"], 3);
+    assert_eq!(
+        dqn["priority"],
+        serde_json::json!({"per": true, "per_alpha": 0.6, "per_beta": [0.5, 0.9], "per_eps": 1e-6, "per_init": "actor"})
+    );
+    assert_eq!(config["train"]["network"]["dueling"], true);
+    let summary = read("summary.json");
+    assert_eq!(
+        (summary["per"].as_bool(), summary["n_step"].as_u64(), summary["dueling"].as_bool()),
+        (Some(true), Some(3), Some(true))
+    );
+    // One update per stored transition from the 300th on: the n-step windows hold back
+    // at most 2 steps at the end, so 2199 to 2201 updates.
+    let updates = summary["updates"].as_u64().unwrap();
+    assert!((2199..=2201).contains(&updates), "{updates}");
+    let ck = dir.0.join("checkpoint.bin");
+    let res = learner(&["eval", "--checkpoint", ck.to_str().unwrap(), "--episodes", "2"]);
+    assert!(res.status.success(), "{}", String::from_utf8_lossy(&res.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&res.stdout).unwrap();
+    assert_eq!(v["updates"].as_u64(), Some(updates));
 }
 
 #[test]

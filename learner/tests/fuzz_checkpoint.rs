@@ -121,7 +121,7 @@ proptest! {
         match load(&dir.0, &framed(&payload)) {
             // A change that still decodes must still hold together (sizes checked).
             Ok(ck) => {
-                let n = Layout::from_sizes(ck.sizes.clone()).unwrap().num_params();
+                let n = ck.layout().unwrap().num_params();
                 prop_assert!(ck.policy.len() == n && ck.learner.online.len() == n);
                 prop_assert!(changed || ck == Checkpoint::load(&dir.0.join("valid.bin")).unwrap());
             }

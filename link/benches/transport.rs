@@ -32,6 +32,9 @@ fn learner_thread(names: Names, stop: Arc<AtomicBool>, ready: mpsc::Sender<()>) 
             send_batch: 16,
             eps: [0.0; 3],
             window: 256,
+            dueling: 0,
+            actor_priorities: 0,
+            gamma: 0.99,
         };
         learner.publish_config(&cfg).expect("config");
         learner.publish_control(&Control::default()).expect("control");

@@ -2,6 +2,8 @@
 
 use std::time::Duration;
 
+use crate::wire::PROTOCOL_VERSION;
+
 /// Transport failures, each naming what was being done.
 #[derive(Debug, thiserror::Error)]
 pub enum TransportError {
@@ -31,6 +33,13 @@ pub enum TransportError {
         ours: u32,
         /// Theirs.
         theirs: u32,
+    },
+    /// The learner's config has another layout than this build's (its protocol version
+    /// differs, so its version field cannot be read).
+    #[error("the learner of run id {run_id:?} speaks another protocol version (its config type differs from this actor's, protocol {PROTOCOL_VERSION}): run actor and learner of the same build")]
+    WireTypes {
+        /// The run id.
+        run_id: String,
     },
     /// The run id cannot be part of a service name.
     #[error("invalid run id {0:?}: use 1 to 64 letters, digits, '-' or '_'")]

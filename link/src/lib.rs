@@ -3,7 +3,7 @@
 //! Everything that crosses a process boundary, and nothing else:
 //!
 //! - [`wire`]: the `#[repr(C)]` types in shared memory ([`wire::TransitionBatch`],
-//!   [`wire::WeightsHeader`], [`wire::WireConfig`], [`wire::Control`]) and protocol 2.
+//!   [`wire::WeightsHeader`], [`wire::WireConfig`], [`wire::Control`]) and protocol 3.
 //! - [`validate`]: the checks every received batch passes (untrusted input).
 //! - [`books`]: the learner's protocol books: batch acceptance, incarnations, stale
 //!   batches, `seq` gaps and the exact sent = received + dropped arithmetic. Pure.

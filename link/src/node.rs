@@ -10,6 +10,8 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
+
 use crate::error::{ipc, TransportError};
 use crate::names::{leaf, Names};
 use crate::wire::{Control, TransitionBatch, WireConfig, PROTOCOL_VERSION};
@@ -205,6 +207,11 @@ pub(crate) fn wait_for_config(
             latest_qos(node.service_builder(&names.service(leaf::CONFIG)?).publish_subscribe::<WireConfig>(), 1).open();
         match svc {
             Ok(svc) => break svc.subscriber_builder().create().map_err(ipc("create config subscriber"))?,
+            // The run's config type is not this build's: a learner of another protocol
+            // version (the protocol field cannot even be read).
+            Err(PublishSubscribeOpenError::IncompatibleTypes) => {
+                return Err(TransportError::WireTypes { run_id: names.run_id().to_string() })
+            }
             Err(e) => last = format!("{e:?}"),
         }
         if start.elapsed() >= timeout {
@@ -232,4 +239,34 @@ pub(crate) fn wait_for_config(
         return Err(TransportError::Protocol { ours: PROTOCOL_VERSION, theirs: config.protocol });
     }
     Ok((config_sub, config))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The config of a learner of another protocol version: the same type name, another
+    /// size (protocol 2's config was 136 bytes).
+    #[repr(C)]
+    #[derive(Debug, Clone, Copy, ZeroCopySend)]
+    #[type_name("zcdqn::WireConfig")]
+    struct OtherConfig {
+        bytes: [u64; 17],
+    }
+
+    /// An actor meeting such a learner says so at once, instead of waiting for a
+    /// learner until its timeout.
+    #[test]
+    fn a_learner_of_another_protocol_version_is_refused_by_name() {
+        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().subsec_nanos();
+        let names = Names::new(&format!("wire-types-{}-{nanos}", std::process::id())).unwrap();
+        let (node, term) = node("wire-types-test").unwrap();
+        let name = names.service(leaf::CONFIG).unwrap();
+        let _old = latest_qos(node.service_builder(&name).publish_subscribe::<OtherConfig>(), 1).create().unwrap();
+        let start = Instant::now();
+        let e = wait_for_config(&node, &term, &names, Duration::from_secs(5)).unwrap_err();
+        assert!(matches!(e, TransportError::WireTypes { .. }), "{e:?}");
+        assert!(e.to_string().contains("another protocol version"), "{e}");
+        assert!(start.elapsed() < Duration::from_secs(2), "refused at once, not at the timeout");
+    }
 }

@@ -8,7 +8,8 @@
 //! - [`check_batch`]: the header alone: protocol, incarnation, `count`, flags, the
 //!   actor index against the slot it came on and the run's slots, `sent_total`.
 //! - [`check_transition`]: one transition alone: actor index as the batch's, action
-//!   within the action count, finite state / next state / reward, ε a probability,
+//!   within the action count, finite state / next state / reward, a finite priority
+//!   ≥ 0, ε a probability,
 //!   0/1 flags, the step within the time limit and truncation exactly at it.
 //! - [`Stream`]: one actor process's transitions in order: each follows the one before
 //!   (same episode and the next step from the state the last one ended in, or after an
@@ -115,9 +116,12 @@ pub enum Malformed {
     /// NaN or infinity where a finite number belongs.
     #[error("non-finite {field}")]
     NonFinite {
-        /// `state`, `next_state`, `reward` or `epsilon`.
+        /// `state`, `next_state`, `reward`, `priority` or `epsilon`.
         field: &'static str,
     },
+    /// A negative replay priority.
+    #[error("priority {0}, expected a finite number >= 0")]
+    Priority(f32),
     /// ε outside [0, 1].
     #[error("epsilon {0}, expected a probability in [0, 1]")]
     Epsilon(f32),
@@ -209,6 +213,13 @@ pub fn check_transition(t: &Transition, actor: u32, rules: Rules) -> Result<(), 
     }
     if !t.reward.is_finite() {
         return Err(Malformed::NonFinite { field: "reward" });
+    }
+    if !(t.priority.is_finite() && t.priority >= 0.0) {
+        return Err(if t.priority.is_finite() {
+            Malformed::Priority(t.priority)
+        } else {
+            Malformed::NonFinite { field: "priority" }
+        });
     }
     if !(0.0..=1.0).contains(&t.epsilon) {
         return Err(if t.epsilon.is_nan() {
@@ -360,6 +371,8 @@ mod tests {
             (Transition { state: [0.0, f32::NAN, 0.0, 0.0], ..t(0, 5, false) }, "non-finite state"),
             (Transition { next_state: [f32::INFINITY; 4], ..t(0, 5, false) }, "non-finite next_state"),
             (Transition { reward: f32::NEG_INFINITY, ..t(0, 5, false) }, "non-finite reward"),
+            (Transition { priority: -1.0, ..t(0, 5, false) }, "priority -1, expected a finite number >= 0"),
+            (Transition { priority: f32::NAN, ..t(0, 5, false) }, "non-finite priority"),
             (Transition { epsilon: 1.5, ..t(0, 5, false) }, "epsilon 1.5"),
             (Transition { epsilon: f32::NAN, ..t(0, 5, false) }, "non-finite epsilon"),
             (Transition { terminated: 2, ..t(0, 5, false) }, "terminated = 2"),

@@ -18,7 +18,9 @@ use shared::schedule::EpsilonSchedule;
 use shared::transition::Transition;
 
 /// Bumped on any change to these types; peers of another version are refused.
-pub const PROTOCOL_VERSION: u32 = 2;
+/// 3: transitions carry the actor's priority; the config carries the head, who
+/// computes priorities, and γ.
+pub const PROTOCOL_VERSION: u32 = 3;
 /// Most transitions in one batch sample (`--send-batch` is at most this).
 pub const MAX_SEND_BATCH: usize = 64;
 /// Most layer sizes (input, hidden…, output) a config can describe.
@@ -133,6 +135,12 @@ pub struct WireConfig {
     pub eps: [f64; 3],
     /// Transitions an actor may have sent beyond what the learner has taken in.
     pub window: u64,
+    /// 1: the network has a dueling head ([`Layout::with_dueling`]); 0: a linear one.
+    pub dueling: u32,
+    /// 1: actors compute each transition's priority (`--per-init actor`); 0: they send 0.
+    pub actor_priorities: u32,
+    /// Discount γ (for the actors' priorities).
+    pub gamma: f64,
 }
 
 impl WireConfig {
@@ -140,7 +148,12 @@ impl WireConfig {
     pub fn layout(&self) -> Option<Layout> {
         let n = self.num_sizes as usize;
         let sizes = self.sizes.get(..n)?.iter().map(|&s| s as usize).collect();
-        Layout::from_sizes(sizes).ok()
+        let dueling = match self.dueling {
+            0 => false,
+            1 => true,
+            _ => return None,
+        };
+        Layout::from_sizes(sizes).and_then(|l| l.with_dueling(dueling)).ok()
     }
 
     /// Actor `index`'s ε schedule.
@@ -204,7 +217,7 @@ impl Default for Control {
 
 const _: () = assert!(std::mem::size_of::<TransitionBatch>() == 40 + 72 * MAX_SEND_BATCH);
 const _: () = assert!(std::mem::size_of::<WeightsHeader>() == 40);
-const _: () = assert!(std::mem::size_of::<WireConfig>() == 136);
+const _: () = assert!(std::mem::size_of::<WireConfig>() == 152);
 const _: () = assert!(std::mem::size_of::<Control>() == 32 + 3 * 8 * MAX_ACTORS);
 
 /// A wire type whose bytes can be sent as they are to another process of the same
@@ -298,13 +311,19 @@ mod tests {
             schedule_kind: schedule_kind::APEX,
             send_batch: 16,
             eps: [0.4, 7.0, 0.0],
+            dueling: 0,
+            actor_priorities: 0,
+            gamma: 0.99,
             window: 64,
         };
-        assert_eq!(cfg.layout(), Some(layout));
+        assert_eq!(cfg.layout(), Some(layout.clone()));
         assert_eq!(cfg.schedule_for(0), Some(EpsilonSchedule::Constant { epsilon: 0.4 }));
         let EpsilonSchedule::Constant { epsilon } = cfg.schedule_for(7).unwrap() else { panic!() };
         assert!((epsilon - 0.4f64.powi(8)).abs() < 1e-15);
         assert!(WireConfig { num_sizes: 17, ..cfg }.layout().is_none());
+        assert!(WireConfig { dueling: 2, ..cfg }.layout().is_none());
+        let dueling = WireConfig { dueling: 1, ..cfg }.layout().unwrap();
+        assert!(dueling.is_dueling() && dueling.sizes() == layout.sizes());
         assert!(WireConfig { schedule_kind: 9, ..cfg }.schedule_for(0).is_none());
         assert_eq!(WireConfig::read_from(cfg.as_bytes()), Some(cfg));
         assert_eq!(WireConfig::read_from(&cfg.as_bytes()[1..]), None);

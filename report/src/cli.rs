@@ -1,4 +1,4 @@
-//! The report commands: `report plot|scaling|study|soak`, and the same
+//! The report commands: `report plot|scaling|study|soak|tune`, and the same
 //! commands under `learner` (its `Command` flattens [`Command`] in).
 
 use std::path::PathBuf;
@@ -17,6 +17,8 @@ pub enum Command {
     Study(StudyArgs),
     /// Report of a soak (scripts/soak.sh): DIR/soak.{json,md} from the run's files and the script's counts.
     Soak(crate::soak::SoakArgs),
+    /// Report of a settings sweep (scripts/tune.sh): DIR/tune.{csv,md,png} from DIR/<candidate>/seed-<n>/.
+    Tune(TuneArgs),
 }
 
 impl Command {
@@ -27,6 +29,7 @@ impl Command {
             Command::Scaling(a) => a.execute(),
             Command::Study(a) => a.execute(),
             Command::Soak(a) => a.execute(),
+            Command::Tune(a) => a.execute(),
         }
     }
 }
@@ -80,6 +83,22 @@ impl StudyArgs {
     /// Writes the report files and prints the Markdown report.
     pub fn execute(&self) -> Result<(), ReportError> {
         print!("{}", crate::study::write_report(&self.dir)?);
+        Ok(())
+    }
+}
+
+/// `tune`: the report of a settings sweep.
+#[derive(Debug, clap::Args)]
+pub struct TuneArgs {
+    /// The sweep directory written by scripts/tune.sh.
+    #[arg(long, value_name = "DIR")]
+    pub dir: PathBuf,
+}
+
+impl TuneArgs {
+    /// Writes the report files and prints the Markdown table.
+    pub fn execute(&self) -> Result<(), ReportError> {
+        print!("{}", crate::tune::write_report(&self.dir)?);
         Ok(())
     }
 }

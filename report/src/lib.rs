@@ -8,6 +8,7 @@
 //! - [`study`]: the report of the study reproduction (`scripts/experiments.sh`).
 //! - [`scaling`]: the report of an actor-count sweep (`scripts/scale_actors.sh`).
 //! - [`soak`]: the report of a soak under kills (`scripts/soak.sh`).
+//! - [`tune`]: the report of a settings sweep by time-to-solve (`scripts/tune.sh`).
 //! - [`stats`]: IQM, bootstrap confidence intervals, probability of improvement.
 //! - [`record`]: a greedy episode of a policy network as an animated GIF.
 //! - [`cli`]: the report commands, shared by the `report` binary and `learner`'s aliases.
@@ -23,3 +24,4 @@ pub mod scaling;
 pub mod soak;
 pub mod stats;
 pub mod study;
+pub mod tune;

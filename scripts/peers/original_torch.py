@@ -9,9 +9,10 @@ clamped to [-1, 1]; replay buffer of 5000, batch 256, one update per env step on
 the buffer holds a batch; gamma 0.99; constant epsilon 0.09; target network copied
 every 10 episodes; the 500-step truncation treated as terminal, as the study did.
 
-Same solve criterion as our learner's --until-solved: every 2500 env steps a greedy
-evaluation of 20 episodes, solved at the first with mean return >= 475. Wall-clock
-time counts training and evaluation.
+Same solve criterion as our learner's --until-solved: every --eval-every env steps
+(2500) a greedy evaluation of 20 episodes, solved at the first with mean return >= 475.
+solved_at_s and s_per_update count training time only: the greedy evaluations (on
+this thread) are timed and taken out, as ours run beside training.
 
 Usage:
     python3 -m venv .venv && .venv/bin/pip install torch gymnasium numpy
@@ -90,6 +91,7 @@ def run(seed, episodes, max_steps, eval_every):
     buf = collections.deque(maxlen=BUFFER)
     steps = updates = 0
     solved = None
+    eval_s = 0.0
     t0 = time.perf_counter()
     for ep in range(episodes):
         s, _ = env.reset(seed=seed * 100_000 + ep)
@@ -125,18 +127,21 @@ def run(seed, episodes, max_steps, eval_every):
                 opt.step()
                 updates += 1
             if eval_every and steps % eval_every == 0 and solved is None:
-                if greedy_mean(online, 20, 10_000 * seed + steps) >= 475.0:
-                    solved = (time.perf_counter() - t0, steps)
+                e0 = time.perf_counter()
+                passed = greedy_mean(online, 20, 10_000 * seed + steps) >= 475.0
+                eval_s += time.perf_counter() - e0
+                if passed:
+                    solved = (time.perf_counter() - t0 - eval_s, steps)
             if steps >= max_steps:
                 break
         if (ep + 1) % TARGET_EVERY == 0:
             target.load_state_dict(online.state_dict())
         if steps >= max_steps or solved is not None:
             break
-    wall = time.perf_counter() - t0
+    wall = time.perf_counter() - t0 - eval_s
     return {
         "peer": "original-torch", "seed": seed, "episodes": ep + 1, "env_steps": steps, "updates": updates,
-        "wall_s": round(wall, 2), "s_per_update": wall / max(updates, 1),
+        "wall_s": round(wall, 2), "eval_s": round(eval_s, 2), "s_per_update": wall / max(updates, 1),
         "solved_at_s": None if solved is None else round(solved[0], 2),
         "solved_at_env_steps": None if solved is None else solved[1],
         "eval_mean_return": greedy_mean(online, 20, 777_000 + seed),

@@ -1,15 +1,18 @@
 #!/usr/bin/env python3
 """Time-to-solve of Stable-Baselines3 DQN on CartPole-v1 with rl-zoo's hyperparameters.
 
-Same criterion as our learner's --until-solved: every 2500 env steps a greedy
-evaluation of 20 episodes; solved at the first whose mean return is >= 475.
-Wall-clock time counts training and evaluation, from the start of `learn`.
+Same criterion as our learner's --until-solved: every --eval-every env steps (1000)
+a greedy evaluation of 20 episodes; solved at the first whose mean return is >= 475.
+solved_at_s is training time only: wall-clock time from the start of `learn` minus
+the time spent in the greedy evaluations (SB3 runs them on its training thread; ours
+run beside training), so both sides are credited the same way. eval_s reports what
+was taken out.
 
 Usage:
     python3 -m venv .venv && .venv/bin/pip install stable-baselines3 gymnasium
-    .venv/bin/python scripts/peers/sb3_dqn.py --seeds 1 2 3 4 5 [--threads 2] [--max-steps 100000]
+    .venv/bin/python scripts/peers/sb3_dqn.py --seeds 1 2 3 4 5 [--threads 2] [--max-steps 100000] [--eval-every 1000]
 
-Prints one JSON line per seed: solved_at_s, solved_at_env_steps (null if never).
+Prints one JSON line per seed: solved_at_s, solved_at_env_steps (null if never), eval_s, wall_s.
 """
 import argparse
 import json
@@ -58,6 +61,7 @@ class SolveCallback(BaseCallback):
         self.start = None
         self.solved = None
         self.k = 0
+        self.eval_s = 0.0
 
     def _on_training_start(self):
         self.start = time.perf_counter()
@@ -66,9 +70,11 @@ class SolveCallback(BaseCallback):
         if self.num_timesteps % self.every != 0:
             return True
         self.k += 1
+        t0 = time.perf_counter()
         mean = greedy_mean(self.model, self.episodes, 10_000 * self.seed + 100 * self.k)
+        self.eval_s += time.perf_counter() - t0
         if mean >= self.threshold:
-            self.solved = (time.perf_counter() - self.start, self.num_timesteps, mean)
+            self.solved = (time.perf_counter() - self.start - self.eval_s, self.num_timesteps, mean)
             return False
         return True
 
@@ -78,14 +84,16 @@ def main():
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--max-steps", type=int, default=100_000)
+    ap.add_argument("--eval-every", type=int, default=1000)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     for seed in args.seeds:
         model = DQN("MlpPolicy", "CartPole-v1", seed=seed, verbose=0, device="cpu", **ZOO)
-        cb = SolveCallback(2500, 20, 475.0, seed)
+        cb = SolveCallback(args.eval_every, 20, 475.0, seed)
         t0 = time.perf_counter()
         model.learn(total_timesteps=args.max_steps, callback=cb)
         out = {"peer": "sb3-dqn-rlzoo", "seed": seed, "wall_s": round(time.perf_counter() - t0, 2),
+               "eval_s": round(cb.eval_s, 2), "env_steps": int(model.num_timesteps),
                "solved_at_s": None, "solved_at_env_steps": None}
         if cb.solved:
             out.update(solved_at_s=round(cb.solved[0], 2), solved_at_env_steps=cb.solved[1])

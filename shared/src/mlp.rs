@@ -17,6 +17,14 @@
 //! nalgebra sees it as an `n_in × B` column-major matrix. Outputs come back the same
 //! way (`n_out × B`). Hidden layers use ReLU; the last layer is linear.
 //!
+//! # Dueling head
+//! A [`Layout::with_dueling`] network (Wang et al. 2016) has one more output unit in
+//! its last affine layer: `[V, A_0, …, A_{n−1}]` from the last hidden layer, and its
+//! outputs are `Q_j = V + A_j − mean_k A_k`. The extra unit is one more row of the
+//! last layer's `W` and `b`, so the parameters stay one flat buffer of the same
+//! shape rules (broadcast and checkpoints need nothing else); the fingerprint tells a
+//! dueling layout from a plain one of the same sizes.
+//!
 //! The large products go through nalgebra's `gemm`, which hands dynamic `f32`
 //! matrices to `matrixmultiply::sgemm` (strided, so transposes are free views).
 
@@ -50,6 +58,9 @@ pub enum MlpError {
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Layout {
     sizes: Vec<usize>,
+    /// Dueling head: the last affine layer has `output + 1` units (V, then A).
+    #[serde(default)]
+    dueling: bool,
 }
 
 /// Where one layer's parameters sit in the flat buffer.
@@ -80,13 +91,37 @@ impl Layout {
         if sizes.len() < 2 || sizes.contains(&0) {
             return Err(MlpError::InvalidLayout(sizes));
         }
-        // Every count derived from the sizes (parameters, their bytes) must be
-        // computable without overflow: `num_params` and friends use plain arithmetic.
-        let params = sizes.windows(2).try_fold(0usize, |n, w| n.checked_add(w[0].checked_add(1)?.checked_mul(w[1])?));
+        Self { sizes, dueling: false }.checked()
+    }
+
+    /// The same sizes with a dueling head (`true`) or a plain linear one.
+    pub fn with_dueling(mut self, dueling: bool) -> Result<Self, MlpError> {
+        self.dueling = dueling;
+        self.checked()
+    }
+
+    /// Whether the network has a dueling head.
+    pub fn is_dueling(&self) -> bool {
+        self.dueling
+    }
+
+    /// Every count derived from the widths (parameters, their bytes) must be
+    /// computable without overflow: `num_params` and friends use plain arithmetic.
+    fn checked(self) -> Result<Self, MlpError> {
+        let params = (0..self.num_layers())
+            .try_fold(0usize, |n, l| n.checked_add(self.width(l).checked_add(1)?.checked_mul(self.width(l + 1))?));
         if params.and_then(|p| p.checked_mul(std::mem::size_of::<f32>())).is_none_or(|b| b > isize::MAX as usize) {
-            return Err(MlpError::TooLarge(sizes));
+            return Err(MlpError::TooLarge(self.sizes));
         }
-        Ok(Self { sizes })
+        Ok(self)
+    }
+
+    /// Units of activation `k` (0 the input): the sizes, except that a dueling head's
+    /// last affine layer has one more unit than the network has outputs.
+    fn width(&self, k: usize) -> usize {
+        let last = self.sizes.len() - 1;
+        // Saturating: `checked` calls this before it knows the widths fit.
+        self.sizes[k].saturating_add(usize::from(self.dueling && k == last))
     }
 
     /// All sizes, input first.
@@ -111,29 +146,31 @@ impl Layout {
 
     /// Widest layer (input included), for scratch buffers.
     pub fn max_width(&self) -> usize {
-        self.sizes.iter().copied().max().unwrap_or(0)
+        (0..self.sizes.len()).map(|k| self.width(k)).max().unwrap_or(0)
     }
 
     /// Where layer `l`'s weights and biases are.
     pub fn span(&self, l: usize) -> LayerSpan {
         let mut off = 0;
         for k in 0..l {
-            off += (self.sizes[k] + 1) * self.sizes[k + 1];
+            off += (self.width(k) + 1) * self.width(k + 1);
         }
-        let (n_in, n_out) = (self.sizes[l], self.sizes[l + 1]);
+        let (n_in, n_out) = (self.width(l), self.width(l + 1));
         LayerSpan { n_in, n_out, w: off, b: off + n_in * n_out }
     }
 
     /// Total number of parameters.
     pub fn num_params(&self) -> usize {
-        self.sizes.windows(2).map(|w| (w[0] + 1) * w[1]).sum()
+        (0..self.num_layers()).map(|l| (self.width(l) + 1) * self.width(l + 1)).sum()
     }
 
-    /// A stable 64-bit fingerprint of the sizes (FNV-1a), sent with weights and
-    /// stored in checkpoints so mismatched layouts are refused.
+    /// A stable 64-bit fingerprint of the sizes and the head (FNV-1a), sent with
+    /// weights and stored in checkpoints so mismatched layouts are refused. A plain
+    /// layout's is that of its sizes alone (as before dueling heads existed).
     pub fn fingerprint(&self) -> u64 {
         let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-        for &s in &self.sizes {
+        let marker = self.dueling.then_some(u64::MAX as usize);
+        for &s in self.sizes.iter().chain(&marker) {
             for byte in (s as u64).to_le_bytes() {
                 h ^= u64::from(byte);
                 h = h.wrapping_mul(0x0000_0100_0000_01b3);
@@ -146,7 +183,11 @@ impl Layout {
 impl std::fmt::Display for Layout {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let parts: Vec<String> = self.sizes.iter().map(|s| s.to_string()).collect();
-        f.write_str(&parts.join("-"))
+        f.write_str(&parts.join("-"))?;
+        if self.dueling {
+            f.write_str(" (dueling)")?;
+        }
+        Ok(())
     }
 }
 
@@ -159,21 +200,28 @@ pub struct Workspace {
     acts: Vec<Vec<f32>>,
     delta: Vec<f32>,
     delta_prev: Vec<f32>,
+    /// A dueling head's Q-values (`acts` last holds its V and A); empty otherwise.
+    q: Vec<f32>,
 }
 
 impl Workspace {
     fn prepare(&mut self, layout: &Layout, batch: usize) {
-        if self.batch == batch && self.acts.len() == layout.sizes.len() {
+        let widths = (0..layout.sizes.len()).map(|k| layout.width(k));
+        if self.batch == batch && self.acts.iter().map(Vec::len).eq(widths.clone().map(|w| w * batch)) {
             return;
         }
         self.batch = batch;
-        self.acts = layout.sizes.iter().map(|&s| vec![0.0; s * batch]).collect();
+        self.acts = widths.map(|w| vec![0.0; w * batch]).collect();
         self.delta = vec![0.0; layout.max_width() * batch];
         self.delta_prev = vec![0.0; layout.max_width() * batch];
+        self.q = if layout.dueling { vec![0.0; layout.output() * batch] } else { Vec::new() };
     }
 
     /// The last forward pass's outputs (`n_out × batch`, sample after sample).
     pub fn output(&self) -> &[f32] {
+        if !self.q.is_empty() {
+            return &self.q;
+        }
         self.acts.last().map(Vec::as_slice).unwrap_or(&[])
     }
 }
@@ -319,6 +367,17 @@ impl Mlp {
                 z.apply(|v| *v = v.max(0.0));
             }
         }
+        if self.layout.dueling {
+            // Q_j = V + A_j − mean(A), per sample.
+            let na = self.layout.output();
+            let raw = &ws.acts[last + 1];
+            for (q, va) in ws.q.chunks_exact_mut(na).zip(raw.chunks_exact(na + 1)) {
+                let mean_a = va[1..].iter().sum::<f32>() / na as f32;
+                for (qj, aj) in q.iter_mut().zip(&va[1..]) {
+                    *qj = va[0] + aj - mean_a;
+                }
+            }
+        }
         ws.output()
     }
 
@@ -332,7 +391,19 @@ impl Mlp {
         let batch = ws.batch;
         assert_eq!(d_out.len(), batch * self.layout.output(), "backward: d_out length");
         assert_eq!(grad.len(), self.params.len(), "backward: grad length");
-        ws.delta[..d_out.len()].copy_from_slice(d_out);
+        if self.layout.dueling {
+            // Through the aggregation: ∂/∂V = Σ_j ∂/∂Q_j, ∂/∂A_k = ∂/∂Q_k − mean_j ∂/∂Q_j.
+            let na = self.layout.output();
+            for (raw, dq) in ws.delta.chunks_exact_mut(na + 1).zip(d_out.chunks_exact(na)) {
+                let sum: f32 = dq.iter().sum();
+                raw[0] = sum;
+                for (r, g) in raw[1..].iter_mut().zip(dq) {
+                    *r = g - sum / na as f32;
+                }
+            }
+        } else {
+            ws.delta[..d_out.len()].copy_from_slice(d_out);
+        }
         for l in (0..self.layout.num_layers()).rev() {
             let s = self.layout.span(l);
             let dz = DMatrixView::from_slice(&ws.delta[..s.n_out * batch], s.n_out, batch);
@@ -475,6 +546,42 @@ mod tests {
             }
         }
         assert!(checked as f64 >= 0.99 * net.params().len() as f64, "{checked}/{}", net.params().len());
+    }
+
+    /// The dueling head: one more unit in the last layer, Q = V + A − mean(A) (by
+    /// hand from the raw outputs), gradients by finite differences, a fingerprint and
+    /// parameter count of its own.
+    #[test]
+    fn dueling_head_aggregates_and_its_gradient_matches_finite_differences() {
+        let plain = Layout::new(6, &[8, 7], 3).unwrap();
+        let layout = plain.clone().with_dueling(true).unwrap();
+        assert!(layout.is_dueling() && !plain.is_dueling());
+        assert_eq!(layout.num_params(), plain.num_params() + 7 + 1);
+        assert_eq!(layout.span(2).n_out, 4);
+        assert_eq!(layout.output(), 3);
+        assert_ne!(layout.fingerprint(), plain.fingerprint());
+        assert_eq!(plain.clone().with_dueling(false).unwrap().fingerprint(), plain.fingerprint());
+        assert_eq!(layout.to_string(), "6-8-7-3 (dueling)");
+        let mut net = Mlp::new(layout, &mut StdRng::seed_from_u64(5));
+        let x: Vec<f32> = (0..12).map(|k| (k as f32 * 0.37).sin()).collect();
+        let mut ws = Workspace::default();
+        let q = net.forward(&x, 2, &mut ws).to_vec();
+        assert_eq!(q.len(), 6);
+        for b in 0..2 {
+            let raw = &ws.acts[3][b * 4..(b + 1) * 4];
+            let mean_a = (raw[1] + raw[2] + raw[3]) / 3.0;
+            for j in 0..3 {
+                assert!((q[b * 3 + j] - (raw[0] + raw[1 + j] - mean_a)).abs() < 1e-6);
+            }
+            // The advantages enter with mean zero: mean_j Q_j = V.
+            assert!(((q[b * 3] + q[b * 3 + 1] + q[b * 3 + 2]) / 3.0 - raw[0]).abs() < 1e-5);
+        }
+        // A batch-1 forward (the acting path) agrees with the batched one.
+        let one = net.forward(&x[6..], 1, &mut Workspace::default()).to_vec();
+        assert!(one.iter().zip(&q[3..]).all(|(a, b)| (a - b).abs() < 1e-5));
+        for batch in [11, 3] {
+            check_gradients(&mut net, batch);
+        }
     }
 
     #[test]

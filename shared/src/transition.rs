@@ -34,8 +34,12 @@ pub struct Transition {
     pub terminated: u8,
     /// 1 if the episode hit the time limit (bootstrap from `next_state`), else 0.
     pub truncated: u8,
-    /// Padding to a multiple of 8 bytes; always 0.
-    pub _pad: [u8; 5],
+    /// Padding; always 0.
+    pub _pad: u8,
+    /// Replay priority the actor computed for this step (`--per-init actor`): its own
+    /// network's one-step |TD error| `|r + γ·max_a Q(s′, a) − Q(s, a)|`; 0 when the
+    /// learner assigns priorities itself.
+    pub priority: f32,
 }
 
 const _: () = assert!(std::mem::size_of::<Transition>() == 72);

@@ -23,8 +23,10 @@ fn transitions_from_every_actor_arrive_and_accounting_is_exact() {
     let dir = TempDir::new("mp");
     let run_id = unique_run_id("mp");
     let out = dir.join("run");
-    let learner =
-        Proc::spawn("learner", &learner_args(&run_id, &out, "3", &["--env-steps", "6000", "--eval-every", "0"]));
+    let learner = Proc::spawn(
+        "learner",
+        &learner_args(&run_id, &out, "3", &["--env-steps", "6000", "--eval-every", "0", "--n-step", "1"]),
+    );
     let actors: Vec<Proc> =
         (0..3).map(|i| Proc::spawn("actor", &["--run-id", &run_id, "--index", &i.to_string()])).collect();
     let (status, _) = learner.wait(T);
@@ -74,6 +76,41 @@ fn transitions_from_every_actor_arrive_and_accounting_is_exact() {
     // The replay ratio (1 update per step once 1000 transitions are stored) is exact.
     let updates = summary["updates"].as_u64().unwrap();
     assert_eq!(updates, received - 999, "{updates} updates for {received} transitions");
+}
+
+/// Ape-X over shared memory: the actors compute priorities (the wire config tells
+/// them to, with γ), the learner takes every transition (none malformed), builds
+/// 3-step returns per actor stream and trains a dueling network with prioritized
+/// replay; the replay ratio holds for what the windows have completed.
+#[test]
+fn an_apex_run_over_shared_memory_trains_on_actor_priorities() {
+    let dir = TempDir::new("apex");
+    let run_id = unique_run_id("apex");
+    let out = dir.join("run");
+    let apex =
+        ["--env-steps", "5000", "--eval-every", "0", "--per", "--per-init", "actor", "--n-step", "3", "--dueling"];
+    let learner = Proc::spawn("learner", &learner_args(&run_id, &out, "2", &apex));
+    let actors: Vec<Proc> =
+        (0..2).map(|i| Proc::spawn("actor", &["--run-id", &run_id, "--index", &i.to_string()])).collect();
+    let (status, _) = learner.wait(T);
+    assert!(status.success(), "learner failed");
+    for a in actors {
+        let (status, _) = a.wait(Duration::from_secs(10));
+        assert!(status.success(), "actor failed");
+    }
+    let summary = read_json(&Path::new(&out).join("summary.json"));
+    assert_eq!((summary["malformed_batches"].as_u64(), summary["malformed_transitions"].as_u64()), (Some(0), Some(0)));
+    assert_eq!(
+        (summary["per"].as_bool(), summary["n_step"].as_u64(), summary["dueling"].as_bool()),
+        (Some(true), Some(3), Some(true))
+    );
+    let received = summary["transitions_received"].as_u64().unwrap();
+    let updates = summary["updates"].as_u64().unwrap();
+    // Each actor's window holds back at most 2 steps; training starts at the 1000th stored.
+    assert!((received - 999 - 4..=received - 999).contains(&updates), "{updates} updates for {received} received");
+    let ck = Path::new(&out).join("checkpoint.bin");
+    let res = integration_tests::run("learner", &["eval", "--checkpoint", ck.to_str().unwrap(), "--episodes", "2"]);
+    assert!(res.status.success(), "{}", String::from_utf8_lossy(&res.stderr));
 }
 
 #[test]
@@ -402,7 +439,19 @@ fn no_replay_trains_on_every_received_transition_once() {
     let dir = TempDir::new("no-replay");
     let run_id = unique_run_id("no-replay");
     let out = dir.join("run");
-    let extra = ["--no-replay", "--batch", "20", "--send-batch", "16", "--env-steps", "4000", "--eval-every", "0"];
+    let extra = [
+        "--no-replay",
+        "--batch",
+        "20",
+        "--send-batch",
+        "16",
+        "--env-steps",
+        "4000",
+        "--eval-every",
+        "0",
+        "--n-step",
+        "1",
+    ];
     // The actors first: they wait for the learner, so both join at its first round of
     // serving late joiners. Started after it, one could join only after a run this
     // short was over (seen once in CI under load: it then timed out waiting for weights).

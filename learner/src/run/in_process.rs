@@ -150,8 +150,10 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
     let evals = EvalLog::create(&evals_path, cfg.run.solve_return).map_err(io_err(&evals_path))?;
 
     let online = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(seed_for(seed, Stream::LearnerInit)));
-    let actor = Actor::new(0, seed, frames, online.clone(), schedule);
-    let learner = DqnLearner::new(&cfg.dqn, frames, online, seed_for(seed, Stream::ReplaySampling));
+    let mut actor = Actor::new(0, seed, frames, online.clone(), schedule);
+    actor.set_priorities(cfg.dqn.priority.actor_priorities().then_some(cfg.dqn.gamma));
+    let learner = DqnLearner::new(&cfg.dqn, frames, online, seed_for(seed, Stream::ReplaySampling))
+        .with_beta_budget(cfg.run.env_step_limit().unwrap_or(100_000));
     let evaluator = Evaluator::inline(layout, frames, cfg.run.eval_episodes, seed, 0);
     let start = Start { learner, evals, evaluator, prior: RunProgress::default() };
     let opts = Options { show_progress, collect_only: false };

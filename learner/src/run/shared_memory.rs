@@ -66,10 +66,16 @@ pub fn wire_config(cfg: &TrainConfig, dist: &DistributedConfig, layout: &Layout)
     let (kind, eps) = if cfg.exploration.epsilon_apex {
         (schedule_kind::APEX, [APEX_BASE, APEX_ALPHA, 0.0])
     } else {
+        // A decay counts the env steps of all actors together, as a one-process run
+        // (and Stable-Baselines3) counts them: each of N actors decays over 1/N of
+        // the steps on its own clock, so adding actors does not stretch exploration.
+        let n = f64::from(dist.actors.max(1));
         match cfg.exploration.schedule()? {
             EpsilonSchedule::Constant { epsilon } => (schedule_kind::CONSTANT, [epsilon, 0.0, 0.0]),
-            EpsilonSchedule::Exponential { start, end, decay } => (schedule_kind::EXPONENTIAL, [start, end, decay]),
-            EpsilonSchedule::Linear { start, end, duration } => (schedule_kind::LINEAR, [start, end, duration as f64]),
+            EpsilonSchedule::Exponential { start, end, decay } => (schedule_kind::EXPONENTIAL, [start, end, decay / n]),
+            EpsilonSchedule::Linear { start, end, duration } => {
+                (schedule_kind::LINEAR, [start, end, (duration as f64 / n).ceil()])
+            }
         }
     };
     Ok(WireConfig {
@@ -84,6 +90,9 @@ pub fn wire_config(cfg: &TrainConfig, dist: &DistributedConfig, layout: &Layout)
         send_batch: dist.send_batch,
         eps,
         window: dist.actor_window(),
+        dueling: u32::from(layout.is_dueling()),
+        actor_priorities: u32::from(cfg.dqn.priority.actor_priorities()),
+        gamma: f64::from(cfg.dqn.gamma),
     })
 }
 
@@ -292,7 +301,8 @@ pub fn run_learner(
     let wire = wire_config(cfg, dist, &layout)?;
     std::fs::create_dir_all(out).map_err(io_err(out))?;
     let online = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(seed_for(seed, Stream::LearnerInit)));
-    let mut learner = DqnLearner::new(&cfg.dqn, frames, online, seed_for(seed, Stream::ReplaySampling));
+    let mut learner = DqnLearner::new(&cfg.dqn, frames, online, seed_for(seed, Stream::ReplaySampling))
+        .with_beta_budget(cfg.run.env_step_limit().unwrap_or(100_000));
     let names = Names::new(run_id)?;
     // An actor blocked for credit sends its partial batch, so a window can span more
     // samples than window / send batch; never more than one per transition.
@@ -375,9 +385,9 @@ fn open_logs(
     {
         {
             if ck.fingerprint != layout.fingerprint() {
+                let theirs = ck.layout().map_or_else(|_| format!("{:?}", ck.sizes), |l| l.to_string());
                 return Err(RunError::Resume(format!(
-                    "the checkpoint's network is {:?}, the run's config gives {layout}",
-                    ck.sizes
+                    "the checkpoint's network is {theirs}, the run's config gives {layout}"
                 )));
             }
             let episodes = ck.learner.episodes;

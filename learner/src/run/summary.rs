@@ -68,6 +68,12 @@ pub struct Summary {
     pub mode: &'static str,
     /// `dqn` or `ddqn`.
     pub algo: Algo,
+    /// Prioritized replay ran (`--per`).
+    pub per: bool,
+    /// The n-step return length (`--n-step`; 1: one-step targets).
+    pub n_step: usize,
+    /// The network had a dueling head (`--dueling`).
+    pub dueling: bool,
     /// Actor count (1 inline).
     pub actors: u32,
     /// Run seed.

@@ -285,6 +285,9 @@ impl<E: Experience> Loop<'_, E> {
         Summary {
             mode: part.mode,
             algo: self.cfg.dqn.algo,
+            per: self.cfg.dqn.priority.per,
+            n_step: self.cfg.dqn.n_step,
+            dueling: self.cfg.network.dueling,
             actors: part.actors,
             seed: self.cfg.run.seed,
             episodes: l.episodes(),

@@ -3,7 +3,7 @@
 use clap::{Args, ValueEnum};
 use serde::{Deserialize, Serialize};
 
-use super::{invalid, ConfigError};
+use super::{invalid, ConfigError, PriorityConfig};
 use crate::optim::OptimizerSpec;
 
 /// DQN or Double DQN.
@@ -59,7 +59,7 @@ pub struct DqnConfig {
     /// Learner updates per received env step (the original: 1).
     #[arg(long, default_value_t = 1.0)]
     pub updates_per_step: f64,
-    /// Copy the online network into the target every N updates [default: 500].
+    /// Copy the online network into the target every N updates [default: 250].
     #[arg(long, value_name = "N", conflicts_with = "target_update_episodes")]
     pub target_update_steps: Option<u64>,
     /// Copy the online network into the target every N finished episodes (the original: 10).
@@ -86,13 +86,33 @@ pub struct DqnConfig {
     #[arg(long, value_enum, default_value_t = OptimizerKind::Adam)]
     pub optimizer: OptimizerKind,
     /// Learning rate (the original: 0.01 with RMSprop).
-    #[arg(long, default_value_t = 1e-3)]
+    #[arg(long, default_value_t = 2e-3)]
     pub lr: f32,
     /// Threads for one update: the batch is split between them and the gradients summed.
     /// Results are reproducible for a given thread count.
     #[arg(long, default_value_t = 1, value_name = "N")]
     pub learner_threads: usize,
+    /// n-step returns: bootstrap from the state N steps on with γ^N, the rewards between
+    /// summed (cut at an episode's end), built per actor stream in the learner (the
+    /// original: 1).
+    #[arg(long, default_value_t = 5, value_name = "N")]
+    #[serde(default = "one")]
+    pub n_step: usize,
+    /// Prioritized replay.
+    #[command(flatten)]
+    #[serde(default)]
+    pub priority: PriorityConfig,
 }
+
+fn one() -> usize {
+    1
+}
+
+/// Target refresh period in updates when no target flag is given.
+pub const DEFAULT_TARGET_UPDATE_STEPS: u64 = 250;
+
+/// Longest n-step window (`--n-step`): CartPole's episodes are at most 500 steps.
+pub const MAX_N_STEP: usize = 500;
 
 /// When a target network is refreshed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -120,7 +140,7 @@ impl DqnConfig {
         match (self.no_target, self.target_update_episodes, self.target_update_steps) {
             (true, _, _) => TargetUpdate::None,
             (false, Some(n), _) => TargetUpdate::Episodes(n),
-            (false, None, n) => TargetUpdate::Updates(n.unwrap_or(500)),
+            (false, None, n) => TargetUpdate::Updates(n.unwrap_or(DEFAULT_TARGET_UPDATE_STEPS)),
         }
     }
 
@@ -156,6 +176,12 @@ impl DqnConfig {
         if self.grad_clamp.is_nan() || self.grad_clamp < 0.0 {
             return Err(invalid("--grad-clamp", self.grad_clamp, "C >= 0 (0 disables)"));
         }
-        Ok(())
+        if !(1..=MAX_N_STEP).contains(&self.n_step) {
+            return Err(invalid("--n-step", self.n_step, format!("N in 1..={MAX_N_STEP}")));
+        }
+        if self.priority.per && self.no_replay {
+            return Err(invalid("--per", "with --no-replay", "a replay buffer to prioritize (drop one of them)"));
+        }
+        self.priority.validate()
     }
 }

@@ -15,10 +15,12 @@ pub struct ExplorationConfig {
     /// Ape-X per-actor constant ε_i = 0.4^(1 + 7·i/(N−1)) over the N actors (multi-process runs).
     #[arg(long, conflicts_with_all = ["epsilon_decay", "epsilon_linear"])]
     pub epsilon_apex: bool,
-    /// Exponential decay END + (START−END)·exp(−steps/DECAY), the original's "dynamic ε" (steps counted per actor).
+    /// Exponential decay END + (START−END)·exp(−steps/DECAY), the original's "dynamic ε"
+    /// (steps of all actors together: each of N actors decays with DECAY/N of its own).
     #[arg(long, value_name = "START,END,DECAY", value_delimiter = ',', conflicts_with = "epsilon_linear")]
     pub epsilon_decay: Option<Vec<f64>>,
-    /// Linear decay from START to END over STEPS env steps, then flat [default: 1.0,0.05,10000].
+    /// Linear decay from START to END over STEPS env steps of all actors together (each of
+    /// N actors over STEPS/N of its own), then flat [default: 1.0,0.05,10000].
     #[arg(long, value_name = "START,END,STEPS", value_delimiter = ',')]
     pub epsilon_linear: Option<Vec<f64>>,
 }

@@ -9,17 +9,19 @@
 
 //!
 //! One struct per concern, each in its own file: [`network`], [`exploration`],
-//! [`dqn`], [`run`]; this file has [`TrainConfig`] (all of them, plus the preset),
+//! [`dqn`] (with [`priority`]), [`run`]; this file has [`TrainConfig`] (all of them, plus the preset),
 //! [`ConfigError`] and the duration check every binary uses.
 
 mod dqn;
 mod exploration;
 mod network;
+mod priority;
 mod run;
 
 pub use dqn::{Algo, DqnConfig, LossKind, OptimizerKind, TargetUpdate};
 pub use exploration::{ExplorationConfig, APEX_ALPHA, APEX_BASE};
 pub use network::NetworkConfig;
+pub use priority::{PerInit, PriorityConfig};
 pub use run::RunConfig;
 
 use clap::parser::ValueSource;
@@ -70,7 +72,8 @@ pub fn positive_seconds(flag: &'static str, s: f64) -> Result<std::time::Duratio
 pub enum Preset {
     /// The original study: 4 frames, 5×200 hidden, RMSprop lr 0.01, sum-of-squares loss,
     /// clamp 1, batch 256, γ 0.99, buffer 5000, ε 0.09, target every 10 episodes,
-    /// 200 episodes, DQN, truncation treated as terminal.
+    /// 200 episodes, DQN, truncation treated as terminal, one-step targets, a plain
+    /// linear head.
     Original,
 }
 
@@ -117,6 +120,9 @@ impl TrainConfig {
         if unset("frames") {
             self.network.frames = 4;
         }
+        if unset("dueling") {
+            self.network.dueling = false;
+        }
         if !explored {
             self.exploration.epsilon = Some(0.09);
         }
@@ -150,6 +156,9 @@ impl TrainConfig {
         }
         if unset("lr") {
             d.lr = 0.01;
+        }
+        if unset("n_step") {
+            d.n_step = 1;
         }
         if unset("episodes") && unset("env_steps") && unset("max_seconds") {
             self.run.episodes = Some(200);
@@ -217,8 +226,15 @@ mod tests {
         assert_eq!(c.dqn.optimizer_spec(), OptimizerSpec::rmsprop(0.01));
         assert_eq!((c.dqn.loss, c.dqn.grad_clamp, c.dqn.algo), (LossKind::SumSquares, 1.0, Algo::Dqn));
         assert!(c.dqn.truncation_as_terminal);
+        assert_eq!((c.dqn.n_step, c.network.dueling, c.dqn.priority.per), (1, false, false));
         assert_eq!(c.run.episodes, Some(200));
         assert_eq!(c.run.env_step_limit(), None);
+        // Without the preset: the tuned defaults (docs/apex.md).
+        let d = parse(&[]).unwrap();
+        assert_eq!((d.dqn.n_step, d.network.dueling, d.dqn.target_update()), (5, true, TargetUpdate::Updates(250)));
+        assert!(d.network.layout().unwrap().is_dueling());
+        assert!(!parse(&["--dueling=false"]).unwrap().network.dueling);
+        assert!(parse(&["--preset", "original", "--dueling"]).unwrap().network.dueling);
     }
 
     #[test]

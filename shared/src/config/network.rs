@@ -16,6 +16,12 @@ pub struct NetworkConfig {
     /// Past states stacked into one observation (k; input width 4·k). The original: 4.
     #[arg(long, default_value_t = 1, value_name = "K")]
     pub frames: usize,
+    /// Dueling head (Wang et al. 2016): Q = V + A − mean(A) from the last hidden layer;
+    /// `--dueling=false` for a plain linear head (the original's).
+    #[arg(long, action = clap::ArgAction::Set, num_args = 0..=1, require_equals = true,
+          default_missing_value = "true", default_value_t = true, value_name = "BOOL")]
+    #[serde(default)]
+    pub dueling: bool,
 }
 
 impl NetworkConfig {
@@ -24,7 +30,7 @@ impl NetworkConfig {
         let input = STATE_DIM
             .checked_mul(self.frames)
             .ok_or_else(|| invalid("--frames", self.frames, "K small enough that 4·K is a width"))?;
-        Layout::new(input, &self.hidden, NUM_ACTIONS).map_err(|e| match e {
+        Layout::new(input, &self.hidden, NUM_ACTIONS).and_then(|l| l.with_dueling(self.dueling)).map_err(|e| match e {
             crate::mlp::MlpError::TooLarge(_) if self.hidden.iter().all(|&w| w > 0) => {
                 invalid("--hidden", self.hidden_str(), "widths whose parameter count a computer can hold")
             }

@@ -38,8 +38,9 @@ pub struct RunConfig {
     /// Stop after S seconds of wall-clock time.
     #[arg(long, value_name = "S")]
     pub max_seconds: Option<f64>,
-    /// Run a greedy evaluation every N env steps (0: only at the end).
-    #[arg(long, default_value_t = 2500, value_name = "N")]
+    /// Run a greedy evaluation every N env steps (0: only at the end). Evaluations run
+    /// on their own thread beside training (inline runs: in the loop).
+    #[arg(long, default_value_t = 1000, value_name = "N")]
     pub eval_every: u64,
     /// Episodes per greedy evaluation.
     #[arg(long, default_value_t = 20, value_name = "N")]
