@@ -11,7 +11,8 @@ fn local_mode_reports_throughput() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["env_steps"], 3000);
-    assert_eq!(v["layout"], "8-64-64-2");
+    // The default network: a dueling head, as `learner train` uses.
+    assert_eq!(v["layout"], "8-64-64-2 (dueling)");
     assert!(v["episodes"].as_u64().unwrap() > 10);
     assert!(v["env_steps_per_s"].as_f64().unwrap() > 0.0);
 }

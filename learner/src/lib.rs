@@ -3,11 +3,10 @@
 //! The learning half of DQN and the training loop (inline or as the learner process).
 //! Reports (plots, study, scaling, GIFs) are the `report` crate's.
 //!
-//! - [`replay`]: [`replay::ReplayBuffer`], a fixed-capacity ring with uniform sampling.
-//! - [`nstep`]: [`nstep::NStep`], n-step returns over one actor's stream (not yet used
-//!   in training).
-//! - [`sum_tree`]: [`sum_tree::SumTree`], sum and min trees for prioritized replay (not
-//!   yet used in training).
+//! - [`replay`]: [`replay::ReplayBuffer`], a fixed-capacity ring, sampled uniformly or
+//!   by priority (`--per`), each slot with its bootstrap discount.
+//! - [`nstep`]: [`nstep::Streams`], n-step returns over each actor's stream (`--n-step`).
+//! - [`sum_tree`]: [`sum_tree::SumTree`], sum and min trees for prioritized replay.
 //! - [`ingest`]: [`ingest::Ingest`], rebuilding frame stacks from actors' single states.
 //! - [`targets`]: TD target, double-Q target and losses as pure functions.
 //! - [`dqn`]: [`dqn::DqnLearner`], observe → train_pending → update.
@@ -19,8 +18,9 @@
 //! - [`output`]: run directory files (config, metrics, summary), written safely.
 //! - [`progress`]: the progress display of a run.
 //!
-//! Data flow: `Transition` → `Ingest` (stack) → `ReplayBuffer` → `DqnLearner::update`
-//! → online parameters → the actor's policy.
+//! Data flow: `Transition` → `Ingest` (stack) → `Streams` (n-step) → `ReplayBuffer`
+//! → `DqnLearner::update` (priorities back into the buffer) → online parameters → the
+//! actor's policy.
 #![forbid(unsafe_code)]
 
 pub mod checkpoint;

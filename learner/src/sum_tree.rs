@@ -1,5 +1,5 @@
 //! Sum and min trees over the replay ring's slots: the data structure of proportional
-//! prioritized replay (Schaul et al. 2016), not yet wired into training.
+//! prioritized replay (Schaul et al. 2016), kept by [`crate::replay::ReplayBuffer`].
 //!
 //! Slot `i` holds a priority `p_i ≥ 0` (in PER, `(|δ| + ε)^α`). [`SumTree::find`]
 //! maps a mass in `[0, total)` to the slot whose prefix-sum interval holds it, so a

@@ -146,6 +146,9 @@ pub fn read_row(run: &Path, mode: &str, actors: u32) -> Result<Row, ReportError>
         .and_then(Value::as_array)
         .map(|a| a.iter().map(|x| x.to_string()).collect::<Vec<_>>().join("-"))
         .unwrap_or_else(|| "?".into());
+    // As `Layout`'s display: the head is not among the sizes.
+    let dueling = c.pointer("/train/network/dueling").and_then(Value::as_bool) == Some(true);
+    let layout = if dueling { format!("{layout} (dueling)") } else { layout };
     let replay_ratio_kept = if mode == "train" {
         let asked = num(&c, &cp, &["train", "dqn", "updates_per_step"])?;
         let starts = num(&c, &cp, &["train", "dqn", "learning_starts"])?;

@@ -195,6 +195,9 @@ fn train_script_resumes_a_finished_run_and_the_summary_covers_both_parts() {
         "4000",
         "--eval-every",
         "1000",
+        // One stored transition per env step, so updates count env steps exactly below.
+        "--n-step",
+        "1",
         "--checkpoint-replay",
         "--quiet",
         "--out",

@@ -79,6 +79,12 @@ fn metrics_rows(out: &str) -> usize {
     std::fs::read_to_string(Path::new(out).join("metrics.csv")).map_or(0, |t| t.lines().count().saturating_sub(1))
 }
 
+/// Env steps of the episodes in metrics.csv (the sum of their lengths).
+fn metrics_env_steps(out: &str) -> u64 {
+    let text = std::fs::read_to_string(Path::new(out).join("metrics.csv")).unwrap_or_default();
+    text.lines().skip(1).filter_map(|l| l.split(',').nth(4)?.parse::<u64>().ok()).sum()
+}
+
 const ENDPOINT: &str = "tcp/10.77.0.1:7447";
 
 #[test]
@@ -128,9 +134,11 @@ fn remote_actors_solve_cartpole_over_a_link_cut_for_5_s() {
         ],
     );
     let actors_err = stderr_of(&mut actors);
-    // Cut the link once training is under way.
+    // Cut the link once episodes come over it, and well before the first evaluation
+    // that could pass (at 2 500 env steps: 20 episodes of a still random policy are
+    // about 450): a run solved before the cut would show nothing.
     let start = Instant::now();
-    while metrics_rows(&out) < 100 {
+    while metrics_rows(&out) < 20 {
         if start.elapsed() > Duration::from_secs(90) || learner.try_wait().unwrap().is_some() {
             let _ = (learner.kill(), actors.kill());
             let (l, a) = (learner_err.join().unwrap(), actors_err.join().unwrap());
@@ -140,7 +148,7 @@ fn remote_actors_solve_cartpole_over_a_link_cut_for_5_s() {
     }
     let cut = two_hosts(&["cut", &hosts.0, "5"]);
     assert!(cut.status.success(), "cut: {}", String::from_utf8_lossy(&cut.stderr));
-    let rows_after_cut = metrics_rows(&out);
+    let steps_at_cut = metrics_env_steps(&out);
 
     let learner_status = wait_exit(&mut learner, Duration::from_secs(240));
     let actors_status = wait_exit(&mut actors, Duration::from_secs(30));
@@ -152,7 +160,11 @@ fn remote_actors_solve_cartpole_over_a_link_cut_for_5_s() {
     let summary = read_json(&Path::new(&out).join("summary.json"));
     assert_eq!(summary["stop_reason"], "solved", "{summary}");
     assert!(summary["solved_at_env_steps"].as_u64().is_some_and(|s| s <= 250_000), "{summary}");
-    assert!(metrics_rows(&out) > rows_after_cut + 50, "no training after the cut");
+    let steps = summary["env_steps"].as_u64().unwrap();
+    assert!(
+        steps >= steps_at_cut + 2000,
+        "no training after the cut: {steps_at_cut} env steps then, {steps} at the end"
+    );
     assert_eq!(summary["actors"], 2);
     assert_eq!(summary["actor_deaths"], 0, "{summary}");
 

@@ -271,7 +271,7 @@ mod tests {
     fn defaults_are_valid() {
         let c = parse(&[]).unwrap();
         assert_eq!(c.run.env_step_limit(), Some(100_000));
-        assert_eq!(c.dqn.target_update(), TargetUpdate::Updates(500));
+        assert_eq!(c.dqn.target_update(), TargetUpdate::Updates(250));
     }
 
     #[test]
