@@ -6,8 +6,11 @@
 //! uniform mass draws slot `i` with probability `p_i / total`;
 //! [`SumTree::sample_stratified`] draws a batch with one mass from each of `n` equal
 //! segments of `[0, total)`, as the paper does. [`SumTree::min`] is the smallest
-//! priority of the slots set (for the largest importance-sampling weight). Setting and
-//! finding are `O(log capacity)`, the total and the minimum `O(1)`.
+//! positive priority (for the largest importance-sampling weight; PER's priorities
+//! `(|δ| + ε)^α` are all positive). Setting and finding are `O(log capacity)`, the
+//! total and the minimum `O(1)`. The min tree has no leaf level of its own: its first
+//! level takes the minimum straight from the sum tree's leaves, which saves a cache
+//! miss per update at a million slots.
 
 use rand::Rng;
 
@@ -23,8 +26,18 @@ pub struct SumTree {
     /// Per level, leaves first: node `j` of level `l + 1` sums nodes
     /// `FANOUT·j .. FANOUT·(j + 1)` of level `l`; the last level is the root alone.
     sum: Vec<Vec<f64>>,
-    /// The same shape; a slot never set is +∞.
+    /// `min[l − 1]` is the shape of `sum[l]` (no leaf level): the smallest positive
+    /// priority below each node, +∞ if none.
     min: Vec<Vec<f64>>,
+}
+
+/// The smallest positive value of `leaves` (+∞ if none).
+fn min_positive(leaves: &[f64]) -> f64 {
+    leaves.iter().copied().filter(|&p| p > 0.0).fold(f64::INFINITY, f64::min)
+}
+
+fn min_of(nodes: &[f64]) -> f64 {
+    nodes.iter().copied().fold(f64::INFINITY, f64::min)
 }
 
 impl SumTree {
@@ -37,7 +50,7 @@ impl SumTree {
             widths.push(if above > 1 { above.next_multiple_of(FANOUT) } else { 1 });
         }
         let sum = widths.iter().map(|&w| vec![0.0; w]).collect();
-        let min = widths.iter().map(|&w| vec![f64::INFINITY; w]).collect();
+        let min = widths[1..].iter().map(|&w| vec![f64::INFINITY; w]).collect();
         Self { capacity, sum, min }
     }
 
@@ -51,17 +64,20 @@ impl SumTree {
         assert!(i < self.capacity, "slot {i} of a {}-slot tree", self.capacity);
         assert!(priority.is_finite() && priority >= 0.0, "priority {priority}");
         self.sum[0][i] = priority;
-        self.min[0][i] = priority;
         let mut j = i;
         for l in 1..self.sum.len() {
             j /= FANOUT;
-            let (below, above) = self.sum.split_at_mut(l);
-            let children = &below[l - 1][FANOUT * j..FANOUT * (j + 1)];
-            above[0][j] = children.iter().sum();
-            let (below, above) = self.min.split_at_mut(l);
-            let children = &below[l - 1][FANOUT * j..FANOUT * (j + 1)];
-            above[0][j] = children.iter().copied().fold(f64::INFINITY, f64::min);
+            self.refresh(l, j);
         }
+    }
+
+    /// Recomputes node `j` of level `l ≥ 1` (its sum and min) from its children.
+    fn refresh(&mut self, l: usize, j: usize) {
+        let children = FANOUT * j..FANOUT * (j + 1);
+        let (below, above) = self.sum.split_at_mut(l);
+        above[0][j] = below[l - 1][children.clone()].iter().sum();
+        let m = if l == 1 { min_positive(&below[0][children]) } else { min_of(&self.min[l - 2][children]) };
+        self.min[l - 1][j] = m;
     }
 
     /// Sets many slots' priorities (as [`Self::set`] each, in order), one tree level
@@ -73,7 +89,6 @@ impl SumTree {
             assert!(i < self.capacity, "slot {i} of a {}-slot tree", self.capacity);
             assert!(priority.is_finite() && priority >= 0.0, "priority {priority}");
             self.sum[0][i] = priority;
-            self.min[0][i] = priority;
             nodes.push(i);
         }
         for l in 1..self.sum.len() {
@@ -82,10 +97,7 @@ impl SumTree {
             // sorted, so near the root most of them are shared).
             nodes.dedup();
             for &j in &nodes {
-                let (below, above) = self.sum.split_at_mut(l);
-                above[0][j] = below[l - 1][FANOUT * j..FANOUT * (j + 1)].iter().sum();
-                let (below, above) = self.min.split_at_mut(l);
-                above[0][j] = below[l - 1][FANOUT * j..FANOUT * (j + 1)].iter().copied().fold(f64::INFINITY, f64::min);
+                self.refresh(l, j);
             }
         }
     }
@@ -100,7 +112,7 @@ impl SumTree {
         self.sum[self.sum.len() - 1][0]
     }
 
-    /// The smallest priority of the slots set (+∞ if none is).
+    /// The smallest positive priority (+∞ if none is).
     pub fn min(&self) -> f64 {
         self.min[self.min.len() - 1][0]
     }
@@ -191,6 +203,25 @@ mod tests {
         assert_eq!((t.total(), t.min(), t.get(1)), (20.5, 1.5, 7.0));
         t.set(3, 0.25);
         assert_eq!(t.min(), 0.25);
+    }
+
+    /// The minimum is the smallest positive priority: a slot set to 0 (or never set)
+    /// does not count, and one set back above 0 does again.
+    #[test]
+    fn the_minimum_skips_slots_of_priority_zero() {
+        let mut t = SumTree::new(20);
+        for (i, p) in [(0, 4.0), (9, 2.0), (17, 3.0)] {
+            t.set(i, p);
+        }
+        assert_eq!(t.min(), 2.0);
+        t.set_many(&[(9, 0.0)]);
+        assert_eq!((t.min(), t.total()), (3.0, 7.0));
+        t.set(9, 0.5);
+        assert_eq!(t.min(), 0.5);
+        for i in [0, 9, 17] {
+            t.set(i, 0.0);
+        }
+        assert_eq!((t.min(), t.total()), (f64::INFINITY, 0.0));
     }
 
     #[test]
