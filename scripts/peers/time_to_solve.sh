@@ -20,10 +20,20 @@ set -euo pipefail
 case "${1:-}" in -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;; esac
 cd "$(dirname "$0")/../.."
 every=1000
-if [[ "${1:-}" == --eval-every ]]; then every=${2:?--eval-every needs a number of env steps}; shift 2; fi
+pos=()
+while [[ $# -gt 0 ]]; do
+  case "$1" in
+    --eval-every) every=${2:?--eval-every needs a number of env steps}; shift 2 ;;
+    --eval-every=*) every=${1#*=}; shift ;;
+    -*) echo "time_to_solve.sh: unknown flag '$1' (see --help)" >&2; exit 2 ;;
+    *) pos+=("$1"); shift ;;
+  esac
+done
 [[ "$every" =~ ^[0-9]+$ ]] && (( every >= 1 )) || { echo "time_to_solve.sh: invalid value '$every' for --eval-every: env steps >= 1" >&2; exit 2; }
-seeds=${1:-5}
-py=${2:-python3}
+(( ${#pos[@]} <= 2 )) || { echo "time_to_solve.sh: at most SEEDS and PYTHON after the flags, got: ${pos[*]}" >&2; exit 2; }
+seeds=${pos[0]:-5}
+py=${pos[1]:-python3}
+[[ "$seeds" =~ ^[0-9]+$ ]] && (( seeds >= 1 )) || { echo "time_to_solve.sh: invalid SEEDS '$seeds': a whole number >= 1" >&2; exit 2; }
 peers=${PEERS:-ours sb3 original ours-original}
 for peer in $peers; do
   case "$peer" in ours|sb3|original|ours-original) ;;
