@@ -213,11 +213,6 @@ impl DqnLearner {
         self.cfg.priority.beta(self.transitions, self.beta_budget)
     }
 
-    /// The replay buffer.
-    pub fn replay(&self) -> &ReplayBuffer {
-        &self.replay
-    }
-
     /// A copy of the state a resumed run needs (with the replay buffer if `replay`).
     pub fn state(&self, replay: bool) -> LearnerState {
         LearnerState {

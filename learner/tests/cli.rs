@@ -173,6 +173,7 @@ fn apex_options_are_recorded_and_their_checkpoint_evaluates() {
         (summary["per"].as_bool(), summary["n_step"].as_u64(), summary["dueling"].as_bool()),
         (Some(true), Some(3), Some(true))
     );
+    assert_eq!(summary["nstep_dropped"], 0);
     // One update per stored transition from the 300th on: the n-step windows hold back
     // at most 2 steps at the end, so 2199 to 2201 updates.
     let updates = summary["updates"].as_u64().unwrap();

@@ -104,6 +104,7 @@ fn an_apex_run_over_shared_memory_trains_on_actor_priorities() {
         (summary["per"].as_bool(), summary["n_step"].as_u64(), summary["dueling"].as_bool()),
         (Some(true), Some(3), Some(true))
     );
+    assert_eq!(summary["nstep_dropped"], 0, "no gaps on a healthy run: {summary}");
     let received = summary["transitions_received"].as_u64().unwrap();
     let updates = summary["updates"].as_u64().unwrap();
     // Each actor's window holds back at most 2 steps; training starts at the 1000th stored.

@@ -124,6 +124,10 @@ pub struct Summary {
     /// Transitions taken in whose frame stack could not be rebuilt (a step before them
     /// missing), so they were not stored. This part.
     pub skipped_transitions: u64,
+    /// Steps dropped from n-step windows because their actor's stream had a gap (a
+    /// lost, refused or skipped step); each would have started one n-step transition.
+    /// This part.
+    pub nstep_dropped: u64,
     /// Why training stopped: `limit`, `solved` or `signal`.
     pub stop_reason: StopReason,
     /// Run id of a multi-process run.

@@ -310,6 +310,7 @@ impl<E: Experience> Loop<'_, E> {
             malformed_transitions: part.malformed_transitions,
             transitions_lost: part.transitions_lost,
             skipped_transitions: l.skipped(),
+            nstep_dropped: l.nstep_dropped(),
             stop_reason: stop,
             run_id: part.run_id,
             cpu_s,
