@@ -228,13 +228,19 @@ impl Actor {
     /// transition; at an episode's end also its summary (the next episode starts).
     pub fn step(&mut self) -> Result<(Transition, Option<EpisodeEnd>), StepError> {
         let epsilon = self.epsilon();
-        let action = if self.rng.random::<f64>() < epsilon {
+        let explore = self.rng.random::<f64>() < epsilon;
+        let action = if explore {
             self.rng.random_range(0..2u32)
         } else {
             self.policy.argmax(self.frames.as_slice(), &mut self.ws) as u32
         };
-        let q_sa =
-            self.priority_gamma.map(|_| self.policy.forward(self.frames.as_slice(), 1, &mut self.ws)[action as usize]);
+        // Q(s, a) for the priority: a greedy step's forward pass already holds it.
+        let q_sa = self.priority_gamma.map(|_| {
+            if explore {
+                self.policy.forward(self.frames.as_slice(), 1, &mut self.ws);
+            }
+            self.ws.output()[action as usize]
+        });
         let out = self.env.step(action)?;
         let priority = match (self.priority_gamma, q_sa) {
             (Some(gamma), Some(q_sa)) => {

@@ -47,6 +47,13 @@ pub fn std(xs: &[f64]) -> f64 {
     (xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (xs.len() - 1) as f64).sqrt()
 }
 
+/// Median of `xs` (the mean of the middle two for an even count; NaN when empty).
+pub fn median(xs: &[f64]) -> f64 {
+    let mut s = xs.to_vec();
+    s.sort_by(f64::total_cmp);
+    quantile(&s, 0.5)
+}
+
 /// `q`-quantile (0..=1) of sorted `s`, linear interpolation.
 fn quantile(s: &[f64], q: f64) -> f64 {
     if s.is_empty() {
@@ -161,6 +168,13 @@ pub fn curve_band(runs: &[Vec<f64>], reps: usize, seed: u64) -> Vec<Estimate> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn median_takes_the_middle_or_the_mean_of_the_middle_two() {
+        assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), 2.5);
+        assert!(median(&[]).is_nan());
+    }
 
     #[test]
     fn iqm_trims_a_quarter_each_side() {

@@ -15,7 +15,7 @@ use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
 
 use crate::plot::{read_json, ReportError};
-use crate::stats::{bootstrap, iqm, prob_improvement_ci};
+use crate::stats::{bootstrap, iqm, median, prob_improvement_ci};
 
 /// Bootstrap resamples for every interval.
 const REPS: usize = 5000;
@@ -169,16 +169,6 @@ fn candidates(runs: &[TuneRun]) -> Vec<&str> {
         }
     }
     names
-}
-
-fn median(xs: &[f64]) -> f64 {
-    let mut s = xs.to_vec();
-    s.sort_by(f64::total_cmp);
-    match s.len() {
-        0 => f64::NAN,
-        n if n % 2 == 1 => s[n / 2],
-        n => (s[n / 2 - 1] + s[n / 2]) / 2.0,
-    }
 }
 
 fn of<'a>(runs: &'a [TuneRun], name: &str) -> Vec<&'a TuneRun> {
