@@ -1,10 +1,12 @@
 //! # actor
 //!
 //! The acting half of DQN: [`Actor`] owns one CartPole environment, its frame
-//! stack, a copy of the policy network and an ε schedule, and turns each call to
+//! stack, the policy's weights and an ε schedule, and turns each call to
 //! [`Actor::step`] into one [`Transition`]. It knows nothing of transport: whoever
 //! drives it (the learner's inline loop, or the actor process) decides where
-//! transitions go and when new weights are loaded with [`Actor::load_policy`].
+//! transitions go and when new weights arrive: copied with [`Actor::load_policy`], or
+//! held where they are with [`Actor::hold_policy`] (the actor process holds the
+//! learner's weights sample in shared memory and runs its forward pass on it).
 //!
 //! The outside world reaches an actor through two small interfaces, in the spirit
 //! of Acme's Adder and VariableSource: a [`TransitionSink`] takes its transitions
@@ -22,7 +24,7 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use shared::cartpole::{CartPole, StepError};
 use shared::frames::FrameStack;
-use shared::mlp::{Mlp, MlpError, Workspace};
+use shared::mlp::{Layout, Mlp, MlpError, MlpView, Workspace};
 use shared::schedule::EpsilonSchedule;
 use shared::seeds::{seed_for, Stream};
 use shared::transition::Transition;
@@ -99,17 +101,53 @@ pub struct EpisodeEnd {
 
 pub use shared::seeds::derive_seed;
 
-/// One ε-greedy CartPole actor.
+/// Weights held where they are (a shared-memory sample): any owner of a parameter slice.
+pub trait HeldParams {
+    /// The flat parameter buffer.
+    fn params(&self) -> &[f32];
+}
+
+impl HeldParams for Vec<f32> {
+    fn params(&self) -> &[f32] {
+        self
+    }
+}
+
+/// The policy's weights: the actor's own copy, or held in place.
+enum Weights {
+    Own(Vec<f32>),
+    Held(Box<dyn HeldParams>),
+}
+
+impl Weights {
+    fn params(&self) -> &[f32] {
+        match self {
+            Self::Own(p) => p,
+            Self::Held(h) => h.params(),
+        }
+    }
+}
+
+impl std::fmt::Debug for Weights {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Own(p) => write!(f, "Own({} floats)", p.len()),
+            Self::Held(h) => write!(f, "Held({} floats)", h.params().len()),
+        }
+    }
+}
+
+/// The most environments one actor steps in lockstep (`--envs`; the env index is a `u8` on the wire).
+pub const MAX_ENVS: usize = 256;
+
+/// One environment of an actor and everything that is its own: frame stack, RNG
+/// stream, ε schedule and counters.
 #[derive(Debug)]
-pub struct Actor {
-    index: u32,
+struct EnvStream {
     env: CartPole,
     frames: FrameStack,
-    policy: Mlp,
-    policy_version: u64,
-    ws: Workspace,
     rng: StdRng,
-    /// Seed of this actor's RNG stream.
+    /// Seed of this stream's RNG.
     stream_seed: u64,
     schedule: EpsilonSchedule,
     steps: u64,
@@ -117,27 +155,18 @@ pub struct Actor {
     step_in_episode: u32,
     ret: f32,
     state: [f32; 4],
-    /// γ, when this actor computes the priorities of its transitions (`--per-init actor`).
-    priority_gamma: Option<f32>,
 }
 
-impl Actor {
-    /// An actor with its own RNG stream (`seed`, `index`), acting with `policy`
-    /// (version 0) until new weights arrive. Starts its first episode at once.
-    pub fn new(index: u32, seed: u64, frames: usize, policy: Mlp, schedule: EpsilonSchedule) -> Self {
-        let stream_seed = seed_for(seed, Stream::Actor(index));
+impl EnvStream {
+    fn new(stream_seed: u64, frames: usize, schedule: EpsilonSchedule) -> Self {
         let mut rng = StdRng::seed_from_u64(stream_seed);
         let mut env = CartPole::new();
         let state = env.reset(&mut rng);
         let mut stack = FrameStack::new(frames);
         stack.reset(&state);
         Self {
-            index,
             env,
             frames: stack,
-            policy,
-            policy_version: 0,
-            ws: Workspace::default(),
             rng,
             stream_seed,
             schedule,
@@ -146,8 +175,92 @@ impl Actor {
             step_in_episode: 0,
             ret: 0.0,
             state,
-            priority_gamma: None,
         }
+    }
+
+    fn rejoin(&mut self, steps: u64) {
+        self.steps = steps;
+        self.rng = StdRng::seed_from_u64(derive_seed(self.stream_seed, steps));
+        // An episode cut short keeps its number; the fresh one gets the next.
+        self.episode += u64::from(self.step_in_episode > 0);
+        self.step_in_episode = 0;
+        self.ret = 0.0;
+        self.state = self.env.reset(&mut self.rng);
+        self.frames.reset(&self.state);
+    }
+}
+
+/// An ε-greedy CartPole actor: one policy over `M` environments stepped in lockstep
+/// (`--envs M`), their observations forwarded as one batch. Each environment is a
+/// stream of its own on the wire (`Transition::env`), with its own RNG stream
+/// ([`Stream::ActorEnv`](shared::seeds::Stream::ActorEnv)) and ε schedule; with one
+/// environment the actor draws and acts exactly as it did before there were several.
+#[derive(Debug)]
+pub struct Actor {
+    index: u32,
+    streams: Vec<EnvStream>,
+    layout: Layout,
+    weights: Weights,
+    policy_version: u64,
+    ws: Workspace,
+    /// γ, when this actor computes the priorities of its transitions (`--per-init actor`).
+    priority_gamma: Option<f32>,
+    // Scratch for one lockstep step, reused.
+    obs: Vec<f32>,
+    next_obs: Vec<f32>,
+    picks: Vec<Pick>,
+    q_sa: Vec<f32>,
+    outs: Vec<shared::cartpole::Step>,
+    lockstep: Vec<(Transition, Option<EpisodeEnd>)>,
+}
+
+/// What a stream drew before acting: its ε, and the action if it explores.
+#[derive(Debug, Clone, Copy)]
+struct Pick {
+    epsilon: f64,
+    random: Option<u32>,
+}
+
+impl Actor {
+    /// An actor with one environment and its own RNG stream (`seed`, `index`), acting
+    /// with `policy` (version 0) until new weights arrive. Starts its first episode at once.
+    pub fn new(index: u32, seed: u64, frames: usize, policy: Mlp, schedule: EpsilonSchedule) -> Self {
+        Self::with_envs(index, seed, frames, policy, vec![schedule])
+    }
+
+    /// An actor with one environment per schedule in `schedules` (1 to [`MAX_ENVS`];
+    /// env `e` follows `schedules[e]`), stepped in lockstep.
+    ///
+    /// # Panics
+    /// If `schedules` is empty or longer than [`MAX_ENVS`].
+    pub fn with_envs(index: u32, seed: u64, frames: usize, policy: Mlp, schedules: Vec<EpsilonSchedule>) -> Self {
+        assert!((1..=MAX_ENVS).contains(&schedules.len()), "an actor steps 1 to {MAX_ENVS} environments");
+        let streams = schedules
+            .into_iter()
+            .enumerate()
+            .map(|(e, schedule)| EnvStream::new(seed_for(seed, Stream::ActorEnv(index, e as u8)), frames, schedule))
+            .collect();
+        let (layout, params) = policy.into_parts();
+        Self {
+            index,
+            streams,
+            layout,
+            weights: Weights::Own(params),
+            policy_version: 0,
+            ws: Workspace::default(),
+            priority_gamma: None,
+            obs: Vec::new(),
+            next_obs: Vec::new(),
+            picks: Vec::new(),
+            q_sa: Vec::new(),
+            outs: Vec::new(),
+            lockstep: Vec::new(),
+        }
+    }
+
+    /// Environments stepped in lockstep.
+    pub fn envs(&self) -> usize {
+        self.streams.len()
     }
 
     /// Computes each transition's replay priority with discount `gamma` (`Some`), as
@@ -158,30 +271,50 @@ impl Actor {
     }
 
     /// Goes on as the actor that already took `steps` steps (a restarted actor, or one
-    /// that rejoins a resumed learner): the ε schedule continues from there, a fresh
-    /// episode starts, and the RNG moves to a stream of its own for that position, so
-    /// a restart does not replay its predecessor's episodes.
+    /// that rejoins a resumed learner): the ε schedules continue from there (each env
+    /// from its share), fresh episodes start, and each RNG moves to a stream of its own
+    /// for that position, so a restart does not replay its predecessor's episodes.
     pub fn rejoin(&mut self, steps: u64) {
-        self.steps = steps;
-        self.rng = StdRng::seed_from_u64(derive_seed(self.stream_seed, steps));
-        // An episode cut short keeps its number; the fresh one gets the next.
-        self.episode += u64::from(self.step_in_episode > 0);
-        self.step_in_episode = 0;
-        self.ret = 0.0;
-        self.state = self.env.reset(&mut self.rng);
-        self.frames.reset(&self.state);
+        let m = self.streams.len() as u64;
+        for (e, s) in self.streams.iter_mut().enumerate() {
+            s.rejoin(steps / m + u64::from((e as u64) < steps % m));
+        }
     }
 
-    /// Loads new policy weights (one copy) and records their version.
+    /// Loads new policy weights (one copy into the actor's own buffer) and records their version.
     pub fn load_policy(&mut self, version: u64, params: &[f32]) -> Result<(), MlpError> {
-        self.policy.load(params)?;
+        MlpView::new(&self.layout, params)?;
+        match &mut self.weights {
+            Weights::Own(own) => own.copy_from_slice(params),
+            held @ Weights::Held(_) => *held = Weights::Own(params.to_vec()),
+        }
         self.policy_version = version;
         Ok(())
     }
 
+    /// Acts with `params` where they are from now on, without copying them (a version
+    /// switch is a pointer swap), and records their version; the weights held before
+    /// are dropped (a shared-memory sample goes back to its publisher).
+    pub fn hold_policy(&mut self, version: u64, params: Box<dyn HeldParams>) -> Result<(), MlpError> {
+        MlpView::new(&self.layout, params.params())?;
+        self.weights = Weights::Held(params);
+        self.policy_version = version;
+        Ok(())
+    }
+
+    /// The policy network, on the weights in use.
+    pub fn policy(&self) -> MlpView<'_> {
+        view(&self.layout, &self.weights)
+    }
+
+    /// Whether the weights in use are held in place ([`Actor::hold_policy`]) rather than copied.
+    pub fn holds_policy(&self) -> bool {
+        matches!(self.weights, Weights::Held(_))
+    }
+
     /// Layout of the policy network.
-    pub fn layout(&self) -> &shared::mlp::Layout {
-        self.policy.layout()
+    pub fn layout(&self) -> &Layout {
+        &self.layout
     }
 
     /// Version of the weights in use.
@@ -189,118 +322,181 @@ impl Actor {
         self.policy_version
     }
 
-    /// Env steps taken by this actor.
+    /// Env steps taken by this actor, all its environments together.
     pub fn steps(&self) -> u64 {
-        self.steps
+        self.streams.iter().map(|s| s.steps).sum()
     }
 
-    /// The stacked observation the policy acts on at the next step.
+    /// The stacked observation the policy acts on at env 0's next step.
     pub fn observation(&self) -> &[f32] {
-        self.frames.as_slice()
+        self.streams[0].frames.as_slice()
     }
 
-    /// Episode number and step within it of the next step.
+    /// Episode number and step within it of env 0's next step.
     pub fn position(&self) -> (u64, u32) {
-        (self.episode, self.step_in_episode)
+        (self.streams[0].episode, self.streams[0].step_in_episode)
     }
 
-    /// ε for the next step.
+    /// ε for env 0's next step.
     pub fn epsilon(&self) -> f64 {
-        self.schedule.value(self.steps)
+        self.streams[0].schedule.value(self.streams[0].steps)
     }
 
     /// One step of the acting loop: take newer weights from `weights` if there are
-    /// any, act, and hand the transition to `sink`. Returns the episode summary at an
-    /// episode's end.
-    pub fn act<S, W, E>(&mut self, sink: &mut S, weights: &mut W) -> Result<Option<EpisodeEnd>, E>
+    /// any, step every environment, and hand the transitions to `sink` (env by env);
+    /// the summaries of the episodes that ended are appended to `ended`.
+    pub fn act<S, W, E>(&mut self, sink: &mut S, weights: &mut W, ended: &mut Vec<EpisodeEnd>) -> Result<(), E>
     where
         S: TransitionSink,
         W: WeightSource,
         E: From<S::Error> + From<W::Error> + From<StepError>,
     {
         weights.refresh(self)?;
-        let (t, end) = self.step()?;
-        sink.push(&t, end.is_some())?;
-        Ok(end)
+        let mut out = std::mem::take(&mut self.lockstep);
+        let stepped = self.step_all(&mut out);
+        let pushed = stepped.map_err(E::from).and_then(|()| {
+            out.iter().try_for_each(|(t, end)| {
+                ended.extend(*end);
+                sink.push(t, end.is_some()).map_err(E::from)
+            })
+        });
+        self.lockstep = out;
+        pushed
     }
 
     /// Picks an action ε-greedily, steps the environment, and returns the
     /// transition; at an episode's end also its summary (the next episode starts).
+    ///
+    /// # Panics
+    /// If the actor has more than one environment (use [`Actor::step_all`]).
     pub fn step(&mut self) -> Result<(Transition, Option<EpisodeEnd>), StepError> {
-        let epsilon = self.epsilon();
-        let explore = self.rng.random::<f64>() < epsilon;
-        let action = if explore {
-            self.rng.random_range(0..2u32)
-        } else {
-            self.policy.argmax(self.frames.as_slice(), &mut self.ws) as u32
-        };
-        // Q(s, a) for the priority: a greedy step's forward pass already holds it.
-        let q_sa = self.priority_gamma.map(|_| {
-            if explore {
-                self.policy.forward(self.frames.as_slice(), 1, &mut self.ws);
+        assert_eq!(self.streams.len(), 1, "Actor::step with several environments");
+        let mut out = std::mem::take(&mut self.lockstep);
+        let r = self.step_all(&mut out).map(|()| out[0]);
+        self.lockstep = out;
+        r
+    }
+
+    /// Steps every environment once, in lockstep: each draws its ε-greedy choice from
+    /// its own RNG, the greedy ones act on one batched forward pass of all `M` stacked
+    /// observations, and `out` is overwritten with one transition per environment (env
+    /// order), each with its episode summary if it ended one (that env starts the next).
+    pub fn step_all(&mut self, out: &mut Vec<(Transition, Option<EpisodeEnd>)>) -> Result<(), StepError> {
+        out.clear();
+        let m = self.streams.len();
+        let d = self.layout.input();
+        let na = self.layout.output();
+        self.picks.clear();
+        for s in &mut self.streams {
+            let epsilon = s.schedule.value(s.steps);
+            let explore = s.rng.random::<f64>() < epsilon;
+            let random = explore.then(|| s.rng.random_range(0..2u32));
+            self.picks.push(Pick { epsilon, random });
+        }
+        let policy = view(&self.layout, &self.weights);
+        // One forward pass for all: the greedy actions and, with priorities, Q(s, a).
+        let forward = self.priority_gamma.is_some() || self.picks.iter().any(|p| p.random.is_none());
+        self.obs.clear();
+        for s in &self.streams {
+            self.obs.extend_from_slice(s.frames.as_slice());
+        }
+        let mut actions = [0u32; MAX_ENVS];
+        self.q_sa.clear();
+        if forward {
+            let q = policy.forward(&self.obs, m, &mut self.ws);
+            for (i, p) in self.picks.iter().enumerate() {
+                let qi = &q[i * na..(i + 1) * na];
+                actions[i] = p.random.unwrap_or_else(|| shared::mlp::argmax(qi) as u32);
+                self.q_sa.push(qi[actions[i] as usize]);
             }
-            self.ws.output()[action as usize]
-        });
-        let out = self.env.step(action)?;
-        let priority = match (self.priority_gamma, q_sa) {
-            (Some(gamma), Some(q_sa)) => {
-                let bootstrap = if out.terminated {
-                    0.0
-                } else {
-                    let mut next = self.frames.clone();
-                    next.push(&out.obs);
-                    let q_next = self.policy.forward(next.as_slice(), 1, &mut self.ws);
-                    gamma * q_next.iter().copied().fold(f32::NEG_INFINITY, f32::max)
-                };
-                let p = (out.reward + bootstrap - q_sa).abs();
-                // A diverged network must not make the learner refuse the step.
-                if p.is_finite() {
-                    p
-                } else {
-                    0.0
+        } else {
+            for (a, p) in actions.iter_mut().zip(&self.picks) {
+                *a = p.random.unwrap_or_default();
+            }
+        }
+        self.outs.clear();
+        for (s, &a) in self.streams.iter_mut().zip(&actions) {
+            self.outs.push(s.env.step(a)?);
+        }
+        // Priorities: max_a Q(s′, a) of the streams that did not terminate, in one pass.
+        let mut bootstrap = [0.0f32; MAX_ENVS];
+        if let Some(gamma) = self.priority_gamma {
+            self.next_obs.clear();
+            for (i, o) in self.outs.iter().enumerate().filter(|(_, o)| !o.terminated) {
+                self.next_obs.extend_from_slice(&self.obs[i * d + 4..(i + 1) * d]);
+                self.next_obs.extend_from_slice(&o.obs);
+            }
+            let k = self.next_obs.len() / d.max(1);
+            if k > 0 {
+                let q_next = policy.forward(&self.next_obs, k, &mut self.ws);
+                let live = self.outs.iter().enumerate().filter(|(_, o)| !o.terminated).map(|(i, _)| i);
+                for (j, i) in live.enumerate() {
+                    let best = q_next[j * na..(j + 1) * na].iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                    bootstrap[i] = gamma * best;
                 }
             }
-            _ => 0.0,
-        };
-        let t = Transition {
-            policy_version: self.policy_version,
-            episode: self.episode,
-            actor: self.index,
-            step: self.step_in_episode,
-            state: self.state,
-            next_state: out.obs,
-            reward: out.reward,
-            epsilon: epsilon as f32,
-            action: action as u8,
-            terminated: u8::from(out.terminated),
-            truncated: u8::from(out.truncated),
-            _pad: 0,
-            priority,
-        };
-        self.steps += 1;
-        self.ret += out.reward;
-        self.step_in_episode += 1;
-        let end = if t.is_last() {
-            let end = EpisodeEnd {
-                episode: self.episode,
-                ret: self.ret,
-                length: self.step_in_episode,
-                epsilon,
-                policy_version: self.policy_version,
+        }
+        for (e, s) in self.streams.iter_mut().enumerate() {
+            let o = self.outs[e];
+            let priority = match self.priority_gamma {
+                Some(_) => {
+                    let p = (o.reward + bootstrap[e] - self.q_sa[e]).abs();
+                    // A diverged network must not make the learner refuse the step.
+                    if p.is_finite() {
+                        p
+                    } else {
+                        0.0
+                    }
+                }
+                None => 0.0,
             };
-            self.episode += 1;
-            self.step_in_episode = 0;
-            self.ret = 0.0;
-            self.state = self.env.reset(&mut self.rng);
-            self.frames.reset(&self.state);
-            Some(end)
-        } else {
-            self.state = out.obs;
-            self.frames.push(&out.obs);
-            None
-        };
-        Ok((t, end))
+            let epsilon = self.picks[e].epsilon;
+            let t = Transition {
+                policy_version: self.policy_version,
+                episode: s.episode,
+                actor: self.index,
+                step: s.step_in_episode,
+                state: s.state,
+                next_state: o.obs,
+                reward: o.reward,
+                epsilon: epsilon as f32,
+                action: actions[e] as u8,
+                terminated: u8::from(o.terminated),
+                truncated: u8::from(o.truncated),
+                env: e as u8,
+                priority,
+            };
+            s.steps += 1;
+            s.ret += o.reward;
+            s.step_in_episode += 1;
+            let end = if t.is_last() {
+                let end = EpisodeEnd {
+                    episode: s.episode,
+                    ret: s.ret,
+                    length: s.step_in_episode,
+                    epsilon,
+                    policy_version: self.policy_version,
+                };
+                s.episode += 1;
+                s.step_in_episode = 0;
+                s.ret = 0.0;
+                s.state = s.env.reset(&mut s.rng);
+                s.frames.reset(&s.state);
+                Some(end)
+            } else {
+                s.state = o.obs;
+                s.frames.push(&o.obs);
+                None
+            };
+            out.push((t, end));
+        }
+        Ok(())
     }
+}
+
+/// The policy on `weights` (their length was checked when they came in).
+fn view<'a>(layout: &'a Layout, weights: &'a Weights) -> MlpView<'a> {
+    MlpView::new(layout, weights.params()).unwrap_or_else(|_| unreachable!("weights of the layout's length"))
 }
 
 /// Returns of greedy episodes.
@@ -319,6 +515,11 @@ impl Evaluation {
 
 /// Runs `episodes` greedy (ε = 0) episodes with `policy`, from resets drawn with `seed`.
 pub fn evaluate(policy: &Mlp, frames: usize, episodes: u32, seed: u64) -> Evaluation {
+    evaluate_view(policy.view(), frames, episodes, seed)
+}
+
+/// [`evaluate`] on weights held elsewhere.
+pub fn evaluate_view(policy: MlpView<'_>, frames: usize, episodes: u32, seed: u64) -> Evaluation {
     let mut rng = StdRng::seed_from_u64(seed);
     let mut ws = Workspace::default();
     let mut env = CartPole::new();
@@ -391,8 +592,8 @@ mod tests {
     #[test]
     fn evaluation_is_greedy_and_seeded() {
         let a = actor(1, 0.0);
-        let e1 = evaluate(&a.policy, 1, 5, 3);
-        let e2 = evaluate(&a.policy, 1, 5, 3);
+        let e1 = evaluate_view(a.policy(), 1, 5, 3);
+        let e2 = evaluate_view(a.policy(), 1, 5, 3);
         assert_eq!(e1, e2);
         assert!(e1.returns.iter().all(|&r| (1.0..=500.0).contains(&r)));
     }
@@ -404,19 +605,112 @@ mod tests {
         let mut queue: VecDeque<Transition> = VecDeque::new();
         let other = Mlp::new(Layout::new(4, &[8], 2).unwrap(), &mut StdRng::seed_from_u64(9));
         let mut latest = memory::Latest { version: 3, params: other.params() };
-        let end = a.act::<_, _, Box<dyn std::error::Error>>(&mut queue, &mut latest).unwrap();
+        let mut ended = Vec::new();
+        a.act::<_, _, Box<dyn std::error::Error>>(&mut queue, &mut latest, &mut ended).unwrap();
         assert_eq!(queue.len(), 1);
         assert_eq!(a.policy_version(), 3);
         assert_eq!(queue[0].policy_version, 3);
-        assert_eq!(a.policy.params(), other.params());
-        assert!(end.is_none());
+        assert_eq!(a.policy().params(), other.params());
+        assert!(ended.is_empty());
         // An older or equal version is not loaded again.
         let mut stale = memory::Latest { version: 2, params: &[] };
-        a.act::<_, _, Box<dyn std::error::Error>>(&mut queue, &mut stale).unwrap();
+        a.act::<_, _, Box<dyn std::error::Error>>(&mut queue, &mut stale, &mut ended).unwrap();
         assert_eq!((a.policy_version(), queue.len()), (3, 2));
         // Weights of another layout are refused.
         let mut bad = memory::Latest { version: 4, params: &[0.0; 3] };
-        assert!(a.act::<_, _, Box<dyn std::error::Error>>(&mut queue, &mut bad).is_err());
+        assert!(a.act::<_, _, Box<dyn std::error::Error>>(&mut queue, &mut bad, &mut ended).is_err());
+    }
+
+    /// Weights held in place act exactly as the same weights copied in; a held buffer
+    /// of another length is refused, and loading a copy afterwards owns it again.
+    #[test]
+    fn held_weights_act_as_copied_ones() {
+        let (mut copied, mut held) = (actor(2, 0.2), actor(2, 0.2));
+        let other = Mlp::new(copied.layout().clone(), &mut StdRng::seed_from_u64(5));
+        copied.load_policy(4, other.params()).unwrap();
+        held.hold_policy(4, Box::new(other.params().to_vec())).unwrap();
+        assert!(held.holds_policy() && !copied.holds_policy());
+        for _ in 0..500 {
+            assert_eq!(copied.step().unwrap(), held.step().unwrap());
+        }
+        assert!(held.hold_policy(5, Box::new(vec![0.0; 3])).is_err());
+        assert_eq!(held.policy_version(), 4);
+        held.load_policy(6, other.params()).unwrap();
+        assert!(!held.holds_policy());
+        assert_eq!((held.policy_version(), held.policy().params()), (6, other.params()));
+    }
+
+    /// An actor of 4 envs in lockstep: env 0 draws and acts exactly as a one-env actor
+    /// of the same index and seed; every env is a stream of its own (its `env` on each
+    /// transition, its episodes and states chaining), and the envs' streams differ.
+    #[test]
+    fn envs_in_lockstep_are_streams_of_their_own() {
+        let net = || Mlp::new(Layout::new(8, &[8], 2).unwrap(), &mut StdRng::seed_from_u64(0));
+        let schedule = EpsilonSchedule::Constant { epsilon: 0.3 };
+        let mut one = Actor::new(2, 7, 2, net(), schedule);
+        let mut four = Actor::with_envs(2, 7, 2, net(), vec![schedule; 4]);
+        assert_eq!(four.envs(), 4);
+        let mut out = Vec::new();
+        let mut prev: [Option<Transition>; 4] = [None; 4];
+        let mut episodes = [0u32; 4];
+        for _ in 0..1500 {
+            four.step_all(&mut out).unwrap();
+            assert_eq!(out.len(), 4);
+            assert_eq!(out[0], one.step().unwrap(), "env 0 is the one-env actor");
+            for (e, (t, end)) in out.iter().enumerate() {
+                assert_eq!((t.actor, usize::from(t.env)), (2, e));
+                if let Some(p) = prev[e] {
+                    if p.is_last() {
+                        assert_eq!((t.step, t.episode), (0, p.episode + 1));
+                    } else {
+                        assert_eq!((t.state, t.step, t.episode), (p.next_state, p.step + 1, p.episode));
+                    }
+                }
+                episodes[e] += u32::from(end.is_some());
+                prev[e] = Some(*t);
+            }
+        }
+        assert_eq!(four.steps(), 6000);
+        assert!(episodes.iter().all(|&n| n > 20), "{episodes:?}");
+        let firsts: std::collections::HashSet<_> = prev.iter().map(|t| t.unwrap().state.map(f32::to_bits)).collect();
+        assert_eq!(firsts.len(), 4, "the envs run apart");
+        // A rejoin splits the position over the envs.
+        four.rejoin(10);
+        assert_eq!(four.steps(), 10);
+    }
+
+    /// With several envs, the priorities are each env's one-step |TD error| (from
+    /// forward passes of its own stacks, by hand) and the actions those of the same
+    /// actor without priorities.
+    #[test]
+    fn priorities_of_lockstep_envs_are_their_own_td_errors() {
+        let net = Mlp::new(Layout::new(8, &[8], 2).unwrap().with_dueling(true).unwrap(), &mut StdRng::seed_from_u64(3));
+        let schedule = EpsilonSchedule::Constant { epsilon: 0.5 };
+        let mut with = Actor::with_envs(0, 1, 2, net.clone(), vec![schedule; 3]);
+        let mut without = Actor::with_envs(0, 1, 2, net.clone(), vec![schedule; 3]);
+        with.set_priorities(Some(0.9));
+        let q = |obs: &[f32]| net.forward(obs, 1, &mut Workspace::default()).to_vec();
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        let mut terminal = 0;
+        for _ in 0..300 {
+            let stacks: Vec<Vec<f32>> = with.streams.iter().map(|s| s.frames.as_slice().to_vec()).collect();
+            with.step_all(&mut a).unwrap();
+            without.step_all(&mut b).unwrap();
+            for (((t, _), (u, _)), obs) in a.iter().zip(&b).zip(&stacks) {
+                assert_eq!((t.action, t.next_state, u.priority), (u.action, u.next_state, 0.0));
+                let mut next = obs[4..].to_vec();
+                next.extend_from_slice(&t.next_state);
+                let bootstrap = if t.terminated == 1 {
+                    terminal += 1;
+                    0.0
+                } else {
+                    0.9 * q(&next).into_iter().fold(f32::NEG_INFINITY, f32::max)
+                };
+                let expected = (t.reward + bootstrap - q(obs)[usize::from(t.action)]).abs();
+                assert!((t.priority - expected).abs() < 1e-5, "{} vs {expected}", t.priority);
+            }
+        }
+        assert!(terminal > 0, "the check covered terminations");
     }
 
     /// `set_priorities`: each transition carries |r + γ·max Q(s′) − Q(s, a)| of the
@@ -427,7 +721,7 @@ mod tests {
     fn actor_priorities_are_one_step_td_errors() {
         let (mut with, mut without) = (actor(2, 0.3), actor(2, 0.3));
         with.set_priorities(Some(0.9));
-        let net = with.policy.clone();
+        let net = Mlp::from_params(with.layout().clone(), with.policy().params().to_vec()).unwrap();
         let q = |obs: &[f32]| net.forward(obs, 1, &mut Workspace::default()).to_vec();
         let mut terminal = 0;
         for _ in 0..300 {

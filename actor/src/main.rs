@@ -44,6 +44,11 @@ struct Cli {
     /// Expected stacked frames; the actor refuses a learner that runs another value.
     #[arg(long, value_name = "K")]
     frames: Option<usize>,
+    /// Environments to step in lockstep, their observations forwarded as one batch
+    /// (1 to 256). With a learner: expected value of its `--envs-per-actor` (the actor
+    /// refuses another; default: the learner's). Local mode: default 1.
+    #[arg(long, value_name = "M")]
+    envs: Option<usize>,
     /// Expected hidden widths; the actor refuses a learner with another layout.
     #[arg(long, value_delimiter = ',', value_name = "W,W,...")]
     hidden: Option<Vec<usize>>,
@@ -92,6 +97,9 @@ fn run() -> Result<ExitCode> {
         println!("{{\"cleaned_dead_processes\":{n}}}");
         return Ok(ExitCode::SUCCESS);
     }
+    if let Some(m) = cli.envs.filter(|m| !(1..=actor::MAX_ENVS).contains(m)) {
+        return usage_error(format!("invalid value {m} for --envs: 1 to {} environments", actor::MAX_ENVS));
+    }
     if cli.frames == Some(0) {
         return usage_error("invalid value 0 for --frames: K >= 1 stacked states");
     }
@@ -111,7 +119,8 @@ fn run() -> Result<ExitCode> {
     };
     let run_id = cli.run_id.clone().unwrap_or_default();
     // A layout is only checked when both --frames and --hidden were given (the input width needs frames).
-    let expect = Expect { frames: cli.frames, layout: expected_layout.filter(|_| cli.frames.is_some()) };
+    let expect =
+        Expect { frames: cli.frames, layout: expected_layout.filter(|_| cli.frames.is_some()), envs: cli.envs };
     match run_remote(&run_id, cli.index, &expect, &opts) {
         Ok(report) => {
             println!("{}", serde_json::to_string(&report).context("report")?);
@@ -159,15 +168,17 @@ fn local(cli: &Cli) -> Result<ExitCode> {
         Err(e) => return usage_error(e),
     };
     let policy = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(cli.seed));
-    let mut actor = Actor::new(cli.index, cli.seed, network.frames, policy, schedule);
+    let envs = cli.envs.unwrap_or(1);
+    let mut actor = Actor::with_envs(cli.index, cli.seed, network.frames, policy, vec![schedule; envs]);
     let start = Instant::now();
     let (mut steps, mut episodes) = (0u64, 0u64);
+    let mut out = Vec::with_capacity(envs);
     loop {
-        // Check the clock every 256 steps: often enough, and cheap next to a step.
+        // Check the clock every 256 lockstep steps: often enough, and cheap next to a step.
         for _ in 0..256 {
-            let (_, end) = actor.step().context("environment step")?;
-            episodes += u64::from(end.is_some());
-            steps += 1;
+            actor.step_all(&mut out).context("environment step")?;
+            episodes += out.iter().filter(|(_, end)| end.is_some()).count() as u64;
+            steps += envs as u64;
             if deadline.is_none() && steps >= cli.env_steps {
                 break;
             }
@@ -185,6 +196,7 @@ fn local(cli: &Cli) -> Result<ExitCode> {
         "mode": "local",
         "index": cli.index,
         "layout": layout.to_string(),
+        "envs": envs,
         "env_steps": steps,
         "episodes": episodes,
         "wall_s": secs,

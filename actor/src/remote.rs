@@ -62,6 +62,8 @@ pub struct Expect {
     pub frames: Option<usize>,
     /// Layout this actor expects.
     pub layout: Option<Layout>,
+    /// Environments per actor this actor expects (`--envs`).
+    pub envs: Option<usize>,
 }
 
 /// Options of the actor loop.
@@ -131,6 +133,16 @@ fn check(cfg: &WireConfig, expect: &Expect) -> Result<Layout, ActorError> {
             return Err(ActorError::Mismatch { what: "frames", ours: f.to_string(), theirs: cfg.frames.to_string() });
         }
     }
+    let envs = cfg.envs as usize;
+    if !(1..=crate::MAX_ENVS).contains(&envs) {
+        return Err(ActorError::Malformed(format!("{envs} envs per actor")));
+    }
+    if cfg.window < envs as u64 {
+        return Err(ActorError::Malformed(format!("window {} below the {envs} envs per actor", cfg.window)));
+    }
+    if let Some(m) = expect.envs.filter(|&m| m != envs) {
+        return Err(ActorError::Mismatch { what: "envs per actor", ours: m.to_string(), theirs: envs.to_string() });
+    }
     if let Some(l) = &expect.layout {
         // The sizes: an actor's flags do not say which head the learner chose.
         if l.sizes() != layout.sizes() {
@@ -182,7 +194,8 @@ impl TransitionSink for ShmSink<'_> {
 }
 
 /// The shared-memory [`WeightSource`]: the newest weights sample, checked against
-/// this actor's layout and loaded with one copy. [`Actor::act`] asks it every step,
+/// this actor's layout and held in place (no copy: the actor's forward pass reads the
+/// sample in shared memory until a newer version replaces it). [`Actor::act`] asks it every step,
 /// but it looks only when the loop has marked it `due` (at each of its polls, see
 /// [`POLL_INTERVAL`]): looking costs a shared-memory read, a step about 1 µs.
 struct ShmWeights<'a> {
@@ -199,22 +212,29 @@ impl ShmWeights<'_> {
     /// Loads weights newer than `current` (`None`: any); returns the version loaded.
     fn load(&mut self, actor: &mut Actor, current: Option<u64>) -> Result<Option<u64>, ActorError> {
         let (fingerprint, n, layout) = (self.fingerprint, self.layout.num_params(), &self.layout);
-        let latencies = &mut self.latencies;
-        self.ports.poll_weights(current, |h, w| {
-            if h.fingerprint != fingerprint || w.len() != n {
-                return Err(ActorError::Mismatch {
-                    what: "layout",
-                    ours: format!("{layout} (fingerprint {fingerprint:016x}, {n} floats)"),
-                    theirs: format!("weights with fingerprint {:016x}, {} floats", h.fingerprint, w.len()),
-                });
-            }
-            actor.load_policy(h.version, w).map_err(|e| ActorError::Malformed(e.to_string()))?;
-            if current.is_some() {
-                // The first load is the learner's history sample, not a fresh publish.
-                latencies.record(monotonic_ns().saturating_sub(h.publish_ns));
-            }
-            Ok(())
-        })
+        let Some(sample) = self.ports.take_weights(current)? else { return Ok(None) };
+        let h = *sample.header();
+        let got = sample.params().len();
+        if h.fingerprint != fingerprint || got != n {
+            return Err(ActorError::Mismatch {
+                what: "layout",
+                ours: format!("{layout} (fingerprint {fingerprint:016x}, {n} floats)"),
+                theirs: format!("weights with fingerprint {:016x}, {got} floats", h.fingerprint),
+            });
+        }
+        actor.hold_policy(h.version, Box::new(sample)).map_err(|e| ActorError::Malformed(e.to_string()))?;
+        if current.is_some() {
+            // The first load is the learner's history sample, not a fresh publish.
+            self.latencies.record(monotonic_ns().saturating_sub(h.publish_ns));
+        }
+        Ok(Some(h.version))
+    }
+}
+
+/// A weights sample as the actor's policy weights, in place.
+impl crate::HeldParams for link::WeightsSample {
+    fn params(&self) -> &[f32] {
+        link::WeightsSample::params(self)
     }
 }
 
@@ -306,11 +326,25 @@ fn session(
             return Err(ActorError::Mismatch { what: "layout of the returned learner", ours, theirs });
         }
     }
-    let schedule =
-        cfg.schedule_for(index).ok_or_else(|| ActorError::Malformed(format!("schedule kind {}", cfg.schedule_kind)))?;
+    let envs = cfg.envs;
+    if opts.stack_record.is_some() && envs > 1 {
+        return Err(ActorError::Mismatch {
+            what: "envs for --stack-record",
+            ours: "1".into(),
+            theirs: envs.to_string(),
+        });
+    }
+    if let Some(old) = state.actor.as_ref().map(Actor::envs).filter(|&m| m != envs as usize) {
+        let what = "envs per actor of the returned learner";
+        return Err(ActorError::Mismatch { what, ours: old.to_string(), theirs: envs.to_string() });
+    }
+    let schedules = (0..envs)
+        .map(|e| cfg.schedule_for_env(index, e))
+        .collect::<Option<Vec<_>>>()
+        .ok_or_else(|| ActorError::Malformed(format!("schedule kind {}", cfg.schedule_kind)))?;
     let actor = state.actor.get_or_insert_with(|| {
         let policy = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(0));
-        Actor::new(index, cfg.seed, cfg.frames as usize, policy, schedule)
+        Actor::with_envs(index, cfg.seed, cfg.frames as usize, policy, schedules)
     });
     actor.set_priorities((cfg.actor_priorities == 1).then_some(cfg.gamma as f32));
     let fingerprint = layout.fingerprint();
@@ -390,21 +424,24 @@ fn act(
         None => None,
     };
     let mut watch = Watch { learner, heartbeat: (0, Instant::now()), last_poll: Instant::now() };
+    // All envs step together: a step needs room for one transition of each.
+    let m = actor.envs() as u64;
+    let mut ended = Vec::with_capacity(actor.envs());
     loop {
         // Control (stop, heartbeat, credit) and weights: after each send, when out of
         // credit, or every POLL_INTERVAL.
         let now = Instant::now();
-        if sink.just_sent || sink.credit.out_of_credit() || now.duration_since(watch.last_poll) >= POLL_INTERVAL {
+        if sink.just_sent || !sink.credit.has_room(m) || now.duration_since(watch.last_poll) >= POLL_INTERVAL {
             if let Next::Stop = watch.poll(sink, opts, now)? {
                 break;
             }
             // Also while out of credit, so a blocked actor still takes new weights.
             weights.due = true;
-            if sink.credit.out_of_credit() {
+            if !sink.credit.has_room(m) {
                 weights.refresh(actor)?;
             }
         }
-        if sink.credit.out_of_credit() {
+        if !sink.credit.has_room(m) {
             report.blocked_s += wait_for_credit(sink)?;
             continue;
         }
@@ -413,8 +450,9 @@ fn act(
             r.write(sink.incarnation, episode, step, actor.observation())
                 .map_err(|e| ActorError::Record(path.to_path_buf(), e))?;
         }
-        let end = actor.act::<_, _, ActorError>(sink, weights)?;
-        report.episodes += u64::from(end.is_some());
+        ended.clear();
+        actor.act::<_, _, ActorError>(sink, weights, &mut ended)?;
+        report.episodes += ended.len() as u64;
     }
     // The final batch carries what is left and the total, so the learner's accounting is exact.
     sink.send(BATCH_FINAL)?;

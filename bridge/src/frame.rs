@@ -317,6 +317,8 @@ mod tests {
             dueling: 0,
             actor_priorities: 0,
             gamma: 0.99,
+            envs: 3,
+            _reserved: 0,
         };
         round_trip(Message::Welcome(Welcome { first_index: 2, run_id: "run-1".into(), config }));
         let mut b =

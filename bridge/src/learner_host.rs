@@ -437,7 +437,9 @@ impl Server {
                 return Ok(false);
             }
         };
-        let fault = check(&b);
+        // The learner's checks, with its envs per actor.
+        let rules = Rules::CARTPOLE.with_envs(self.view.config().envs.max(1) as usize);
+        let fault = check(&b, rules);
         let forwarded = forward(slot, r, &b, fault.as_ref())?;
         if let Some((_, why)) = fault {
             let name = r.host.clone();
@@ -449,12 +451,12 @@ impl Server {
 
 /// Whether a bad part of `b` is its header (`true`: nothing of it can be booked) or a
 /// transition, and why; `None` if all of it passes the learner's checks.
-fn check(b: &TransitionBatch) -> Option<(bool, Malformed)> {
+fn check(b: &TransitionBatch, rules: Rules) -> Option<(bool, Malformed)> {
     let items = match check_batch(b, b.actor as usize, MAX_ACTORS) {
         Ok(items) => items,
         Err(why) => return Some((true, why)),
     };
-    items.iter().find_map(|t| check_transition(t, b.actor, Rules::CARTPOLE).err()).map(|why| (false, why))
+    items.iter().find_map(|t| check_transition(t, b.actor, rules).err()).map(|why| (false, why))
 }
 
 /// Books malformed batch `b` (a bad `header`, or a bad transition) for its host.
@@ -543,7 +545,7 @@ mod tests {
         let mut s = Sequence::default();
         let mut r = HostReport::default();
         // What `forward` does, minus the shared-memory port: refuse, or judge and book.
-        let step = |b: TransitionBatch, s: &mut Sequence, r: &mut HostReport| match check(&b) {
+        let step = |b: TransitionBatch, s: &mut Sequence, r: &mut HostReport| match check(&b, Rules::CARTPOLE) {
             Some((header, why)) => {
                 refuse_malformed(s, r, &b, header);
                 (None, Some(why))

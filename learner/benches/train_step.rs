@@ -11,7 +11,7 @@ use learner::dqn::DqnLearner;
 use learner::replay::{Batch, ReplayBuffer, StackedRef};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
-use shared::config::{Algo, DqnConfig, LossKind, OptimizerKind, PriorityConfig};
+use shared::config::{Algo, DqnConfig, LossKind, OptimizerKind, PriorityConfig, Threads};
 use shared::mlp::{Layout, Mlp};
 use shared::transition::Transition;
 
@@ -32,7 +32,7 @@ fn config(algo: Algo) -> DqnConfig {
         grad_clamp: 1.0,
         optimizer: OptimizerKind::Rmsprop,
         lr: 0.01,
-        learner_threads: 1,
+        learner_threads: Threads::Count(1),
         n_step: 1,
         priority: PriorityConfig::default(),
     }
@@ -49,7 +49,7 @@ fn filled_learner_with(frames: usize, hidden: &[usize], algo: Algo, threads: usi
     // Huge learning_starts so observe() never trains: the bench calls update() itself.
     let mut cfg = config(algo);
     cfg.learning_starts = 5000;
-    cfg.learner_threads = threads;
+    cfg.learner_threads = Threads::Count(threads);
     cfg.priority.per = per;
     let mut l = DqnLearner::new(&cfg, frames, net, 1);
     for k in 0..5000u32 {

@@ -73,8 +73,10 @@ pub struct DqnLearner {
     opt: Optimizer,
     replay: ReplayBuffer,
     ingest: Ingest,
-    /// n-step windows, one per actor stream.
+    /// n-step windows, one per stream (actor, env).
     nstep: Streams,
+    /// Environments per actor (`--envs-per-actor`; streams are `actor · envs + env`).
+    envs: usize,
     /// Env steps over which β is annealed to its end value.
     beta_budget: u64,
     /// Replay sampling (ChaCha12, the algorithm behind `StdRng`, which can be saved).
@@ -93,7 +95,14 @@ pub struct DqnLearner {
     abs_td: Vec<f32>,
     /// One per learner thread; shard `k` computes the gradient of the `k`-th slice of the batch.
     shards: Vec<Shard>,
+    /// The learner's other threads (`--learner-threads N`: N − 1 of them, started once);
+    /// `None` with one thread.
+    pool: Option<rayon::ThreadPool>,
 }
+
+/// The fewest parameters one thread's slice of the gradient sum and optimizer step gets
+/// (smaller slices cost more to hand out than to compute).
+const MIN_PARAMS_PER_SLICE: usize = 16 * 1024;
 
 /// Per-thread scratch for one slice of the batch: workspaces and its gradient.
 #[derive(Debug, Default)]
@@ -164,7 +173,12 @@ impl Shard {
 impl DqnLearner {
     /// A learner whose online network is `online`; the target starts as a copy.
     /// `seed` seeds replay sampling.
+    ///
+    /// # Panics
+    /// If `cfg.learner_threads` is `auto` (resolve it first) or its pool cannot start.
     pub fn new(cfg: &DqnConfig, frames: usize, online: Mlp, seed: u64) -> Self {
+        let threads =
+            cfg.learner_threads.count().expect("--learner-threads auto is resolved before the learner starts");
         let layout: &Layout = online.layout();
         let obs_dim = layout.input();
         let capacity = if cfg.no_replay { cfg.batch } else { cfg.buffer };
@@ -183,6 +197,7 @@ impl DqnLearner {
             replay,
             ingest: Ingest::new(frames),
             nstep: Streams::new(cfg.n_step, cfg.gamma),
+            envs: 1,
             beta_budget: 100_000,
             rng: ChaCha12Rng::seed_from_u64(seed),
             updates: 0,
@@ -196,7 +211,14 @@ impl DqnLearner {
             next_obs: vec![0.0; obs_dim],
             emitted: Vec::new(),
             abs_td: Vec::new(),
-            shards: (0..cfg.learner_threads.max(1)).map(|_| Shard { grad: vec![0.0; n], ..Shard::default() }).collect(),
+            shards: (0..threads.max(1)).map(|_| Shard { grad: vec![0.0; n], ..Shard::default() }).collect(),
+            pool: (threads > 1).then(|| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads - 1)
+                    .thread_name(|i| format!("learner-{}", i + 1))
+                    .build()
+                    .expect("start the learner's threads")
+            }),
             online,
         }
     }
@@ -205,6 +227,14 @@ impl DqnLearner {
     /// transitions taken in (the run's budget; 100000 unless set).
     pub fn with_beta_budget(mut self, env_steps: u64) -> Self {
         self.beta_budget = env_steps;
+        self
+    }
+
+    /// Takes transitions of actors that step `envs` environments each: frame stacks
+    /// and n-step windows are kept per (actor, env) stream.
+    pub fn with_envs_per_actor(mut self, envs: usize) -> Self {
+        self.envs = envs.max(1);
+        self.ingest = std::mem::replace(&mut self.ingest, Ingest::new(1)).with_envs(self.envs);
         self
     }
 
@@ -371,13 +401,13 @@ impl DqnLearner {
                 priority: t.priority,
             };
             let mut emitted = std::mem::take(&mut self.emitted);
-            self.nstep.push(t.actor as usize, t.episode, t.step, step, &mut emitted);
+            self.nstep.push(t.stream(self.envs), t.episode, t.step, step, &mut emitted);
             for e in emitted.drain(..) {
                 self.store(&e);
             }
             self.emitted = emitted;
         } else {
-            self.nstep.gap(t.actor as usize);
+            self.nstep.gap(t.stream(self.envs));
         }
         if t.is_last() {
             self.episodes += 1;
@@ -453,11 +483,7 @@ impl DqnLearner {
             self.abs_td.extend(self.shards[..parts].iter().flat_map(|s| s.delta.iter().map(|d| d.abs())));
             self.replay.update_priorities(&self.batch.slots, &self.abs_td);
         }
-        let grad = &mut self.shards[0].grad;
-        if self.cfg.grad_clamp > 0.0 {
-            clamp_gradients(grad, self.cfg.grad_clamp);
-        }
-        self.opt.step(self.online.params_mut(), grad);
+        self.step_optimizer();
         self.updates += 1;
         if let TargetUpdate::Updates(every) = self.target_rule {
             if self.updates.is_multiple_of(every) {
@@ -479,26 +505,54 @@ impl DqnLearner {
         let parts = self.shards.len().min(n).max(1);
         let (first, rest) = self.shards.split_at_mut(1);
         let range = |k: usize| k * n / parts..(k + 1) * n / parts;
-        if parts == 1 {
-            first[0].compute(cx, 0..n);
-        } else {
-            std::thread::scope(|scope| {
+        match &self.pool {
+            Some(pool) if parts > 1 => pool.in_place_scope(|scope| {
                 for (k, shard) in rest.iter_mut().enumerate().take(parts - 1) {
-                    scope.spawn(move || shard.compute(cx, range(k + 1)));
+                    scope.spawn(move |_| shard.compute(cx, range(k + 1)));
                 }
                 first[0].compute(cx, range(0));
-            });
+            }),
+            // One thread, or the same slices one after another (what the pool computes).
+            _ => self.shards[..parts].iter_mut().enumerate().for_each(|(k, shard)| shard.compute(cx, range(k))),
         }
+        let used = &self.shards[..parts];
+        (used.iter().map(|s| s.loss).sum(), used.iter().map(|s| s.q_sum).sum())
+    }
+
+    /// Sums the shards' gradients (in shard order, into shard 0's), clamps them and
+    /// takes the optimizer step, split over the pool by slices of the parameters.
+    fn step_optimizer(&mut self) {
+        let parts = self.shards.len().min(self.batch.len()).max(1);
         let (first, rest) = self.shards.split_at_mut(1);
-        let (mut loss, mut q_sum) = (first[0].loss, first[0].q_sum);
-        for shard in rest.iter().take(parts - 1) {
-            loss += shard.loss;
-            q_sum += shard.q_sum;
-            for (g, h) in first[0].grad.iter_mut().zip(&shard.grad) {
-                *g += h;
+        let others = &rest[..parts - 1];
+        let clamp = self.cfg.grad_clamp;
+        let n = first[0].grad.len();
+        let threads = self.pool.as_ref().map_or(1, |p| p.current_num_threads() + 1);
+        let chunk = n.div_ceil(threads).max(MIN_PARAMS_PER_SLICE).min(n.max(1));
+        let slices = self.opt.slices(self.online.params_mut(), chunk);
+        let work = |mut slice: shared::optim::OptSlice<'_>, g: &mut [f32]| {
+            let r = slice.range();
+            for shard in others {
+                for (a, b) in g.iter_mut().zip(&shard.grad[r.clone()]) {
+                    *a += b;
+                }
             }
+            if clamp > 0.0 {
+                clamp_gradients(g, clamp);
+            }
+            slice.apply_own(g);
+        };
+        let mut jobs = slices.into_iter().zip(first[0].grad.chunks_mut(chunk));
+        match &self.pool {
+            Some(pool) if n > chunk => pool.in_place_scope(|scope| {
+                let Some((s0, g0)) = jobs.next() else { return };
+                for (slice, g) in jobs {
+                    scope.spawn(move |_| work(slice, g));
+                }
+                work(s0, g0);
+            }),
+            _ => jobs.for_each(|(slice, g)| work(slice, g)),
         }
-        (loss, q_sum)
     }
 }
 
@@ -729,7 +783,12 @@ mod tests {
                     let mut l = learner_with(&["--algo", algo, "--learner-threads", threads], layout.clone(), 1);
                     l.batch = batch.clone();
                     let (loss, _) = l.gradient();
-                    grads.push((loss, l.shards[0].grad.clone()));
+                    // The shards' gradients, summed in shard order (as the optimizer step does).
+                    let mut g = l.shards[0].grad.clone();
+                    for shard in &l.shards[1..] {
+                        g.iter_mut().zip(&shard.grad).for_each(|(a, b)| *a += b);
+                    }
+                    grads.push((loss, g));
                 }
                 let (l1, g1) = &grads[0];
                 let (l2, g2) = &grads[1];
@@ -741,6 +800,45 @@ mod tests {
                 let scale = g1.iter().fold(0f32, |m, v| m.max(v.abs()));
                 assert!(diff.iter().all(|d| d.abs() <= 1e-5 * scale), "{layout} {algo}: an element differs");
             }
+        }
+    }
+
+    /// The pool changes where an update runs, not what it computes: with 3 threads,
+    /// updates (forward, backward, gradient sum, clamp and optimizer step in slices)
+    /// leave the parameters bit for bit where the same slices computed one after
+    /// another leave them, for the original network (several optimizer slices) and a
+    /// small one, with and without prioritized replay.
+    #[test]
+    fn the_pool_computes_what_one_thread_computes_slice_by_slice() {
+        for (layout, per) in
+            [(Layout::new(16, &[200; 5], 2).unwrap(), false), (Layout::new(4, &[64, 64], 2).unwrap(), true)]
+        {
+            let mut args =
+                vec!["--learner-threads", "3", "--batch", "64", "--learning-starts", "64", "--optimizer", "adam"];
+            if per {
+                args.push("--per");
+            }
+            let fill = |l: &mut DqnLearner| {
+                let d = layout.input();
+                for k in 0..300u32 {
+                    let mut t = transition(k % 50, k % 50 == 49);
+                    t.state[1] = (k as f32 * 0.37).sin();
+                    l.observe(&t);
+                }
+                assert!(l.ready() && d > 0);
+            };
+            let mut pooled = learner_with(&args, layout.clone(), 1);
+            let mut serial = learner_with(&args, layout.clone(), 1);
+            serial.pool = None;
+            assert!(pooled.pool.is_some());
+            fill(&mut pooled);
+            fill(&mut serial);
+            let before = pooled.online.params().to_vec();
+            for _ in 0..5 {
+                assert_eq!(pooled.update(), serial.update());
+            }
+            assert_eq!(pooled.online.params(), serial.online.params(), "{layout}");
+            assert_ne!(pooled.online.params(), before.as_slice(), "{layout}: the updates moved the network");
         }
     }
 

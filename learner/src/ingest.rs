@@ -23,7 +23,9 @@ struct ActorStack {
 #[derive(Debug)]
 pub struct Ingest {
     frames: usize,
-    /// Indexed by actor.
+    /// Environments per actor.
+    envs: usize,
+    /// Indexed by stream (`Transition::stream`).
     actors: Vec<ActorStack>,
     skipped: u64,
 }
@@ -31,7 +33,13 @@ pub struct Ingest {
 impl Ingest {
     /// Stacks of `frames` states.
     pub fn new(frames: usize) -> Self {
-        Self { frames, actors: Vec::new(), skipped: 0 }
+        Self { frames, envs: 1, actors: Vec::new(), skipped: 0 }
+    }
+
+    /// Stacks per stream of a run whose actors step `envs` environments each (a
+    /// stream is (actor, env), see `Transition::stream`).
+    pub fn with_envs(self, envs: usize) -> Self {
+        Self { envs: envs.max(1), ..self }
     }
 
     /// Transitions skipped because their actor's stack had a gap.
@@ -41,12 +49,12 @@ impl Ingest {
 
     /// Writes the stacked `obs` and `next_obs` of `t` (each `4·frames` floats);
     /// returns false if `t` cannot be stacked (gap) and was skipped.
-    /// An actor index of [`MAX_ACTORS`] or more is never given a stack (callers check
+    /// An actor index of [`MAX_ACTORS`] or more, or an env beyond the run's, is never given a stack (callers check
     /// indices against the run's slots first; this keeps a bad one from allocating).
     pub fn stack(&mut self, t: &Transition, obs: &mut [f32], next_obs: &mut [f32]) -> bool {
         let frames = self.frames;
-        let i = t.actor as usize;
-        if i >= MAX_ACTORS {
+        let i = t.stream(self.envs);
+        if t.actor as usize >= MAX_ACTORS || usize::from(t.env) >= self.envs {
             self.skipped += 1;
             return false;
         }
@@ -96,6 +104,27 @@ mod tests {
         assert!(ing.stack(&t(1, 0, 0, 10.0), &mut o, &mut n));
         assert!(ing.stack(&t(0, 0, 1, 2.0), &mut o, &mut n));
         assert_eq!((o, n), ([1., 1., 1., 1., 2., 2., 2., 2.], [2., 2., 2., 2., 3., 3., 3., 3.]));
+    }
+
+    /// With envs per actor, each (actor, env) stream has its own stack: env 1 of actor
+    /// 0 interleaved with env 0 does not disturb it, and an env beyond the run's is
+    /// skipped, never stacked.
+    #[test]
+    fn rebuilds_stacks_per_env_stream() {
+        let mut ing = Ingest::new(2).with_envs(2);
+        let (mut o, mut n) = ([0.0; 8], [0.0; 8]);
+        let env = |e: u8, mut x: Transition| {
+            x.env = e;
+            x
+        };
+        assert!(ing.stack(&env(0, t(0, 0, 0, 1.0)), &mut o, &mut n));
+        assert!(ing.stack(&env(1, t(0, 0, 0, 10.0)), &mut o, &mut n));
+        assert_eq!(n, [10., 10., 10., 10., 11., 11., 11., 11.]);
+        assert!(ing.stack(&env(0, t(0, 0, 1, 2.0)), &mut o, &mut n));
+        assert_eq!((o, n), ([1., 1., 1., 1., 2., 2., 2., 2.], [2., 2., 2., 2., 3., 3., 3., 3.]));
+        assert!(ing.stack(&env(1, t(1, 0, 0, 5.0)), &mut o, &mut n), "actor 1's env 1 is stream 3");
+        assert!(!ing.stack(&env(2, t(0, 0, 0, 1.0)), &mut o, &mut n));
+        assert_eq!(ing.skipped(), 1);
     }
 
     #[test]

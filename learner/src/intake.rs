@@ -78,7 +78,7 @@ impl Intake {
         let mut all = vec![0u64; slots.max(steps.len())];
         all[..steps.len()].copy_from_slice(steps);
         Self {
-            books: Books::new(slots, window),
+            books: Books::new(slots, window).with_envs(rules.envs),
             steps: all,
             rules,
             malformed_batches: 0,
@@ -228,11 +228,14 @@ impl Intake {
     ) -> Result<(), Malformed> {
         check_transition(t, slot as u32, self.rules)?;
         let book = self.books.book_mut(slot, at);
+        let incarnation = book.incarnation();
+        // check_transition refused an env beyond the run's.
+        let Some(book) = book.env_mut(usize::from(t.env)) else { unreachable!("env checked") };
         book.stream.admit(t)?;
         let skipped = learner.skipped();
         learner.observe(t);
         if let Some((path, r)) = self.stack_record.as_mut().filter(|_| learner.skipped() == skipped) {
-            if let Err(e) = r.write(book.incarnation(), t.episode, t.step, learner.last_stacked_obs()) {
+            if let Err(e) = r.write(incarnation, t.episode, t.step, learner.last_stacked_obs()) {
                 self.log.fail(path.clone(), e);
             }
         }

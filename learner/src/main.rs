@@ -20,7 +20,7 @@ use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use learner::checkpoint::Checkpoint;
 use learner::run::{default_out_dir, run_id, run_inline, run_learner};
 use link::DistributedConfig;
-use shared::config::TrainConfig;
+use shared::config::{Threads, TrainConfig};
 
 /// DQN and Double DQN on CartPole-v1: the learner process.
 #[derive(Debug, Parser)]
@@ -129,6 +129,14 @@ fn train(mut args: Box<TrainArgs>, sub: &clap::ArgMatches) -> Result<ExitCode> {
     }
     if let Err(e) = args.distributed.validate() {
         return usage_error(e);
+    }
+    let threads = &mut args.config.dqn.learner_threads;
+    if threads.count().is_none() {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let actors = if args.inline { 0 } else { args.distributed.actors as usize };
+        let n = threads.resolve(cores, actors, args.config.dqn.batch);
+        eprintln!("learner: --learner-threads auto: {n} (of {cores} cores, {actors} actor(s) here)");
+        *threads = Threads::Count(n);
     }
     // Work out what the run needs before allocating any of it.
     let actors = (!args.inline).then(|| shared::memory::Ports {

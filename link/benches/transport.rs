@@ -35,6 +35,8 @@ fn learner_thread(names: Names, stop: Arc<AtomicBool>, ready: mpsc::Sender<()>) 
             dueling: 0,
             actor_priorities: 0,
             gamma: 0.99,
+            envs: 1,
+            _reserved: 0,
         };
         learner.publish_config(&cfg).expect("config");
         learner.publish_control(&Control::default()).expect("control");

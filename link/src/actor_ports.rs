@@ -7,6 +7,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
 use iceoryx2::sample_mut::SampleMut;
 
 use crate::error::{ipc, TransportError};
@@ -69,9 +70,47 @@ impl std::fmt::Debug for WeightPorts {
     }
 }
 
+/// A weights sample, read in place in shared memory: borrowed from the learner's
+/// publisher until dropped. The publisher never writes into a sample a subscriber
+/// holds (it loans only free ones), and its pool is sized for every subscriber
+/// holding [`WEIGHTS_MAX_BORROWED`] samples, so holding one never makes it wait.
+pub struct WeightsSample(Sample<Svc, [f32], WeightsHeader>);
+
+impl WeightsSample {
+    /// The header: version, layout fingerprint, publish time.
+    pub fn header(&self) -> &WeightsHeader {
+        self.0.user_header()
+    }
+
+    /// The parameters, in place.
+    pub fn params(&self) -> &[f32] {
+        self.0.payload()
+    }
+}
+
+impl std::fmt::Debug for WeightsSample {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "WeightsSample(version {}, {} floats)", self.header().version, self.params().len())
+    }
+}
+
+/// Weights samples one subscriber may hold at once: the one in use, the newest seen
+/// so far while draining, and one just received.
+pub const WEIGHTS_MAX_BORROWED: usize = 3;
+
 impl WeightPorts {
+    /// The newest weights sample if it is newer than `current` (`None`: any), held in
+    /// place; older ones received meanwhile go back at once.
+    pub fn take_weights(&mut self, current: Option<u64>) -> Result<Option<WeightsSample>, TransportError> {
+        let mut newest = None;
+        while let Some(s) = self.weights.receive().map_err(ipc("receive weights"))? {
+            newest = Some(s);
+        }
+        Ok(newest.filter(|s| current.is_none_or(|c| s.user_header().version > c)).map(WeightsSample))
+    }
+
     /// If newer weights than `current` arrived, hands the newest to `f` (in place in
-    /// shared memory) and returns its version.
+    /// shared memory, returned when `f` is done) and returns its version.
     pub fn poll_weights<E>(
         &mut self,
         current: Option<u64>,
@@ -80,17 +119,13 @@ impl WeightPorts {
     where
         E: From<TransportError>,
     {
-        let mut newest = None;
-        while let Some(s) = self.weights.receive().map_err(ipc("receive weights"))? {
-            newest = Some(s);
-        }
-        match newest {
-            Some(s) if current.is_none_or(|c| s.user_header().version > c) => {
-                let h = *s.user_header();
-                f(&h, s.payload())?;
+        match self.take_weights(current)? {
+            Some(s) => {
+                let h = *s.header();
+                f(&h, s.params())?;
                 Ok(Some(h.version))
             }
-            _ => Ok(None),
+            None => Ok(None),
         }
     }
 }
@@ -204,6 +239,7 @@ pub(crate) fn open_readers(
             .user_header::<WeightsHeader>(),
         1,
     )
+    .subscriber_max_borrowed_samples(WEIGHTS_MAX_BORROWED)
     .open()
     .map_err(ipc("open weights service"))?
     .subscriber_builder()
@@ -216,4 +252,71 @@ pub(crate) fn open_readers(
         .create()
         .map_err(ipc("create control subscriber"))?;
     Ok((WeightPorts { weights }, control))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::learner_ports::{Capacity, LearnerPorts};
+
+    /// An actor holding a weights sample in place reads what was published in it, while
+    /// the learner publishes a hundred newer versions meanwhile (it never waits for a
+    /// loan, and never writes into a held sample); a reader that switches to the newest
+    /// reads that one.
+    #[test]
+    fn a_held_weights_sample_stays_as_published_while_newer_ones_go_out() {
+        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().subsec_nanos();
+        let names = Names::new(&format!("held-weights-{}-{nanos}", std::process::id())).unwrap();
+        let n = 4096;
+        let learner =
+            LearnerPorts::create(&names, Capacity { actors: 2, num_params: n, batches_in_flight: 4 }).unwrap();
+        use crate::wire::Plain;
+        let mut cfg = WireConfig::read_from(&[0; std::mem::size_of::<WireConfig>()]).unwrap();
+        cfg.protocol = PROTOCOL_VERSION;
+        learner.publish_config(&cfg).unwrap();
+        learner.publish_weights(1, 7, &vec![1.0; n]).unwrap();
+        // The actors in a thread of their own, the learner here serving them (config
+        // and weights reach a new subscriber through the learner's history).
+        let (ready_tx, ready) = std::sync::mpsc::channel();
+        let (published, published_rx) = std::sync::mpsc::channel::<u64>();
+        let (checked_tx, checked) = std::sync::mpsc::channel();
+        let actors = std::thread::spawn(move || {
+            let mut actors: Vec<ActorPorts> =
+                (0..2).map(|i| ActorPorts::open(&names, i, Duration::from_secs(5)).unwrap().0).collect();
+            let mut held: Vec<WeightsSample> = Vec::new();
+            while held.len() < 2 {
+                if let Some(s) = actors[held.len()].weights.take_weights(None).unwrap() {
+                    held.push(s);
+                }
+            }
+            ready_tx.send(()).unwrap();
+            assert!(held.iter().all(|s| s.header().version == 1 && s.params().iter().all(|&p| p == 1.0)));
+            for v in published_rx {
+                if v % 3 == 0 {
+                    // Actor 1 switches: the newest, in place; its old sample goes back.
+                    let s = actors[1].weights.take_weights(Some(held[1].header().version)).unwrap().expect("newer");
+                    assert_eq!(s.header().version, v);
+                    assert!(s.params().iter().all(|&p| p == v as f32), "version {v} reads as published");
+                    held[1] = s;
+                }
+                assert!(held[0].params().iter().all(|&p| p == 1.0), "the held sample was not written at version {v}");
+                checked_tx.send(()).unwrap();
+            }
+            assert_eq!(held[0].header().version, 1);
+            // Nothing newer than the newest.
+            assert!(actors[1].weights.take_weights(Some(100)).unwrap().is_none());
+        });
+        while ready.try_recv().is_err() {
+            assert!(!actors.is_finished(), "the actors failed to start");
+            learner.serve_late_joiners().unwrap();
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        for v in 2..=100u64 {
+            learner.publish_weights(v, 7, &vec![v as f32; n]).unwrap();
+            published.send(v).unwrap();
+            checked.recv().unwrap();
+        }
+        drop(published);
+        actors.join().unwrap();
+    }
 }

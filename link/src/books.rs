@@ -39,13 +39,31 @@ pub struct Book {
     acked: u64,
     final_sent: Option<u64>,
     next_seq: u64,
-    /// The sender's transitions in order (episode and step continuity).
+    /// One per environment of the sender (`--envs-per-actor`), in env order.
+    streams: Vec<EnvBook>,
+}
+
+/// One environment's stream of an actor process.
+#[derive(Debug, Clone, Default)]
+pub struct EnvBook {
+    /// Its transitions in order (episode and step continuity).
     pub stream: Stream,
-    /// Return of the sender's episode in progress.
+    /// Return of its episode in progress.
     pub episode_return: f64,
 }
 
 impl Book {
+    /// The stream of the sender's env `env` (`None`: the sender has no such env).
+    pub fn env_mut(&mut self, env: usize) -> Option<&mut EnvBook> {
+        self.streams.get_mut(env)
+    }
+
+    /// Something went missing from the sender (a lost batch, a refused transition):
+    /// every env's stream goes on across the hole.
+    fn gap(&mut self) {
+        self.streams.iter_mut().for_each(|s| s.stream.gap());
+    }
+
     /// The process's incarnation id.
     pub fn incarnation(&self) -> u64 {
         self.incarnation
@@ -132,12 +150,19 @@ pub struct Books {
     window: u64,
     restarts: u64,
     stale: u64,
+    /// Environments per sender.
+    envs: usize,
 }
 
 impl Books {
-    /// Books for `slots` actor slots whose senders each have a credit `window`.
+    /// Books for `slots` actor slots whose senders each have a credit `window` (and one env).
     pub fn new(slots: usize, window: u64) -> Self {
-        Self { slots: vec![Vec::new(); slots], retired: Totals::default(), window, restarts: 0, stale: 0 }
+        Self { slots: vec![Vec::new(); slots], retired: Totals::default(), window, restarts: 0, stale: 0, envs: 1 }
+    }
+
+    /// Senders step `envs` environments each: a stream per env in every book.
+    pub fn with_envs(self, envs: usize) -> Self {
+        Self { envs: envs.max(1), ..self }
     }
 
     /// Actor slots.
@@ -173,7 +198,7 @@ impl Books {
         }
         let book = &mut books[at];
         if b.seq > book.next_seq {
-            book.stream.gap();
+            book.gap();
             // Bounded above: at most a full batch per missing seq number.
             book.lost = book.lost.saturating_add(b.sent_total - u64::from(b.count) - book.acked);
         }
@@ -196,7 +221,8 @@ impl Books {
         let books = &mut self.slots[slot];
         let restart = books.last().map(Book::ended);
         self.restarts += u64::from(restart.is_some());
-        books.push(Book { incarnation: b.incarnation, ..Default::default() });
+        let streams = vec![EnvBook::default(); self.envs];
+        books.push(Book { incarnation: b.incarnation, streams, ..Default::default() });
         if books.len() > BOOKS_KEPT {
             let old = books.remove(0);
             self.retired.add(&old, !old.ended());
@@ -225,7 +251,7 @@ impl Books {
     pub fn refuse(&mut self, slot: usize, at: usize) {
         let book = &mut self.slots[slot][at];
         book.refused += 1;
-        book.stream.gap();
+        book.gap();
     }
 
     /// `n` transitions of a booked batch were taken in.

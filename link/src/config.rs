@@ -24,6 +24,11 @@ pub struct DistributedConfig {
     /// actor runs out of credit or stops (not at episode ends).
     #[arg(long, default_value_t = 16, value_name = "N")]
     pub send_batch: u32,
+    /// Environments each actor steps in lockstep, their observations forwarded as one
+    /// batch (`actor --envs M`); each is a stream of its own (1 to 256).
+    #[arg(long, default_value_t = 1, value_name = "M")]
+    #[serde(default = "one")]
+    pub envs_per_actor: u32,
     /// Publish the online weights every N learner updates.
     #[arg(long, default_value_t = 10, value_name = "N")]
     pub publish_every: u64,
@@ -44,10 +49,17 @@ pub struct DistributedConfig {
     pub stack_record: Option<PathBuf>,
 }
 
+fn one() -> u32 {
+    1
+}
+
 impl DistributedConfig {
-    /// Each actor's share of `--window`, at least [`MIN_WINDOW_BATCHES`] send batches.
+    /// Each actor's share of `--window`, at least [`MIN_WINDOW_BATCHES`] send batches
+    /// and two lockstep steps of its environments.
     pub fn actor_window(&self) -> u64 {
-        (self.window / u64::from(self.actors.max(1))).max(MIN_WINDOW_BATCHES * u64::from(self.send_batch))
+        (self.window / u64::from(self.actors.max(1)))
+            .max(MIN_WINDOW_BATCHES * u64::from(self.send_batch))
+            .max(2 * u64::from(self.envs_per_actor))
     }
 
     /// Checks every value, naming the first bad one.
@@ -59,6 +71,9 @@ impl DistributedConfig {
         let max_batch = crate::wire::MAX_SEND_BATCH as u32;
         if self.send_batch == 0 || self.send_batch > max_batch {
             return Err(invalid("--send-batch", self.send_batch, format!("1 to {max_batch}")));
+        }
+        if !(1..=256).contains(&self.envs_per_actor) {
+            return Err(invalid("--envs-per-actor", self.envs_per_actor, "1 to 256 environments"));
         }
         if self.publish_every == 0 {
             return Err(invalid("--publish-every", 0, "N >= 1"));

@@ -60,7 +60,13 @@ impl Window {
 
     /// Whether the window is used up (the actor must wait for credit).
     pub fn out_of_credit(&self) -> bool {
-        self.outstanding() >= self.acked.saturating_add(self.window)
+        !self.has_room(1)
+    }
+
+    /// Whether `n` more transitions fit in the window (an actor with `n` environments
+    /// steps them all or none).
+    pub fn has_room(&self, n: u64) -> bool {
+        self.outstanding().saturating_add(n) <= self.acked.saturating_add(self.window)
     }
 
     /// The batch being written goes out (`last`: the final batch): returns the
@@ -137,6 +143,7 @@ mod tests {
         let mut w = Window::new(8);
         w.written(8);
         assert!(w.out_of_credit(), "a batch being written counts against the window");
+        assert!(!w.has_room(1) && w.has_room(0));
         assert_eq!(w.send(false), (8, true));
         assert!(!w.wake_when_blocked());
         w.acknowledge(4);

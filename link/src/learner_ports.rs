@@ -114,6 +114,8 @@ impl LearnerPorts {
                 .user_header::<WeightsHeader>(),
             ports,
         )
+        // Every subscriber may hold its samples in place: the publisher's pool is sized for it.
+        .subscriber_max_borrowed_samples(crate::actor_ports::WEIGHTS_MAX_BORROWED)
         .open_or_create()
         .map_err(ipc(format!("open weights service{EXISTING}")))?
         .publisher_builder()

@@ -32,7 +32,7 @@ pub mod node;
 pub mod validate;
 pub mod wire;
 
-pub use actor_ports::{ActorLink, ActorPorts, BatchHeader, WeightPorts};
+pub use actor_ports::{ActorLink, ActorPorts, BatchHeader, WeightPorts, WeightsSample, WEIGHTS_MAX_BORROWED};
 pub use bridge_ports::{BridgeSlot, LearnerView};
 pub use config::{DistributedConfig, MIN_WINDOW_BATCHES};
 pub use error::TransportError;

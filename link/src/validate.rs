@@ -28,12 +28,19 @@ pub struct Rules {
     pub actions: usize,
     /// Steps after which an episode is truncated.
     pub time_limit: u32,
+    /// Environments per actor: valid `Transition::env` values are `0..envs`.
+    pub envs: usize,
 }
 
 impl Rules {
     /// CartPole-v1's: 2 actions, 500 steps.
     pub const CARTPOLE: Rules =
-        Rules { actions: shared::cartpole::NUM_ACTIONS, time_limit: shared::cartpole::MAX_EPISODE_STEPS };
+        Rules { actions: shared::cartpole::NUM_ACTIONS, time_limit: shared::cartpole::MAX_EPISODE_STEPS, envs: 1 };
+
+    /// These rules for actors of `envs` environments each.
+    pub const fn with_envs(self, envs: usize) -> Self {
+        Rules { envs, ..self }
+    }
 }
 
 /// Why a batch or a transition was refused.
@@ -167,6 +174,14 @@ pub enum Malformed {
         /// Its step.
         step: u32,
     },
+    /// A transition names an env its actor does not have.
+    #[error("env {env}, expected one of the actor's {envs} (--envs-per-actor)")]
+    Env {
+        /// Its env.
+        env: u8,
+        /// Envs per actor.
+        envs: usize,
+    },
     /// The first transition of a process is not an episode's first step.
     #[error("a process's first transition at step {step}, expected step 0 (processes start on a fresh episode)")]
     FirstStep {
@@ -201,6 +216,9 @@ pub fn check_batch(b: &TransitionBatch, slot: usize, slots: usize) -> Result<&[T
 pub fn check_transition(t: &Transition, actor: u32, rules: Rules) -> Result<(), Malformed> {
     if t.actor != actor {
         return Err(Malformed::Actor { actor: t.actor, batch: actor });
+    }
+    if usize::from(t.env) >= rules.envs {
+        return Err(Malformed::Env { env: t.env, envs: rules.envs });
     }
     if usize::from(t.action) >= rules.actions {
         return Err(Malformed::Action { action: t.action, actions: rules.actions });
@@ -338,6 +356,18 @@ mod tests {
 
     fn batch(count: u32) -> TransitionBatch {
         TransitionBatch { actor: 3, incarnation: 9, count, sent_total: u64::from(count), ..Default::default() }
+    }
+
+    /// An env beyond the run's envs per actor is refused by name; one within passes.
+    #[test]
+    fn an_env_the_actor_does_not_have_is_refused() {
+        let mut x = t(0, 0, false);
+        x.env = 3;
+        let four = Rules::CARTPOLE.with_envs(4);
+        assert_eq!(check_transition(&x, 3, four), Ok(()));
+        let e = check_transition(&x, 3, Rules::CARTPOLE).unwrap_err();
+        assert_eq!(e, Malformed::Env { env: 3, envs: 1 });
+        assert!(e.to_string().contains("env 3") && e.to_string().contains("--envs-per-actor"), "{e}");
     }
 
     #[test]

@@ -20,7 +20,9 @@ use shared::transition::Transition;
 /// Bumped on any change to these types; peers of another version are refused.
 /// 3: transitions carry the actor's priority; the config carries the head, who
 /// computes priorities, and γ.
-pub const PROTOCOL_VERSION: u32 = 3;
+/// 4: transitions carry their env (`Transition::env`, a stream is (actor, env)); the
+/// config carries the envs per actor.
+pub const PROTOCOL_VERSION: u32 = 4;
 /// Most transitions in one batch sample (`--send-batch` is at most this).
 pub const MAX_SEND_BATCH: usize = 64;
 /// Most layer sizes (input, hidden…, output) a config can describe.
@@ -141,6 +143,11 @@ pub struct WireConfig {
     pub actor_priorities: u32,
     /// Discount γ (for the actors' priorities).
     pub gamma: f64,
+    /// Environments each actor steps in lockstep (`--envs-per-actor`): its streams
+    /// are (actor, 0) … (actor, envs − 1).
+    pub envs: u32,
+    /// Reserved; 0.
+    pub _reserved: u32,
 }
 
 impl WireConfig {
@@ -157,14 +164,23 @@ impl WireConfig {
     }
 
     /// Actor `index`'s ε schedule.
+    /// Ape-X ε counts every env of every actor as one of `num_actors · envs` streams:
+    /// env `e` of actor `i` is stream `i · envs + e`.
     pub fn schedule_for(&self, index: u32) -> Option<EpsilonSchedule> {
+        self.schedule_for_env(index, 0)
+    }
+
+    /// The ε schedule of env `env` of actor `index` (see [`Self::schedule_for`]).
+    pub fn schedule_for_env(&self, index: u32, env: u32) -> Option<EpsilonSchedule> {
+        let envs = self.envs.max(1);
+        let stream = index as usize * envs as usize + env as usize;
         let [a, b, c] = self.eps;
         Some(match self.schedule_kind {
             schedule_kind::CONSTANT => EpsilonSchedule::Constant { epsilon: a },
             schedule_kind::EXPONENTIAL => EpsilonSchedule::Exponential { start: a, end: b, decay: c },
             schedule_kind::LINEAR => EpsilonSchedule::Linear { start: a, end: b, duration: c as u64 },
             schedule_kind::APEX => EpsilonSchedule::Constant {
-                epsilon: shared::schedule::apex_epsilon(a, b, index as usize, self.num_actors as usize),
+                epsilon: shared::schedule::apex_epsilon(a, b, stream, self.num_actors as usize * envs as usize),
             },
             _ => return None,
         })
@@ -217,7 +233,7 @@ impl Default for Control {
 
 const _: () = assert!(std::mem::size_of::<TransitionBatch>() == 40 + 72 * MAX_SEND_BATCH);
 const _: () = assert!(std::mem::size_of::<WeightsHeader>() == 40);
-const _: () = assert!(std::mem::size_of::<WireConfig>() == 152);
+const _: () = assert!(std::mem::size_of::<WireConfig>() == 160);
 const _: () = assert!(std::mem::size_of::<Control>() == 32 + 3 * 8 * MAX_ACTORS);
 
 /// A wire type whose bytes can be sent as they are to another process of the same
@@ -315,6 +331,8 @@ mod tests {
             actor_priorities: 0,
             gamma: 0.99,
             window: 64,
+            envs: 1,
+            _reserved: 0,
         };
         assert_eq!(cfg.layout(), Some(layout.clone()));
         assert_eq!(cfg.schedule_for(0), Some(EpsilonSchedule::Constant { epsilon: 0.4 }));
@@ -325,6 +343,11 @@ mod tests {
         let dueling = WireConfig { dueling: 1, ..cfg }.layout().unwrap();
         assert!(dueling.is_dueling() && dueling.sizes() == layout.sizes());
         assert!(WireConfig { schedule_kind: 9, ..cfg }.schedule_for(0).is_none());
+        // With 4 envs per actor, Ape-X ε spreads over the 32 streams: env 3 of actor 7 is the last.
+        let four = WireConfig { envs: 4, ..cfg };
+        let EpsilonSchedule::Constant { epsilon } = four.schedule_for_env(7, 3).unwrap() else { panic!() };
+        assert!((epsilon - 0.4f64.powi(8)).abs() < 1e-15);
+        assert_eq!(four.schedule_for(0), cfg.schedule_for(0));
         assert_eq!(WireConfig::read_from(cfg.as_bytes()), Some(cfg));
         assert_eq!(WireConfig::read_from(&cfg.as_bytes()[1..]), None);
     }

@@ -64,7 +64,8 @@ impl Footprint {
         let d = &cfg.dqn;
         let capacity = if d.no_replay { d.batch } else { d.buffer } as u128;
         let batch = d.batch as u128;
-        let threads = d.learner_threads.max(1) as u128;
+        // An unresolved `auto` counts as its largest choice.
+        let threads = d.learner_threads.count().unwrap_or(16).max(1) as u128;
         let ports = actors.map_or(1, |p| u128::from(p.actors) + 4);
         let stacks = mul(mul(ports, 4), mul(frames, obs_dim));
         let replay = mul(capacity.saturating_add(batch), transition_bytes(obs_dim)).saturating_add(stacks);

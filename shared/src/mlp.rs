@@ -343,42 +343,17 @@ impl Mlp {
     /// # Panics
     /// If `input.len() != batch · n_in`.
     pub fn forward<'w>(&self, input: &[f32], batch: usize, ws: &'w mut Workspace) -> &'w [f32] {
-        assert_eq!(input.len(), batch * self.layout.input(), "forward: input length");
-        ws.prepare(&self.layout, batch);
-        ws.acts[0].copy_from_slice(input);
-        let last = self.layout.num_layers() - 1;
-        for l in 0..=last {
-            let s = self.layout.span(l);
-            let (before, after) = ws.acts.split_at_mut(l + 1);
-            let x = DMatrixView::from_slice(&before[l], s.n_in, batch);
-            let w = DMatrixView::from_slice(&self.params[s.w..s.b], s.n_out, s.n_in);
-            let bias = DVectorView::from_slice(&self.params[s.b..s.b + s.n_out], s.n_out);
-            let mut z = DMatrixViewMut::from_slice(&mut after[0], s.n_out, batch);
-            for mut col in z.column_iter_mut() {
-                col.copy_from(&bias);
-            }
-            if batch <= SMALL_BATCH {
-                // Acting (batch 1): nalgebra's gemv path beats packing for matrixmultiply.
-                z.gemm(1.0, &w, &x, 1.0);
-            } else {
-                gemm(1.0, &w, &x, 1.0, &mut z);
-            }
-            if l < last {
-                z.apply(|v| *v = v.max(0.0));
-            }
-        }
-        if self.layout.dueling {
-            // Q_j = V + A_j − mean(A), per sample.
-            let na = self.layout.output();
-            let raw = &ws.acts[last + 1];
-            for (q, va) in ws.q.chunks_exact_mut(na).zip(raw.chunks_exact(na + 1)) {
-                let mean_a = va[1..].iter().sum::<f32>() / na as f32;
-                for (qj, aj) in q.iter_mut().zip(&va[1..]) {
-                    *qj = va[0] + aj - mean_a;
-                }
-            }
-        }
-        ws.output()
+        self.view().forward(input, batch, ws)
+    }
+
+    /// The network as a view: its layout and a borrow of its parameters.
+    pub fn view(&self) -> MlpView<'_> {
+        MlpView { layout: &self.layout, params: &self.params }
+    }
+
+    /// The layout and the parameters, taken apart.
+    pub fn into_parts(self) -> (Layout, Vec<f32>) {
+        (self.layout, self.params)
     }
 
     /// Backward pass for the last [`Mlp::forward`] on `ws`: given `d_out`
@@ -432,6 +407,87 @@ impl Mlp {
             }
             std::mem::swap(&mut ws.delta, &mut ws.delta_prev);
         }
+    }
+
+    /// Greedy action for one input: the index of the largest output (first on ties).
+    pub fn argmax(&self, input: &[f32], ws: &mut Workspace) -> usize {
+        argmax(self.forward(input, 1, ws))
+    }
+}
+
+/// A network whose parameters are borrowed from elsewhere (an actor runs its policy on
+/// the weights sample in shared memory, in place): the forward pass of [`Mlp`].
+#[derive(Debug, Clone, Copy)]
+pub struct MlpView<'a> {
+    layout: &'a Layout,
+    params: &'a [f32],
+}
+
+impl<'a> MlpView<'a> {
+    /// A view of `params` as a network of `layout`.
+    pub fn new(layout: &'a Layout, params: &'a [f32]) -> Result<Self, MlpError> {
+        if params.len() != layout.num_params() {
+            return Err(MlpError::WrongLength {
+                got: params.len(),
+                expected: layout.num_params(),
+                layout: layout.to_string(),
+            });
+        }
+        Ok(Self { layout, params })
+    }
+
+    /// The layout.
+    pub fn layout(&self) -> &'a Layout {
+        self.layout
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &'a [f32] {
+        self.params
+    }
+
+    /// Forward pass for `batch` inputs laid out sample after sample; returns the
+    /// outputs (`n_out` per sample) and keeps activations in `ws` for [`Mlp::backward`] (which needs an owned network).
+    ///
+    /// # Panics
+    /// If `input.len() != batch · n_in`.
+    pub fn forward<'w>(&self, input: &[f32], batch: usize, ws: &'w mut Workspace) -> &'w [f32] {
+        assert_eq!(input.len(), batch * self.layout.input(), "forward: input length");
+        ws.prepare(self.layout, batch);
+        ws.acts[0].copy_from_slice(input);
+        let last = self.layout.num_layers() - 1;
+        for l in 0..=last {
+            let s = self.layout.span(l);
+            let (before, after) = ws.acts.split_at_mut(l + 1);
+            let x = DMatrixView::from_slice(&before[l], s.n_in, batch);
+            let w = DMatrixView::from_slice(&self.params[s.w..s.b], s.n_out, s.n_in);
+            let bias = DVectorView::from_slice(&self.params[s.b..s.b + s.n_out], s.n_out);
+            let mut z = DMatrixViewMut::from_slice(&mut after[0], s.n_out, batch);
+            for mut col in z.column_iter_mut() {
+                col.copy_from(&bias);
+            }
+            if batch <= SMALL_BATCH {
+                // Acting (batch 1): nalgebra's gemv path beats packing for matrixmultiply.
+                z.gemm(1.0, &w, &x, 1.0);
+            } else {
+                gemm(1.0, &w, &x, 1.0, &mut z);
+            }
+            if l < last {
+                z.apply(|v| *v = v.max(0.0));
+            }
+        }
+        if self.layout.dueling {
+            // Q_j = V + A_j − mean(A), per sample.
+            let na = self.layout.output();
+            let raw = &ws.acts[last + 1];
+            for (q, va) in ws.q.chunks_exact_mut(na).zip(raw.chunks_exact(na + 1)) {
+                let mean_a = va[1..].iter().sum::<f32>() / na as f32;
+                for (qj, aj) in q.iter_mut().zip(&va[1..]) {
+                    *qj = va[0] + aj - mean_a;
+                }
+            }
+        }
+        ws.output()
     }
 
     /// Greedy action for one input: the index of the largest output (first on ties).

@@ -92,23 +92,96 @@ impl Optimizer {
     /// # Panics
     /// If the lengths differ from the state's.
     pub fn step(&mut self, params: &mut [f32], grad: &[f32]) {
-        assert_eq!(params.len(), self.v.len(), "optimizer: params length");
         assert_eq!(grad.len(), self.v.len(), "optimizer: grad length");
+        let n = params.len();
+        for mut slice in self.slices(params, n.max(1)) {
+            slice.apply(grad);
+        }
+    }
+
+    /// Starts one update and splits it into slices of `chunk` parameters (the last may
+    /// be shorter), each with its part of the state, so the slices can be updated on
+    /// different threads: applying every slice is exactly [`Self::step`].
+    ///
+    /// # Panics
+    /// If `params`' length differs from the state's, or `chunk` is 0.
+    pub fn slices<'a>(&'a mut self, params: &'a mut [f32], chunk: usize) -> Vec<OptSlice<'a>> {
+        assert_eq!(params.len(), self.v.len(), "optimizer: params length");
+        assert!(chunk > 0, "optimizer: chunk of 0 parameters");
         self.steps += 1;
-        match self.spec {
-            OptimizerSpec::Rmsprop { lr, alpha, eps } => {
-                for ((p, &g), v) in params.iter_mut().zip(grad).zip(&mut self.v) {
+        let coeffs = match self.spec {
+            OptimizerSpec::Rmsprop { lr, alpha, eps } => Coeffs::Rmsprop { lr, alpha, eps },
+            OptimizerSpec::Adam { lr, beta1, beta2, eps } => {
+                let t = self.steps as i32;
+                let bc2 = 1.0 - beta2.powi(t);
+                Coeffs::Adam { step_size: lr / (1.0 - beta1.powi(t)), bc2_sqrt: bc2.sqrt(), beta1, beta2, eps }
+            }
+        };
+        let mut out = Vec::with_capacity(params.len().div_ceil(chunk));
+        let (mut params, mut v, mut m) = (params, self.v.as_mut_slice(), self.m.as_mut_slice());
+        let mut offset = 0;
+        while !params.is_empty() {
+            let k = chunk.min(params.len());
+            let (p, p_rest) = params.split_at_mut(k);
+            let (vs, v_rest) = v.split_at_mut(k);
+            let (ms, m_rest) = m.split_at_mut(k.min(m.len()));
+            out.push(OptSlice { coeffs, offset, params: p, v: vs, m: ms });
+            (params, v, m, offset) = (p_rest, v_rest, m_rest, offset + k);
+        }
+        out
+    }
+}
+
+/// One step's coefficients, the same for every slice.
+#[derive(Debug, Clone, Copy)]
+enum Coeffs {
+    Rmsprop { lr: f32, alpha: f32, eps: f32 },
+    Adam { step_size: f32, bc2_sqrt: f32, beta1: f32, beta2: f32, eps: f32 },
+}
+
+/// A slice of one optimizer step ([`Optimizer::slices`]): parameters
+/// `offset..offset + len` and their state.
+#[derive(Debug)]
+pub struct OptSlice<'a> {
+    coeffs: Coeffs,
+    offset: usize,
+    params: &'a mut [f32],
+    v: &'a mut [f32],
+    m: &'a mut [f32],
+}
+
+impl OptSlice<'_> {
+    /// Index of the slice's first parameter.
+    pub fn offset(&self) -> usize {
+        self.offset
+    }
+
+    /// The slice's parameters.
+    pub fn range(&self) -> std::ops::Range<usize> {
+        self.offset..self.offset + self.params.len()
+    }
+
+    /// Updates the slice with the whole gradient `grad` (its part `self.range()` is read).
+    pub fn apply(&mut self, grad: &[f32]) {
+        self.apply_own(&grad[self.range()]);
+    }
+
+    /// Updates the slice with its own part of the gradient (`grad.len()` = the slice's length).
+    ///
+    /// # Panics
+    /// If the lengths differ.
+    pub fn apply_own(&mut self, grad: &[f32]) {
+        assert_eq!(grad.len(), self.params.len(), "optimizer: slice gradient length");
+        match self.coeffs {
+            Coeffs::Rmsprop { lr, alpha, eps } => {
+                for ((p, &g), v) in self.params.iter_mut().zip(grad).zip(self.v.iter_mut()) {
                     *v = alpha * *v + (1.0 - alpha) * g * g;
                     *p -= lr * g / (v.sqrt() + eps);
                 }
             }
-            OptimizerSpec::Adam { lr, beta1, beta2, eps } => {
-                let t = self.steps as i32;
-                let bc1 = 1.0 - beta1.powi(t);
-                let bc2 = 1.0 - beta2.powi(t);
-                let step_size = lr / bc1;
-                let bc2_sqrt = bc2.sqrt();
-                for (((p, &g), v), m) in params.iter_mut().zip(grad).zip(&mut self.v).zip(&mut self.m) {
+            Coeffs::Adam { step_size, bc2_sqrt, beta1, beta2, eps } => {
+                let it = self.params.iter_mut().zip(grad).zip(self.v.iter_mut()).zip(self.m.iter_mut());
+                for (((p, &g), v), m) in it {
                     *m = beta1 * *m + (1.0 - beta1) * g;
                     *v = beta2 * *v + (1.0 - beta2) * g * g;
                     // PyTorch's form: p -= (lr / bc1) * m / (sqrt(v) / sqrt(bc2) + eps).
@@ -130,6 +203,27 @@ pub fn clamp_gradients(grad: &mut [f32], limit: f32) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Slices of any size, applied in any order, give exactly one whole step.
+    #[test]
+    fn slices_give_the_whole_step() {
+        for spec in [OptimizerSpec::rmsprop(0.01), OptimizerSpec::adam(0.001)] {
+            let grads: Vec<Vec<f32>> =
+                (0..3).map(|s| (0..37).map(|i| ((i * 7 + s * 3) % 11) as f32 * 0.1 - 0.5).collect()).collect();
+            let mut whole = Optimizer::new(spec, 37);
+            let mut p_whole: Vec<f32> = (0..37).map(|i| i as f32 * 0.01).collect();
+            let (mut sliced, mut p_sliced) = (whole.clone(), p_whole.clone());
+            for g in &grads {
+                whole.step(&mut p_whole, g);
+                let mut slices = sliced.slices(&mut p_sliced, 8);
+                assert_eq!(slices.iter().map(|s| s.range().len()).collect::<Vec<_>>(), [8, 8, 8, 8, 5]);
+                for s in slices.iter_mut().rev() {
+                    s.apply(g);
+                }
+            }
+            assert_eq!((p_whole, &whole), (p_sliced, &sliced));
+        }
+    }
 
     #[test]
     fn rmsprop_matches_hand_computed_steps() {

@@ -14,6 +14,7 @@
 //! | [`Stream::Evaluation`]`(k)` | 2³² + k | the `k`-th periodic greedy evaluation |
 //! | [`Stream::FinalEvaluation`] | 2³³ − 1 | the evaluation at the end of a run |
 //! | [`Stream::ReplaySampling`] | 2³³ | the learner's minibatch draws |
+//! | [`Stream::ActorEnv`]`(i, e)` | 3·2³² + 256·i + e | env `e` ≥ 1 of actor `i` (`actor --envs M`; env 0 is [`Stream::Actor`]`(i)`) |
 
 /// A named random stream of a run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -24,6 +25,9 @@ pub enum Stream {
     ReplaySampling,
     /// Actor `i`'s environment resets and ε-greedy draws (`i` < 2³² − 1).
     Actor(u32),
+    /// Env `e` of actor `i` (`actor --envs M`, `e` < 256): its resets and ε-greedy
+    /// draws. Env 0 is [`Stream::Actor`]`(i)`, so an actor with one env draws as before.
+    ActorEnv(u32, u8),
     /// The `k`-th periodic greedy evaluation of the run (`k` < 2³² − 1).
     Evaluation(u64),
     /// The greedy evaluation of the delivered policy at the end.
@@ -42,6 +46,8 @@ impl Stream {
             Stream::Evaluation(k) => EVALUATIONS + k,
             Stream::FinalEvaluation => EVALUATIONS + (EVALUATIONS - 1),
             Stream::ReplaySampling => 2 * EVALUATIONS,
+            Stream::ActorEnv(i, 0) => 1 + i as u64,
+            Stream::ActorEnv(i, e) => 3 * EVALUATIONS + ((i as u64) << 8) + e as u64,
         }
     }
 }
@@ -74,6 +80,8 @@ mod tests {
             let mut streams = vec![Stream::LearnerInit, Stream::ReplaySampling, Stream::FinalEvaluation];
             streams.extend((0..64).map(Stream::Actor));
             streams.extend((0..1000).map(Stream::Evaluation));
+            // Every env of 64 actors with 256 envs each (env 0 is the actor's own stream).
+            streams.extend((0..64).flat_map(|i| (1..=255).map(move |e| Stream::ActorEnv(i, e))));
             let seeds: HashSet<u64> = streams.iter().map(|&s| seed_for(run_seed, s)).collect();
             assert_eq!(seeds.len(), streams.len(), "run seed {run_seed}");
         }
@@ -88,5 +96,7 @@ mod tests {
         assert_eq!(Stream::Actor(0).id(), 1);
         assert_eq!(Stream::Evaluation(3).id(), (1 << 32) + 3);
         assert_eq!(Stream::FinalEvaluation.id(), (1 << 32) + u64::from(u32::MAX));
+        assert_eq!(Stream::ActorEnv(5, 0), Stream::ActorEnv(5, 0));
+        assert_eq!(Stream::ActorEnv(5, 0).id(), Stream::Actor(5).id());
     }
 }

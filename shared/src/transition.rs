@@ -1,7 +1,7 @@
 //! The transition an actor emits for each environment step.
 //!
 //! It carries single CartPole states, not stacked observations: the learner rebuilds
-//! the frame stack per actor from `step` (0 at an episode's first step) and the
+//! the frame stack per stream (actor, env) from `step` (0 at an episode's first step) and the
 //! states, so stacking `k` frames never multiplies what crosses the process boundary
 //! by `k`. The layout is `#[repr(C)]` with fixed-size fields only, ready to be
 //! written in place into shared memory.
@@ -34,8 +34,10 @@ pub struct Transition {
     pub terminated: u8,
     /// 1 if the episode hit the time limit (bootstrap from `next_state`), else 0.
     pub truncated: u8,
-    /// Padding; always 0.
-    pub _pad: u8,
+    /// Which of the actor's environments took the step (`actor --envs M`: 0 to M − 1;
+    /// 0 with one). Each (actor, env) pair is a stream of its own: its episodes, steps
+    /// and states chain, the learner stacks frames and builds n-step returns per stream.
+    pub env: u8,
     /// Replay priority the actor computed for this step (`--per-init actor`): its own
     /// network's one-step |TD error| `|r + γ·max_a Q(s′, a) − Q(s, a)|`; 0 when the
     /// learner assigns priorities itself.
@@ -48,5 +50,11 @@ impl Transition {
     /// Whether this step ended the episode.
     pub fn is_last(&self) -> bool {
         self.terminated != 0 || self.truncated != 0
+    }
+
+    /// The index of its stream in a run whose actors have `envs` environments each:
+    /// `actor · envs + env`.
+    pub fn stream(&self, envs: usize) -> usize {
+        self.actor as usize * envs + usize::from(self.env)
     }
 }

@@ -532,3 +532,70 @@ fn learner_rebuilds_the_stacks_the_actors_acted_on_bit_for_bit() {
     let deep = learned.iter().filter(|l| l.split(',').nth(2).unwrap().parse::<u32>().unwrap() >= 3).count();
     assert!(starts > 40 && deep > 1000, "{starts} episode starts, {deep} stacks of 4 distinct steps");
 }
+
+/// Vectorized actors over shared memory: 2 actors with 4 environments each (one told
+/// `--envs 4`, one taking the learner's value), 2 stacked frames, Ape-X ε over the 8
+/// streams, actor priorities and 3-step returns. Every transition is taken in (none
+/// malformed, no stack skipped, no n-step window broken), the accounting is exact, each
+/// actor stepped its envs in lockstep, and an actor told another env count is refused
+/// naming both.
+#[test]
+fn vectorized_actors_send_one_stream_per_env() {
+    let dir = TempDir::new("envs");
+    let run_id = unique_run_id("envs");
+    let out = dir.join("run");
+    let flags = [
+        "--env-steps",
+        "8000",
+        "--eval-every",
+        "0",
+        "--envs-per-actor",
+        "4",
+        "--frames",
+        "2",
+        "--epsilon-apex",
+        "--per",
+        "--per-init",
+        "actor",
+        "--n-step",
+        "3",
+    ];
+    let learner = Proc::spawn("learner", &learner_args(&run_id, &out, "2", &flags));
+    let refused = std::process::Command::new(integration_tests::bin("actor"))
+        .args(["--run-id", &run_id, "--index", "1", "--envs", "2"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(3), "{err}");
+    assert!(err.contains("envs per actor") && err.contains('2') && err.contains('4'), "{err}");
+    let actors = [
+        Proc::spawn("actor", &["--run-id", &run_id, "--index", "0", "--envs", "4"]),
+        Proc::spawn("actor", &["--run-id", &run_id, "--index", "1"]),
+    ];
+    let (status, _) = learner.wait(T);
+    assert!(status.success(), "learner failed");
+    let mut sent = 0;
+    for a in actors {
+        let (status, stdout) = a.wait(Duration::from_secs(10));
+        assert!(status.success(), "actor failed");
+        let r: serde_json::Value = serde_json::from_str(stdout.trim()).expect("actor report");
+        let steps = r["env_steps"].as_u64().unwrap();
+        assert!(steps > 1000 && steps.is_multiple_of(4), "lockstep: {r}");
+        sent += r["transitions_sent"].as_u64().unwrap();
+    }
+    let summary = read_json(&Path::new(&out).join("summary.json"));
+    for field in
+        ["malformed_batches", "malformed_transitions", "skipped_transitions", "nstep_dropped", "transitions_dropped"]
+    {
+        assert_eq!(summary[field], 0, "{field}: {summary}");
+    }
+    let received = summary["transitions_received"].as_u64().unwrap();
+    assert_eq!((summary["transitions_sent"].as_u64(), received), (Some(sent), sent));
+    // Each of the 8 streams' windows holds back at most 2 steps; training starts at the 1000th stored.
+    let updates = summary["updates"].as_u64().unwrap();
+    assert!((received - 999 - 16..=received - 999).contains(&updates), "{updates} updates for {received} received");
+    // Ape-X ε over 8 streams: each actor's episodes show its envs' distinct ε values.
+    let metrics = std::fs::read_to_string(Path::new(&out).join("metrics.csv")).unwrap();
+    let eps: std::collections::HashSet<&str> = metrics.lines().skip(1).filter_map(|l| l.split(',').nth(5)).collect();
+    assert!(eps.len() >= 6, "ε of most of the 8 streams: {eps:?}");
+}

@@ -35,21 +35,21 @@ pub struct InProcess {
     actor: Actor,
     queue: VecDeque<Transition>,
     log: EpisodeLog,
-    /// The episode that ended this round, logged after the round's updates.
-    ended: Option<EpisodeEnd>,
+    /// The episodes that ended this round, logged after the round's updates.
+    ended: Vec<EpisodeEnd>,
 }
 
 impl InProcess {
     /// `actor` feeding the learner, logging its episodes to `metrics`.
     pub fn new(actor: Actor, metrics: CsvLog) -> Self {
-        Self { actor, queue: VecDeque::with_capacity(1), log: EpisodeLog::new(metrics), ended: None }
+        Self { actor, queue: VecDeque::with_capacity(1), log: EpisodeLog::new(metrics), ended: Vec::new() }
     }
 }
 
 impl Experience for InProcess {
     fn collect(&mut self, learner: &mut DqnLearner, _wall: f64, _collect_only: bool) -> Result<bool, RunError> {
         let mut latest = Latest { version: learner.updates(), params: learner.online().params() };
-        self.ended = self.actor.act::<_, _, RunError>(&mut self.queue, &mut latest)?;
+        self.actor.act::<_, _, RunError>(&mut self.queue, &mut latest, &mut self.ended)?;
         while let Some(t) = self.queue.pop_front() {
             learner.observe(&t);
         }
@@ -72,7 +72,7 @@ impl Experience for InProcess {
     fn tick(&mut self, learner: &DqnLearner, _published: bool, wall: f64) -> Result<(), RunError> {
         // The episode is logged with the updates its last step earned, as the
         // single-process original did.
-        if let Some(e) = self.ended.take() {
+        for e in self.ended.drain(..) {
             self.log.episode(EpisodeRow {
                 wall,
                 actor: 0,

@@ -67,9 +67,10 @@ pub fn wire_config(cfg: &TrainConfig, dist: &DistributedConfig, layout: &Layout)
         (schedule_kind::APEX, [APEX_BASE, APEX_ALPHA, 0.0])
     } else {
         // A decay counts the env steps of all actors together, as a one-process run
-        // (and Stable-Baselines3) counts them: each of N actors decays over 1/N of
-        // the steps on its own clock, so adding actors does not stretch exploration.
-        let n = f64::from(dist.actors.max(1));
+        // (and Stable-Baselines3) counts them: each of N streams (actors × envs)
+        // decays over 1/N of the steps on its own clock, so adding actors or envs
+        // does not stretch exploration.
+        let n = f64::from(dist.actors.max(1)) * f64::from(dist.envs_per_actor.max(1));
         match cfg.exploration.schedule()? {
             EpsilonSchedule::Constant { epsilon } => (schedule_kind::CONSTANT, [epsilon, 0.0, 0.0]),
             EpsilonSchedule::Exponential { start, end, decay } => (schedule_kind::EXPONENTIAL, [start, end, decay / n]),
@@ -93,6 +94,8 @@ pub fn wire_config(cfg: &TrainConfig, dist: &DistributedConfig, layout: &Layout)
         dueling: u32::from(layout.is_dueling()),
         actor_priorities: u32::from(cfg.dqn.priority.actor_priorities()),
         gamma: f64::from(cfg.dqn.gamma),
+        envs: dist.envs_per_actor,
+        _reserved: 0,
     })
 }
 
@@ -302,7 +305,8 @@ pub fn run_learner(
     std::fs::create_dir_all(out).map_err(io_err(out))?;
     let online = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(seed_for(seed, Stream::LearnerInit)));
     let mut learner = DqnLearner::new(&cfg.dqn, frames, online, seed_for(seed, Stream::ReplaySampling))
-        .with_beta_budget(cfg.run.env_step_limit().unwrap_or(100_000));
+        .with_beta_budget(cfg.run.env_step_limit().unwrap_or(100_000))
+        .with_envs_per_actor(dist.envs_per_actor as usize);
     let names = Names::new(run_id)?;
     // An actor blocked for credit sends its partial batch, so a window can span more
     // samples than window / send batch; never more than one per transition.
@@ -321,7 +325,13 @@ pub fn run_learner(
     }
     ports.publish_control(&control)?;
     let evaluator = Evaluator::threaded(layout.clone(), frames, cfg.run.eval_episodes, seed, prior.evals_done);
-    let mut intake = Intake::new(capacity.slots(), dist.actor_window(), &prior.actor_steps, Rules::CARTPOLE, metrics);
+    let mut intake = Intake::new(
+        capacity.slots(),
+        dist.actor_window(),
+        &prior.actor_steps,
+        Rules::CARTPOLE.with_envs(dist.envs_per_actor as usize),
+        metrics,
+    );
     if let Some(path) = &dist.stack_record {
         intake = intake.with_stack_record(path.clone(), StackRecord::append(path).map_err(io_err(path))?);
     }

@@ -6,6 +6,74 @@ use serde::{Deserialize, Serialize};
 use super::{invalid, ConfigError, PriorityConfig};
 use crate::optim::OptimizerSpec;
 
+/// `--learner-threads`: a count, or `auto`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Threads {
+    /// Exactly this many.
+    Count(usize),
+    /// Chosen when the run starts ([`Threads::resolve`]); written to config.json as the count chosen.
+    Auto(AutoTag),
+}
+
+/// The word `auto` (how [`Threads::Auto`] reads and writes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AutoTag {
+    /// `auto`.
+    Auto,
+}
+
+/// CPU one actor process uses in train mode, in cores: measured 0.03–0.04 per actor
+/// with 2 actors at the default replay ratio (`docs/benchmarks.md`), rounded up.
+pub const ACTOR_CORES_TRAIN: f64 = 0.05;
+
+/// The fewest samples of the batch one learner thread gets under `auto`: below this a
+/// slice's forward and backward cost less than handing it to another thread.
+pub const MIN_SAMPLES_PER_THREAD: usize = 32;
+
+impl Threads {
+    /// The count to use. `auto` takes the cores left after `actors` actor processes
+    /// on this host (each [`ACTOR_CORES_TRAIN`]), at least 1, at most one thread per
+    /// [`MIN_SAMPLES_PER_THREAD`] samples of `batch`, and at most 16.
+    pub fn resolve(self, cores: usize, actors: usize, batch: usize) -> usize {
+        match self {
+            Self::Count(n) => n,
+            Self::Auto(_) => {
+                let free = (cores as f64 - actors as f64 * ACTOR_CORES_TRAIN).floor().max(1.0) as usize;
+                free.min((batch / MIN_SAMPLES_PER_THREAD).max(1)).min(16)
+            }
+        }
+    }
+
+    /// The count if one is set (`auto` not yet resolved: `None`).
+    pub fn count(self) -> Option<usize> {
+        match self {
+            Self::Count(n) => Some(n),
+            Self::Auto(_) => None,
+        }
+    }
+}
+
+impl std::fmt::Display for Threads {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Count(n) => write!(f, "{n}"),
+            Self::Auto(_) => f.write_str("auto"),
+        }
+    }
+}
+
+impl std::str::FromStr for Threads {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s == "auto" {
+            return Ok(Self::Auto(AutoTag::Auto));
+        }
+        s.parse().map(Self::Count).map_err(|_| format!("'{s}' is not a thread count or auto"))
+    }
+}
+
 /// DQN or Double DQN.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -88,10 +156,12 @@ pub struct DqnConfig {
     /// Learning rate (the original: 0.01 with RMSprop).
     #[arg(long, default_value_t = 2e-3)]
     pub lr: f32,
-    /// Threads for one update: the batch is split between them and the gradients summed.
-    /// Results are reproducible for a given thread count.
-    #[arg(long, default_value_t = 1, value_name = "N")]
-    pub learner_threads: usize,
+    /// Threads for one update, from a pool started once: the batch's forward and backward
+    /// passes are split between them, then the gradient sum and the optimizer step over
+    /// slices of the parameters. `auto` picks from the cores and the actors' measured need
+    /// (see [`Threads::resolve`]). Results are reproducible for a given thread count.
+    #[arg(long, default_value_t = Threads::Count(1), value_name = "N|auto")]
+    pub learner_threads: Threads,
     /// n-step returns: bootstrap from the state N steps on with γ^N, the rewards between
     /// summed (cut at an episode's end), built per actor stream in the learner (the
     /// original: 1).
@@ -170,8 +240,8 @@ impl DqnConfig {
         if !(self.lr > 0.0 && self.lr.is_finite()) {
             return Err(invalid("--lr", self.lr, "a learning rate > 0"));
         }
-        if self.learner_threads == 0 || self.learner_threads > 64 {
-            return Err(invalid("--learner-threads", self.learner_threads, "1 to 64 threads"));
+        if let Threads::Count(n @ (0 | 65..)) = self.learner_threads {
+            return Err(invalid("--learner-threads", n, "1 to 64 threads, or auto"));
         }
         if self.grad_clamp.is_nan() || self.grad_clamp < 0.0 {
             return Err(invalid("--grad-clamp", self.grad_clamp, "C >= 0 (0 disables)"));

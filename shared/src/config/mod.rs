@@ -18,7 +18,7 @@ mod network;
 mod priority;
 mod run;
 
-pub use dqn::{Algo, DqnConfig, LossKind, OptimizerKind, TargetUpdate};
+pub use dqn::{Algo, AutoTag, DqnConfig, LossKind, OptimizerKind, TargetUpdate, Threads};
 pub use exploration::{ExplorationConfig, APEX_ALPHA, APEX_BASE};
 pub use network::NetworkConfig;
 pub use priority::{PerInit, PriorityConfig};
