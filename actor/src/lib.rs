@@ -209,7 +209,9 @@ pub struct Actor {
     obs: Vec<f32>,
     next_obs: Vec<f32>,
     picks: Vec<Pick>,
+    actions: Vec<u32>,
     q_sa: Vec<f32>,
+    bootstrap: Vec<f32>,
     outs: Vec<shared::cartpole::Step>,
     lockstep: Vec<(Transition, Option<EpisodeEnd>)>,
 }
@@ -252,7 +254,9 @@ impl Actor {
             obs: Vec::new(),
             next_obs: Vec::new(),
             picks: Vec::new(),
+            actions: Vec::new(),
             q_sa: Vec::new(),
+            bootstrap: Vec::new(),
             outs: Vec::new(),
             lockstep: Vec::new(),
         }
@@ -383,8 +387,22 @@ impl Actor {
     /// order), each with its episode summary if it ended one (that env starts the next).
     pub fn step_all(&mut self, out: &mut Vec<(Transition, Option<EpisodeEnd>)>) -> Result<(), StepError> {
         out.clear();
+        self.choose();
+        self.outs.clear();
+        for (s, &a) in self.streams.iter_mut().zip(&self.actions) {
+            self.outs.push(s.env.step(a)?);
+        }
+        self.bootstraps();
+        for e in 0..self.streams.len() {
+            out.push(self.emit(e));
+        }
+        Ok(())
+    }
+
+    /// Each stream's ε-greedy draw, then one forward pass of all stacked observations
+    /// for the greedy actions and, with priorities, Q(s, a): fills `actions` and `q_sa`.
+    fn choose(&mut self) {
         let m = self.streams.len();
-        let d = self.layout.input();
         let na = self.layout.output();
         self.picks.clear();
         for s in &mut self.streams {
@@ -393,104 +411,104 @@ impl Actor {
             let random = explore.then(|| s.rng.random_range(0..2u32));
             self.picks.push(Pick { epsilon, random });
         }
-        let policy = view(&self.layout, &self.weights);
-        // One forward pass for all: the greedy actions and, with priorities, Q(s, a).
-        let forward = self.priority_gamma.is_some() || self.picks.iter().any(|p| p.random.is_none());
         self.obs.clear();
         for s in &self.streams {
             self.obs.extend_from_slice(s.frames.as_slice());
         }
-        let mut actions = [0u32; MAX_ENVS];
+        self.actions.clear();
         self.q_sa.clear();
-        if forward {
-            let q = policy.forward(&self.obs, m, &mut self.ws);
-            for (i, p) in self.picks.iter().enumerate() {
-                let qi = &q[i * na..(i + 1) * na];
-                actions[i] = p.random.unwrap_or_else(|| shared::mlp::argmax(qi) as u32);
-                self.q_sa.push(qi[actions[i] as usize]);
-            }
-        } else {
-            for (a, p) in actions.iter_mut().zip(&self.picks) {
-                *a = p.random.unwrap_or_default();
-            }
+        if self.priority_gamma.is_none() && self.picks.iter().all(|p| p.random.is_some()) {
+            self.actions.extend(self.picks.iter().map(|p| p.random.unwrap_or_default()));
+            return;
         }
-        self.outs.clear();
-        for (s, &a) in self.streams.iter_mut().zip(&actions) {
-            self.outs.push(s.env.step(a)?);
+        let q = view(&self.layout, &self.weights).forward(&self.obs, m, &mut self.ws);
+        for (i, p) in self.picks.iter().enumerate() {
+            let qi = &q[i * na..(i + 1) * na];
+            let a = p.random.unwrap_or_else(|| shared::mlp::argmax(qi) as u32);
+            self.actions.push(a);
+            self.q_sa.push(qi[a as usize]);
         }
-        // Priorities: max_a Q(s′, a) of the streams that did not terminate, in one pass.
-        let mut bootstrap = [0.0f32; MAX_ENVS];
-        if let Some(gamma) = self.priority_gamma {
-            self.next_obs.clear();
-            for (i, o) in self.outs.iter().enumerate().filter(|(_, o)| !o.terminated) {
-                self.next_obs.extend_from_slice(&self.obs[i * d + 4..(i + 1) * d]);
-                self.next_obs.extend_from_slice(&o.obs);
-            }
-            let k = self.next_obs.len() / d.max(1);
-            if k > 0 {
-                let q_next = policy.forward(&self.next_obs, k, &mut self.ws);
-                let live = self.outs.iter().enumerate().filter(|(_, o)| !o.terminated).map(|(i, _)| i);
-                for (j, i) in live.enumerate() {
-                    let best = q_next[j * na..(j + 1) * na].iter().copied().fold(f32::NEG_INFINITY, f32::max);
-                    bootstrap[i] = gamma * best;
+    }
+
+    /// With priorities, γ·max_a Q(s′, a) of each stream that did not terminate (one
+    /// forward pass for them all) into `bootstrap`; 0 for the others.
+    fn bootstraps(&mut self) {
+        self.bootstrap.clear();
+        self.bootstrap.resize(self.streams.len(), 0.0);
+        let Some(gamma) = self.priority_gamma else { return };
+        let (d, na) = (self.layout.input(), self.layout.output());
+        self.next_obs.clear();
+        for (i, o) in self.outs.iter().enumerate().filter(|(_, o)| !o.terminated) {
+            // The next stack: this one shifted by a frame, the new state last.
+            self.next_obs.extend_from_slice(&self.obs[i * d + 4..(i + 1) * d]);
+            self.next_obs.extend_from_slice(&o.obs);
+        }
+        let k = self.next_obs.len() / d.max(1);
+        if k == 0 {
+            return;
+        }
+        let q_next = view(&self.layout, &self.weights).forward(&self.next_obs, k, &mut self.ws);
+        let live = self.outs.iter().enumerate().filter(|(_, o)| !o.terminated).map(|(i, _)| i);
+        for (j, i) in live.enumerate() {
+            let best = q_next[j * na..(j + 1) * na].iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            self.bootstrap[i] = gamma * best;
+        }
+    }
+
+    /// Env `e`'s transition of this step, its counters moved on, and its episode
+    /// summary if the step ended one (the env resets).
+    fn emit(&mut self, e: usize) -> (Transition, Option<EpisodeEnd>) {
+        let o = self.outs[e];
+        let priority = match self.priority_gamma {
+            Some(_) => {
+                let p = (o.reward + self.bootstrap[e] - self.q_sa[e]).abs();
+                // A diverged network must not make the learner refuse the step.
+                if p.is_finite() {
+                    p
+                } else {
+                    0.0
                 }
             }
+            None => 0.0,
+        };
+        let epsilon = self.picks[e].epsilon;
+        let s = &mut self.streams[e];
+        let t = Transition {
+            policy_version: self.policy_version,
+            episode: s.episode,
+            actor: self.index,
+            step: s.step_in_episode,
+            state: s.state,
+            next_state: o.obs,
+            reward: o.reward,
+            epsilon: epsilon as f32,
+            action: self.actions[e] as u8,
+            terminated: u8::from(o.terminated),
+            truncated: u8::from(o.truncated),
+            env: e as u8,
+            priority,
+        };
+        s.steps += 1;
+        s.ret += o.reward;
+        s.step_in_episode += 1;
+        if !t.is_last() {
+            s.state = o.obs;
+            s.frames.push(&o.obs);
+            return (t, None);
         }
-        for (e, s) in self.streams.iter_mut().enumerate() {
-            let o = self.outs[e];
-            let priority = match self.priority_gamma {
-                Some(_) => {
-                    let p = (o.reward + bootstrap[e] - self.q_sa[e]).abs();
-                    // A diverged network must not make the learner refuse the step.
-                    if p.is_finite() {
-                        p
-                    } else {
-                        0.0
-                    }
-                }
-                None => 0.0,
-            };
-            let epsilon = self.picks[e].epsilon;
-            let t = Transition {
-                policy_version: self.policy_version,
-                episode: s.episode,
-                actor: self.index,
-                step: s.step_in_episode,
-                state: s.state,
-                next_state: o.obs,
-                reward: o.reward,
-                epsilon: epsilon as f32,
-                action: actions[e] as u8,
-                terminated: u8::from(o.terminated),
-                truncated: u8::from(o.truncated),
-                env: e as u8,
-                priority,
-            };
-            s.steps += 1;
-            s.ret += o.reward;
-            s.step_in_episode += 1;
-            let end = if t.is_last() {
-                let end = EpisodeEnd {
-                    episode: s.episode,
-                    ret: s.ret,
-                    length: s.step_in_episode,
-                    epsilon,
-                    policy_version: self.policy_version,
-                };
-                s.episode += 1;
-                s.step_in_episode = 0;
-                s.ret = 0.0;
-                s.state = s.env.reset(&mut s.rng);
-                s.frames.reset(&s.state);
-                Some(end)
-            } else {
-                s.state = o.obs;
-                s.frames.push(&o.obs);
-                None
-            };
-            out.push((t, end));
-        }
-        Ok(())
+        let end = EpisodeEnd {
+            episode: s.episode,
+            ret: s.ret,
+            length: s.step_in_episode,
+            epsilon,
+            policy_version: self.policy_version,
+        };
+        s.episode += 1;
+        s.step_in_episode = 0;
+        s.ret = 0.0;
+        s.state = s.env.reset(&mut s.rng);
+        s.frames.reset(&s.state);
+        (t, Some(end))
     }
 }
 

@@ -326,22 +326,7 @@ fn session(
             return Err(ActorError::Mismatch { what: "layout of the returned learner", ours, theirs });
         }
     }
-    let envs = cfg.envs;
-    if opts.stack_record.is_some() && envs > 1 {
-        return Err(ActorError::Mismatch {
-            what: "envs for --stack-record",
-            ours: "1".into(),
-            theirs: envs.to_string(),
-        });
-    }
-    if let Some(old) = state.actor.as_ref().map(Actor::envs).filter(|&m| m != envs as usize) {
-        let what = "envs per actor of the returned learner";
-        return Err(ActorError::Mismatch { what, ours: old.to_string(), theirs: envs.to_string() });
-    }
-    let schedules = (0..envs)
-        .map(|e| cfg.schedule_for_env(index, e))
-        .collect::<Option<Vec<_>>>()
-        .ok_or_else(|| ActorError::Malformed(format!("schedule kind {}", cfg.schedule_kind)))?;
+    let schedules = env_schedules(&cfg, index, opts, state.actor.as_ref())?;
     let actor = state.actor.get_or_insert_with(|| {
         let policy = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(0));
         Actor::with_envs(index, cfg.seed, cfg.frames as usize, policy, schedules)
@@ -398,6 +383,32 @@ fn session(
     report.policy_version = actor.policy_version();
     state.latencies = std::mem::take(&mut weights.latencies);
     result
+}
+
+/// The ε schedule of each of the actor's envs, checked against what a previous
+/// session's actor (`before`) had and what `--stack-record` can follow (one env).
+fn env_schedules(
+    cfg: &WireConfig,
+    index: u32,
+    opts: &RemoteOptions,
+    before: Option<&Actor>,
+) -> Result<Vec<shared::schedule::EpsilonSchedule>, ActorError> {
+    let envs = cfg.envs;
+    if opts.stack_record.is_some() && envs > 1 {
+        return Err(ActorError::Mismatch {
+            what: "envs for --stack-record",
+            ours: "1".into(),
+            theirs: envs.to_string(),
+        });
+    }
+    if let Some(old) = before.map(Actor::envs).filter(|&m| m != envs as usize) {
+        let what = "envs per actor of the returned learner";
+        return Err(ActorError::Mismatch { what, ours: old.to_string(), theirs: envs.to_string() });
+    }
+    (0..envs)
+        .map(|e| cfg.schedule_for_env(index, e))
+        .collect::<Option<Vec<_>>>()
+        .ok_or_else(|| ActorError::Malformed(format!("schedule kind {}", cfg.schedule_kind)))
 }
 
 /// What the loop does after looking at control.
