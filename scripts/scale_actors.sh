@@ -3,7 +3,7 @@
 #
 #   scripts/scale_actors.sh [--actors "1 2 4 8 16"] [--seconds 20] [--out DIR] [--pin]
 #                           [--modes "local collect train"] [--frames K] [--hidden W,W,...]
-#                           [-- learner train flags...]
+#                           [--envs M] [-- learner train flags...]
 #
 # For each actor count N it runs three modes (or those --modes names), S seconds each:
 #   local    N `actor --local` processes: env + policy network, transport off (the ceiling)
@@ -11,13 +11,15 @@
 #            replay buffer, no training (measures the transport)
 #   train    learner + N actors, the full system with defaults
 # --frames/--hidden pick the network for all three modes (default: the 4-64-64-2 default
-# network; the original study's is --frames 4 --hidden 200,200,200,200,200). Flags after
+# network; the original study's is --frames 4 --hidden 200,200,200,200,200). --envs M: each
+# actor steps M environments in lockstep (`actor --envs M`, `--envs-per-actor M`). Flags after
 # `--` go to `learner train` in collect and train mode.
 # --pin puts the learner on the first allowed CPU and actor i on CPU (i+1) mod #CPUs.
 # Nothing is pinned otherwise.
 #
 # Writes DIR/<mode>-<N>/ (the run directories and actor-<i>.json reports), then
-# DIR/scaling.csv, DIR/scaling.md, DIR/scaling.png and DIR/broadcast.csv, and prints the
+# DIR/scaling.csv, DIR/scaling.md, DIR/scaling.png, DIR/broadcast.csv and DIR/memory.csv
+# (each process's resident memory), and prints the
 # table. Default DIR: runs/scaling-<time>. Ctrl-C stops every process it started.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -28,6 +30,7 @@ out=""
 pin=0
 modes="local collect train"
 net=()
+envs=1
 extra=()
 usage() { awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; }
 die() { echo "scale_actors.sh: $*" >&2; exit 2; }
@@ -39,6 +42,7 @@ while [[ $# -gt 0 ]]; do
     --pin) pin=1; shift ;;
     --modes) modes=${2:?--modes needs a list like \"collect train\"}; shift 2 ;;
     --frames|--hidden) net+=("$1" "${2:?$1 needs a value}"); shift 2 ;;
+    --envs) envs=${2:?--envs needs a number}; shift 2 ;;
     --) shift; extra=("$@"); break ;;
     -h|--help) usage; exit 0 ;;
     *) die "unknown flag '$1' (see --help; learner flags go after --)" ;;
@@ -49,6 +53,7 @@ done
 for n in $counts; do
   [[ "$n" =~ ^[0-9]+$ ]] && (( n >= 1 && n <= 60 )) || die "invalid actor count '$n' in --actors: whole numbers 1 to 60"
 done
+[[ "$envs" =~ ^[0-9]+$ ]] && (( envs >= 1 && envs <= 256 )) || die "invalid value '$envs' for --envs: 1 to 256 environments"
 [[ -n "${counts// /}" ]] || die "--actors is empty: give counts like \"1 2 4\""
 for m in $modes; do
   [[ "$m" == local || "$m" == collect || "$m" == train ]] || die "invalid mode '$m' in --modes: local, collect or train"
@@ -108,7 +113,7 @@ for n in $counts; do
     pids=()
     if [[ $mode == local ]]; then
       for ((i = 0; i < n; i++)); do
-        $(pin_cmd $((i + 1))) "$bin/actor" --local --index "$i" --seconds "$seconds" "${net[@]}" \
+        $(pin_cmd $((i + 1))) "$bin/actor" --local --index "$i" --seconds "$seconds" --envs "$envs" "${net[@]}" \
           >"$dir/actor-$i.json" &
         pids+=("$!")
       done
@@ -116,7 +121,7 @@ for n in $counts; do
       # The learner and n actors, started by the launcher (no restarts: a point
       # where a process died is not a measurement).
       flags=(--quiet --run-id "scale-$$-$mode-$n-$RANDOM" --actors "$n" --max-restarts 0 --max-seconds "$seconds")
-      flags+=(--out "$dir" "${net[@]}")
+      flags+=(--out "$dir" --envs-per-actor "$envs" "${net[@]}")
       (( pin )) && flags+=(--pin)
       [[ $mode == collect ]] && flags+=(--collect-only)
       "$bin/launch" train "${flags[@]}" "${extra[@]}" >"$dir/learner.log" 2>&1 &
@@ -127,4 +132,4 @@ for n in $counts; do
 done
 pids=()
 "$bin/learner" scaling --dir "$out"
-echo "scale_actors.sh: wrote $out/scaling.csv, scaling.md, scaling.png, broadcast.csv" >&2
+echo "scale_actors.sh: wrote $out/scaling.csv, scaling.md, scaling.png, broadcast.csv, memory.csv" >&2

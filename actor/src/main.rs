@@ -201,6 +201,7 @@ fn local(cli: &Cli) -> Result<ExitCode> {
         "episodes": episodes,
         "wall_s": secs,
         "cpu_s": process_cpu_seconds(),
+        "memory": shared::sys::memory(),
         "env_steps_per_s": steps as f64 / secs.max(1e-9),
     });
     println!("{report}");

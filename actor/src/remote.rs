@@ -114,6 +114,11 @@ pub struct ActorReport {
     /// Seconds it was runnable but waited for a CPU (run-queue delay; 0 if unknown):
     /// what an oversubscribed machine costs it.
     pub run_queue_wait_s: f64,
+    /// This process's memory at exit, in bytes (peak RSS, private and shared
+    /// resident memory); absent where the kernel does not say.
+    pub memory: Option<shared::sys::Memory>,
+    /// Environments it stepped in lockstep.
+    pub envs: usize,
     /// Time from the learner's publish of a weights version to this actor having
     /// loaded it, over the versions it loaded (a version superseded before the actor
     /// looked is not counted).
@@ -290,6 +295,8 @@ pub fn run_remote(run_id: &str, index: u32, expect: &Expect, opts: &RemoteOption
     report.weight_latency = state.latencies.summary();
     report.wall_s = start.elapsed().as_secs_f64();
     report.cpu_s = process_cpu_seconds();
+    report.memory = shared::sys::memory();
+    report.envs = state.actor.as_ref().map_or(0, Actor::envs);
     report.run_queue_wait_s = run_queue_wait_seconds().unwrap_or(0.0);
     Ok(report)
 }

@@ -24,6 +24,9 @@ pub const MODES: [&str; 3] = ["local", "collect", "train"];
 /// Header of `scaling.csv`.
 pub const SCALING_HEADER: &str =
     "mode,actors,env_steps_per_s,transitions_per_s,updates_per_s,mean_policy_lag,learner_cpu,actors_cpu";
+/// Header of `memory.csv`.
+pub const MEMORY_HEADER: &str =
+    "mode,actors,learner_peak_rss_mb,learner_anon_mb,learner_shmem_mb,actor_peak_rss_mb,actor_anon_mb,actor_shmem_mb";
 /// Header of `broadcast.csv`.
 pub const BROADCAST_HEADER: &str = "actors,layout,weights_published,loads,p50_us,p99_us,max_us";
 
@@ -53,6 +56,25 @@ pub struct Row {
     pub broadcast: Option<Broadcast>,
     /// The network, e.g. `4-64-64-2`.
     pub layout: String,
+    /// Memory of the learner (absent in local mode) and the largest of each figure
+    /// over the actors, in MB; absent for reports that do not say.
+    pub memory: Option<MemoryRow>,
+}
+
+/// Resident memory of one point's processes, in MB (10⁶ bytes).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct MemoryRow {
+    /// Learner: peak RSS, private and shared resident memory at the end (0 in local mode).
+    pub learner: [f64; 3],
+    /// Actors: the largest peak RSS, private and shared resident memory over them.
+    pub actor: [f64; 3],
+}
+
+/// Peak RSS, private and shared resident memory of a report's `memory` field, in MB.
+fn memory_of(v: &Value) -> Option<[f64; 3]> {
+    let m = v.get("memory")?;
+    let mb = |k: &str| m.get(k).and_then(Value::as_f64).map(|b| b / 1e6);
+    Some([mb("peak_rss")?, mb("rss_anon")?, mb("rss_shmem")?])
 }
 
 /// Weight-broadcast latency of one train run.
@@ -96,16 +118,19 @@ struct ActorTotals {
     env_steps_per_s: f64,
     cpu: f64,
     latency: Vec<(f64, f64, f64, f64)>,
+    /// Largest of each memory figure over the actors (`None` if one did not say).
+    memory: Option<[f64; 3]>,
 }
 
 fn actor_totals(run: &Path, actors: u32) -> Result<ActorTotals, ReportError> {
-    let mut t = ActorTotals { env_steps_per_s: 0.0, cpu: 0.0, latency: Vec::new() };
+    let mut t = ActorTotals { env_steps_per_s: 0.0, cpu: 0.0, latency: Vec::new(), memory: Some([0.0; 3]) };
     for i in 0..actors {
         let path = run.join(format!("actor-{i}.json"));
         let v = read_json(&path)?;
         let wall = num(&v, &path, &["wall_s"])?.max(1e-9);
         t.env_steps_per_s += num(&v, &path, &["env_steps"])? / wall;
         t.cpu += num(&v, &path, &["cpu_s"])? / wall;
+        t.memory = t.memory.zip(memory_of(&v)).map(|(a, b)| std::array::from_fn(|k| a[k].max(b[k])));
         if v.get("weight_latency").is_some() {
             let l = |k| num(&v, &path, &["weight_latency", k]);
             t.latency.push((l("count")?, l("p50_us")?, l("p99_us")?, l("max_us")?));
@@ -132,6 +157,7 @@ pub fn read_row(run: &Path, mode: &str, actors: u32) -> Result<Row, ReportError>
             replay_ratio_kept: None,
             broadcast: None,
             layout,
+            memory: totals.memory.map(|actor| MemoryRow { learner: [0.0; 3], actor }),
         });
     }
     let sp = run.join("summary.json");
@@ -179,6 +205,7 @@ pub fn read_row(run: &Path, mode: &str, actors: u32) -> Result<Row, ReportError>
         replay_ratio_kept,
         broadcast,
         layout,
+        memory: memory_of(&s).zip(totals.memory).map(|(learner, actor)| MemoryRow { learner, actor }),
     })
 }
 
@@ -244,6 +271,19 @@ pub fn broadcast_csv(rows: &[Row]) -> String {
     s
 }
 
+/// `memory.csv`: each point's resident memory (points whose reports say).
+pub fn memory_csv(rows: &[Row]) -> String {
+    let mut s = format!("{MEMORY_HEADER}\n");
+    for r in rows {
+        if let Some(m) = r.memory {
+            let [a, b, c] = m.learner;
+            let [d, e, f] = m.actor;
+            let _ = writeln!(s, "{},{},{a:.1},{b:.1},{c:.1},{d:.1},{e:.1},{f:.1}", r.mode, r.actors);
+        }
+    }
+    s
+}
+
 /// `scaling.md`: the table a person reads, with the ratios the benchmarks ask about.
 pub fn scaling_md(rows: &[Row]) -> String {
     let layout = rows.iter().find(|r| r.mode != "local").or(rows.first()).map_or("?", |r| r.layout.as_str());
@@ -281,6 +321,22 @@ pub fn scaling_md(rows: &[Row]) -> String {
             of_peak,
             kept
         );
+    }
+    if rows.iter().any(|r| r.memory.is_some()) {
+        s.push_str(
+            "\nMemory (MB): peak resident set, and private (heap: the replay buffer) and shared (iceoryx2 \
+             segments touched) resident memory at the end; actors: the largest over them.\n\n\
+             | mode | actors | learner peak | learner private | learner shared | actor peak | actor private | \
+             actor shared |\n|---|---|---|---|---|---|---|---|\n",
+        );
+        for r in rows {
+            if let Some(m) = r.memory {
+                let learner = m.learner.map(|x| if r.mode == "local" { "–".to_string() } else { format!("{x:.1}") });
+                let [a, b, c] = &learner;
+                let [d, e, f] = m.actor;
+                let _ = writeln!(s, "| {} | {} | {a} | {b} | {c} | {d:.1} | {e:.1} | {f:.1} |", r.mode, r.actors);
+            }
+        }
     }
     let train: Vec<&Row> = rows.iter().filter(|r| r.broadcast.is_some()).collect();
     if !train.is_empty() {
@@ -358,6 +414,7 @@ pub fn write_report(dir: &Path) -> Result<String, ReportError> {
     let write = |name: &str, text: &str| crate::plot::write_report_file(dir, name, text);
     write("scaling.csv", &scaling_csv(&rows))?;
     write("broadcast.csv", &broadcast_csv(&rows))?;
+    write("memory.csv", &memory_csv(&rows))?;
     let md = scaling_md(&rows);
     write("scaling.md", &md)?;
     let title =
@@ -383,6 +440,7 @@ mod tests {
             replay_ratio_kept: None,
             broadcast: None,
             layout: "4-64-64-2".into(),
+            memory: None,
         }
     }
 

@@ -35,6 +35,30 @@ pub fn process_cpu_seconds() -> f64 {
     secs(ru.ru_utime) + secs(ru.ru_stime)
 }
 
+/// This process's memory, from `/proc/self/status`, in bytes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Memory {
+    /// Peak resident set (`VmHWM`).
+    pub peak_rss: u64,
+    /// Resident private memory now (`RssAnon`: heap, stacks; the replay buffer).
+    pub rss_anon: u64,
+    /// Resident shared memory now (`RssShmem`: the iceoryx2 segments this process touched).
+    pub rss_shmem: u64,
+}
+
+/// This process's [`Memory`], or `None` where the kernel does not say (not Linux).
+pub fn memory() -> Option<Memory> {
+    parse_status(&std::fs::read_to_string("/proc/self/status").ok()?)
+}
+
+fn parse_status(text: &str) -> Option<Memory> {
+    let kb = |key: &str| -> Option<u64> {
+        let line = text.lines().find(|l| l.starts_with(key))?;
+        line[key.len()..].trim().trim_end_matches("kB").trim().parse::<u64>().ok().map(|k| k * 1024)
+    };
+    Some(Memory { peak_rss: kb("VmHWM:")?, rss_anon: kb("RssAnon:")?, rss_shmem: kb("RssShmem:")? })
+}
+
 /// Seconds this thread spent runnable but waiting for a CPU (the scheduler's run-queue
 /// delay, from `/proc/thread-self/schedstat`), or `None` where the kernel does not say.
 pub fn run_queue_wait_seconds() -> Option<f64> {
@@ -122,6 +146,16 @@ mod tests {
         }
         assert!(monotonic_ns() > t0);
         assert!(process_cpu_seconds() >= c0 + 0.02);
+        let status = "Name:\tx\nVmHWM:\t  2048 kB\nRssAnon:\t    1024 kB\nRssFile:\t 5 kB\nRssShmem:\t       4 kB\n";
+        assert_eq!(parse_status(status), Some(Memory { peak_rss: 2 << 20, rss_anon: 1 << 20, rss_shmem: 4096 }));
+        assert_eq!(parse_status("VmHWM: 1 kB\n"), None);
+        if std::path::Path::new("/proc/self/status").exists() {
+            let m = memory().expect("Linux reports its memory");
+            let big = vec![1u8; 64 << 20];
+            let after = memory().unwrap();
+            assert!(after.rss_anon >= m.rss_anon + (60 << 20) && after.peak_rss >= after.rss_anon, "{m:?} {after:?}");
+            drop(std::hint::black_box(big));
+        }
         if std::path::Path::new("/proc/thread-self/schedstat").exists() {
             assert!(run_queue_wait_seconds().is_some_and(|w| w >= 0.0));
         }

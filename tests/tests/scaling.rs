@@ -104,6 +104,25 @@ fn sweep_measures_every_mode_and_cleans_up() {
     let (bheader, brows) = csv(&out.join("broadcast.csv"));
     assert_eq!(bheader, "actors,layout,weights_published,loads,p50_us,p99_us,max_us");
     assert_eq!(brows.iter().map(|r| r[0].as_str()).collect::<Vec<_>>(), ["1", "2"]);
+    // Every point's resident memory: the learner's (not in local mode) and its actors'.
+    let (mheader, mrows) = csv(&out.join("memory.csv"));
+    assert_eq!(
+        mheader,
+        "mode,actors,learner_peak_rss_mb,learner_anon_mb,learner_shmem_mb,actor_peak_rss_mb,actor_anon_mb,actor_shmem_mb"
+    );
+    assert_eq!(mrows.iter().map(|r| (r[0].clone(), r[1].clone())).collect::<Vec<_>>(), modes);
+    for r in &mrows {
+        let v: Vec<f64> = r[2..].iter().map(|x| x.parse().unwrap()).collect();
+        let (learner_peak, actor_peak, actor_anon) = (v[0], v[3], v[4]);
+        assert!(actor_peak >= actor_anon && actor_anon > 0.1 && actor_peak < 1000.0, "{r:?}");
+        if r[0] == "local" {
+            assert_eq!(learner_peak, 0.0, "{r:?}");
+        } else {
+            // The learner holds the replay buffer: more than an actor's private memory.
+            assert!(learner_peak > actor_anon && v[1] > actor_anon && v[2] > 0.0, "{r:?}");
+        }
+    }
+    assert!(md.contains("Memory (MB)"), "{md}");
     assert_nothing_left(&before);
 }
 

@@ -27,6 +27,8 @@ pub struct Part {
     pub malformed_transitions: u64,
     /// Transitions of batches that never arrived (this part).
     pub transitions_lost: u64,
+    /// Environments per actor (0: not said, i.e. 1).
+    pub envs_per_actor: u32,
 }
 
 /// Where the training loop's transitions come from and its weights go.

@@ -127,6 +127,7 @@ pub struct SharedMemory {
     published: u64,
     last_tick: Instant,
     last_cleanup: Instant,
+    envs_per_actor: u32,
 }
 
 impl Experience for SharedMemory {
@@ -243,6 +244,7 @@ impl Experience for SharedMemory {
             malformed_batches: self.intake.malformed_batches(),
             malformed_transitions: self.intake.malformed_transitions(),
             transitions_lost: self.intake.transitions_lost(),
+            envs_per_actor: self.envs_per_actor,
         }
     }
 }
@@ -347,6 +349,7 @@ pub fn run_learner(
         published: 1,
         last_tick: now,
         last_cleanup: now,
+        envs_per_actor: dist.envs_per_actor,
     };
     let start = Start { learner, evals, evaluator, prior };
     train(cfg, out, &mut exp, start, Options { show_progress, collect_only: dist.collect_only })

@@ -134,6 +134,13 @@ pub struct Summary {
     pub run_id: Option<String>,
     /// CPU seconds (user + system) the learner process used, all threads.
     pub cpu_s: f64,
+    /// The learner process's memory at the end, in bytes (peak RSS, private and
+    /// shared resident memory); absent where the kernel does not say.
+    pub memory: Option<shared::sys::Memory>,
+    /// Threads each update ran on (`--learner-threads`, `auto` resolved).
+    pub learner_threads: usize,
+    /// Environments per actor (`--envs-per-actor`; 1 inline).
+    pub envs_per_actor: u32,
     /// Weight versions published to actors (multi-process runs).
     pub weights_published: u64,
     /// Whether `checkpoint.bin` was written at the end (a failed write is reported, not fatal).
