@@ -411,17 +411,23 @@ impl Actor {
             let random = explore.then(|| s.rng.random_range(0..2u32));
             self.picks.push(Pick { epsilon, random });
         }
-        self.obs.clear();
-        for s in &self.streams {
-            self.obs.extend_from_slice(s.frames.as_slice());
-        }
         self.actions.clear();
         self.q_sa.clear();
         if self.priority_gamma.is_none() && self.picks.iter().all(|p| p.random.is_some()) {
             self.actions.extend(self.picks.iter().map(|p| p.random.unwrap_or_default()));
             return;
         }
-        let q = view(&self.layout, &self.weights).forward(&self.obs, m, &mut self.ws);
+        // One env forwards its own stack; several, their stacks side by side.
+        let obs = if m == 1 {
+            self.streams[0].frames.as_slice()
+        } else {
+            self.obs.clear();
+            for s in &self.streams {
+                self.obs.extend_from_slice(s.frames.as_slice());
+            }
+            &self.obs
+        };
+        let q = view(&self.layout, &self.weights).forward(obs, m, &mut self.ws);
         for (i, p) in self.picks.iter().enumerate() {
             let qi = &q[i * na..(i + 1) * na];
             let a = p.random.unwrap_or_else(|| shared::mlp::argmax(qi) as u32);
@@ -438,9 +444,9 @@ impl Actor {
         let Some(gamma) = self.priority_gamma else { return };
         let (d, na) = (self.layout.input(), self.layout.output());
         self.next_obs.clear();
-        for (i, o) in self.outs.iter().enumerate().filter(|(_, o)| !o.terminated) {
+        for (s, o) in self.streams.iter().zip(&self.outs).filter(|(_, o)| !o.terminated) {
             // The next stack: this one shifted by a frame, the new state last.
-            self.next_obs.extend_from_slice(&self.obs[i * d + 4..(i + 1) * d]);
+            self.next_obs.extend_from_slice(&s.frames.as_slice()[4..]);
             self.next_obs.extend_from_slice(&o.obs);
         }
         let k = self.next_obs.len() / d.max(1);

@@ -252,6 +252,11 @@ impl WeightSource for ShmWeights<'_> {
         let current = actor.policy_version();
         let loaded = self.load(actor, Some(current))?.is_some();
         self.loaded += u64::from(loaded);
+        if loaded {
+            // A publish wakes every actor at once: let the others that wait for a CPU
+            // take the new version too before this one goes on acting.
+            std::thread::yield_now();
+        }
         Ok(loaded)
     }
 }
@@ -377,7 +382,7 @@ fn session(
         index,
         incarnation: new_incarnation(),
         send_batch: cfg.send_batch as usize,
-        credit: Window::new(cfg.window),
+        credit: Window::new(link::credit::usable_window(cfg.window, u64::from(cfg.send_batch))),
         seq: 0,
         undelivered: 0,
         just_sent: true,

@@ -17,7 +17,14 @@
 //!   control acknowledges it (`acked` for its incarnation). If the learner talks but
 //!   a batch is still unacknowledged after [`RESEND_AFTER`], the batch was lost with
 //!   a link that broke, and the queue is sent again; the learner host's bridge drops
-//!   what it had already. The queue is bounded by the credit window.
+//!   what it had already. The queue is bounded by the link window.
+//! - **Credit granted here.** With the learner's `--link-window L` (the config's
+//!   `link_window`), the bridge hands a local actor credit for what it has put on the
+//!   link, not for what the learner has acknowledged, as long as the actor's
+//!   transitions beyond the learner's acknowledgement stay within `L` (see [`grant`]).
+//!   The actors then collect at their own pace instead of one window per round trip of
+//!   the link; the queue above keeps every batch until the learner has it, so the
+//!   accounting stays exact across link cuts (the actors block once `L` is in flight).
 
 use std::collections::{HashMap, VecDeque};
 use std::path::PathBuf;
@@ -113,6 +120,18 @@ struct Local {
     incarnation: u64,
     finished: bool,
     last_ack: Option<Instant>,
+    /// `sent_total` of the current process's last batch put on the link.
+    forwarded: u64,
+    /// Credit last handed to the current process (see [`grant`]).
+    granted: u64,
+}
+
+/// The credit a bridge that re-grants (`link_window` > 0) hands local process
+/// `incarnation`: what it has put on the link (`forwarded`), but no more than lets its
+/// transitions beyond the learner's acknowledgement (`learner_acked`, for that
+/// process) stay within `link_window` once it uses its own `window` on top.
+pub fn grant(forwarded: u64, learner_acked: u64, window: u64, link_window: u64) -> u64 {
+    forwarded.min(learner_acked.saturating_add(link_window.saturating_sub(window)))
 }
 
 /// Joins the run and serves the local actors until the learner ends the run, the link
@@ -235,7 +254,7 @@ pub fn serve(opts: ConnectOptions) -> Result<ConnectReport, BridgeError> {
         if let Some(c) = remote.as_ref().filter(|_| fresh_control || tick) {
             if last_word.elapsed() <= opts.link_timeout {
                 local_heartbeat += 1;
-                ports.publish_control(&Control { heartbeat: local_heartbeat, ..*c })?;
+                ports.publish_control(&local_control(c, &mut locals, &config, local_heartbeat))?;
                 ports.wake_actors()?;
             }
         }
@@ -257,6 +276,22 @@ pub fn serve(opts: ConnectOptions) -> Result<ConnectReport, BridgeError> {
             report.batches_sent += 1;
             report.transitions_sent += u64::from(b.count);
             locals.entry(slot).or_default().sent(&b, bytes, Instant::now());
+        }
+        // Credit for what went on the link, once half a window more is due to someone.
+        if let Some(c) = remote.as_ref().filter(|_| config.link_window > 0 && n > 0) {
+            let half = config.window / 2;
+            let due: Vec<usize> = locals
+                .iter()
+                .filter(|(&i, l)| l.incarnation != 0 && local_grant(c, i, l, &config) >= l.granted + half.max(1))
+                .map(|(&i, _)| i)
+                .collect();
+            if !due.is_empty() && last_word.elapsed() <= opts.link_timeout {
+                local_heartbeat += 1;
+                ports.publish_control(&local_control(c, &mut locals, &config, local_heartbeat))?;
+                for i in due {
+                    ports.wake_actor(i)?;
+                }
+            }
         }
         // Resend what the learner, though it talks, has not acknowledged.
         if last_resend.elapsed() >= Duration::from_millis(250) && last_word.elapsed() < Duration::from_millis(500) {
@@ -305,6 +340,33 @@ pub fn serve(opts: ConnectOptions) -> Result<ConnectReport, BridgeError> {
     Ok(report)
 }
 
+/// The credit [`grant`] hands local actor `i` under the learner's control `c`.
+fn local_grant(c: &Control, i: usize, local: &Local, config: &link::wire::WireConfig) -> u64 {
+    let theirs = c.incarnation.get(i) == Some(&local.incarnation);
+    let learner_acked = if theirs { c.acked.get(i).copied().unwrap_or(0) } else { 0 };
+    grant(local.forwarded, learner_acked, config.window, u64::from(config.link_window))
+}
+
+/// The control the local actors see: the learner's `c` with this bridge's heartbeat
+/// and, when it re-grants (`link_window` > 0), each local process's credit from
+/// [`grant`] (recorded as handed out).
+fn local_control(
+    c: &Control,
+    locals: &mut HashMap<usize, Local>,
+    config: &link::wire::WireConfig,
+    heartbeat: u64,
+) -> Control {
+    let mut out = Control { heartbeat, ..*c };
+    if config.link_window == 0 {
+        return out;
+    }
+    for (&i, local) in locals.iter_mut().filter(|(&i, l)| i < MAX_ACTORS && l.incarnation != 0) {
+        local.granted = local_grant(c, i, local, config);
+        (out.acked[i], out.incarnation[i]) = (local.granted, local.incarnation);
+    }
+    out
+}
+
 /// Drops the batches `c` acknowledges from the queues, and notes which actors got credit.
 fn acknowledge(locals: &mut HashMap<usize, Local>, c: &Control, before: Option<&Control>) {
     for (&i, local) in locals.iter_mut() {
@@ -317,7 +379,11 @@ fn acknowledge(locals: &mut HashMap<usize, Local>, c: &Control, before: Option<&
 impl Local {
     /// Queues batch `b`, just put on the link as `bytes`.
     fn sent(&mut self, b: &link::wire::TransitionBatch, bytes: Vec<u8>, now: Instant) {
+        if b.incarnation != self.incarnation {
+            self.granted = 0;
+        }
         self.incarnation = b.incarnation;
+        self.forwarded = b.sent_total;
         self.finished = b.flags & BATCH_FINAL != 0;
         self.queue.push_back(Pending {
             incarnation: b.incarnation,
@@ -441,6 +507,28 @@ mod tests {
         l.acknowledge(48, 5, true, t0 + RESEND_AFTER * 2);
         assert!(l.queue.is_empty());
         assert!(l.resend(t0 + RESEND_AFTER * 5).0.is_empty());
+    }
+
+    /// The bridge hands out what went on the link, bounded so that the actor's
+    /// transitions beyond the learner's acknowledgement stay within the link window.
+    #[test]
+    fn credit_granted_here_is_bounded_by_the_link_window() {
+        // Window 64, link window 512: up to 448 beyond the learner's acknowledgement.
+        assert_eq!(grant(128, 0, 64, 512), 128);
+        assert_eq!(grant(1000, 0, 64, 512), 448);
+        assert_eq!(grant(1000, 600, 64, 512), 1000);
+        // The actor's own window on top never passes the link window.
+        for (forwarded, acked) in [(0, 0), (448, 0), (5000, 100), (700, 700)] {
+            assert!(grant(forwarded, acked, 64, 512) + 64 <= acked + 512);
+        }
+        // A link window as small as the window hands out only what the learner acknowledged.
+        assert_eq!(grant(1000, 300, 64, 64), 300);
+        // A new process starts from its own counts.
+        let mut l = Local::default();
+        send(&mut l, 5, 16, Instant::now());
+        l.granted = 16;
+        send(&mut l, 6, 16, Instant::now());
+        assert_eq!((l.incarnation, l.forwarded, l.granted), (6, 16, 0));
     }
 
     #[test]

@@ -318,7 +318,7 @@ mod tests {
             actor_priorities: 0,
             gamma: 0.99,
             envs: 3,
-            _reserved: 0,
+            link_window: 0,
         };
         round_trip(Message::Welcome(Welcome { first_index: 2, run_id: "run-1".into(), config }));
         let mut b =

@@ -134,14 +134,17 @@ fn train(mut args: Box<TrainArgs>, sub: &clap::ArgMatches) -> Result<ExitCode> {
     if threads.count().is_none() {
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         let actors = if args.inline { 0 } else { args.distributed.actors as usize };
-        let n = threads.resolve(cores, actors, args.config.dqn.batch);
-        eprintln!("learner: --learner-threads auto: {n} (of {cores} cores, {actors} actor(s) here)");
+        let params = args.config.network.layout().map_or(0, |l| l.num_params());
+        let n = threads.resolve(cores, actors, args.config.dqn.batch.saturating_mul(params));
+        eprintln!(
+            "learner: --learner-threads auto: {n} (of {cores} cores, {actors} actor(s) here, {params} parameters)"
+        );
         *threads = Threads::Count(n);
     }
     // Work out what the run needs before allocating any of it.
     let actors = (!args.inline).then(|| shared::memory::Ports {
         actors: args.distributed.actors,
-        window: args.distributed.actor_window(),
+        window: args.distributed.batches_in_flight() - 2,
         batch_bytes: std::mem::size_of::<link::wire::TransitionBatch>(),
     });
     if let Some(available) = shared::memory::available_bytes() {

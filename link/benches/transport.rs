@@ -36,7 +36,7 @@ fn learner_thread(names: Names, stop: Arc<AtomicBool>, ready: mpsc::Sender<()>) 
             actor_priorities: 0,
             gamma: 0.99,
             envs: 1,
-            _reserved: 0,
+            link_window: 0,
         };
         learner.publish_config(&cfg).expect("config");
         learner.publish_control(&Control::default()).expect("control");

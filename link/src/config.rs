@@ -29,6 +29,13 @@ pub struct DistributedConfig {
     #[arg(long, default_value_t = 1, value_name = "M")]
     #[serde(default = "one")]
     pub envs_per_actor: u32,
+    /// Transitions one remote actor may have in flight beyond the learner's
+    /// acknowledgement: the bridge on its host re-grants credit to it as batches go on
+    /// the link (holding each until the learner acknowledges it), so collection is not
+    /// bound by the link's round trip. 0: credit comes from the learner, across the link.
+    #[arg(long, default_value_t = 2048, value_name = "N")]
+    #[serde(default)]
+    pub link_window: u32,
     /// Publish the online weights every N learner updates.
     #[arg(long, default_value_t = 10, value_name = "N")]
     pub publish_every: u64,
@@ -62,6 +69,21 @@ impl DistributedConfig {
             .max(2 * u64::from(self.envs_per_actor))
     }
 
+    /// What the learner's books allow an actor process in flight: its window, or the
+    /// link window of a remote one.
+    pub fn books_window(&self) -> u64 {
+        self.actor_window().max(u64::from(self.link_window))
+    }
+
+    /// Batch samples one actor slot's queue holds: an actor has at most its window in
+    /// flight, at least a transition a batch; a bridge that re-grants credit on an
+    /// actor's host may have its link window in flight, in batches that are mostly full
+    /// (one it cannot deliver it holds and sends again).
+    pub fn batches_in_flight(&self) -> u64 {
+        let link_batches = u64::from(self.link_window).div_ceil(u64::from(self.send_batch.max(1)));
+        self.actor_window() + 2 + 2 * link_batches
+    }
+
     /// Checks every value, naming the first bad one.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let max_actors = crate::wire::MAX_ACTORS as u32 - 4;
@@ -83,6 +105,14 @@ impl DistributedConfig {
         }
         if self.window < u64::from(self.send_batch) {
             return Err(invalid("--window", self.window, format!("at least --send-batch ({})", self.send_batch)));
+        }
+        if self.link_window != 0 && (u64::from(self.link_window) < self.actor_window() || self.link_window > 65536) {
+            let least = self.actor_window();
+            return Err(invalid(
+                "--link-window",
+                self.link_window,
+                format!("0, or {least} (the actor window) to 65536"),
+            ));
         }
         if let Some(id) = &self.run_id {
             crate::names::Names::new(id).map_err(|_| invalid("--run-id", id, "1 to 64 letters, digits, '-' or '_'"))?;

@@ -27,6 +27,17 @@ pub struct Window {
     woken_at: Option<u64>,
 }
 
+/// The part of a credit `window` an actor uses: a whole number of `send_batch`es (when
+/// the window holds one), so that it runs out of credit exactly at a batch's end and
+/// never has to send a partial batch to wake the learner in the steady state.
+pub fn usable_window(window: u64, send_batch: u64) -> u64 {
+    if send_batch > 0 && window >= send_batch {
+        window - window % send_batch
+    } else {
+        window
+    }
+}
+
 impl Window {
     /// A fresh incarnation's window of `window` transitions, nothing sent.
     pub fn new(window: u64) -> Self {
@@ -109,6 +120,24 @@ pub fn credit_due(current: (u64, u64), published: (u64, u64), half_window: u64) 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_usable_window_is_whole_batches() {
+        assert_eq!(usable_window(150, 16), 144);
+        assert_eq!(usable_window(128, 16), 128);
+        assert_eq!(usable_window(10, 16), 10, "a window below a batch is used whole");
+        // Filled batch by batch, the window runs out exactly at a batch's end.
+        let mut w = Window::new(usable_window(150, 16));
+        let mut partial = 0;
+        while !w.out_of_credit() {
+            for k in 1..=16 {
+                w.written(k);
+            }
+            let (_, _) = w.send(false);
+            partial += u64::from(w.sent_total() % 16 != 0);
+        }
+        assert_eq!((w.sent_total(), partial), (144, 0));
+    }
 
     /// Writes and sends batches of `n` until `count` went out; returns the wake-ups.
     fn send_batches(w: &mut Window, n: usize, count: usize) -> Vec<bool> {

@@ -146,8 +146,10 @@ pub struct WireConfig {
     /// Environments each actor steps in lockstep (`--envs-per-actor`): its streams
     /// are (actor, 0) … (actor, envs − 1).
     pub envs: u32,
-    /// Reserved; 0.
-    pub _reserved: u32,
+    /// Transitions one actor may have in flight beyond the learner's acknowledgement
+    /// when a bridge on its host re-grants credit (`--link-window`; 0: the actor-host
+    /// bridge passes the learner's credit on unchanged).
+    pub link_window: u32,
 }
 
 impl WireConfig {
@@ -332,7 +334,7 @@ mod tests {
             gamma: 0.99,
             window: 64,
             envs: 1,
-            _reserved: 0,
+            link_window: 0,
         };
         assert_eq!(cfg.layout(), Some(layout.clone()));
         assert_eq!(cfg.schedule_for(0), Some(EpsilonSchedule::Constant { epsilon: 0.4 }));

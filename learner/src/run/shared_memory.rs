@@ -95,7 +95,7 @@ pub fn wire_config(cfg: &TrainConfig, dist: &DistributedConfig, layout: &Layout)
         actor_priorities: u32::from(cfg.dqn.priority.actor_priorities()),
         gamma: f64::from(cfg.dqn.gamma),
         envs: dist.envs_per_actor,
-        _reserved: 0,
+        link_window: dist.link_window,
     })
 }
 
@@ -312,7 +312,7 @@ pub fn run_learner(
     let names = Names::new(run_id)?;
     // An actor blocked for credit sends its partial batch, so a window can span more
     // samples than window / send batch; never more than one per transition.
-    let batches_in_flight = dist.actor_window() as usize + 2;
+    let batches_in_flight = dist.batches_in_flight() as usize;
     let capacity = Capacity { actors: dist.actors as usize, num_params: layout.num_params(), batches_in_flight };
     let ports = LearnerPorts::create(&names, capacity)?;
     write_config(cfg, dist, run_id, &layout, out)?;
@@ -329,7 +329,7 @@ pub fn run_learner(
     let evaluator = Evaluator::threaded(layout.clone(), frames, cfg.run.eval_episodes, seed, prior.evals_done);
     let mut intake = Intake::new(
         capacity.slots(),
-        dist.actor_window(),
+        dist.books_window(),
         &prior.actor_steps,
         Rules::CARTPOLE.with_envs(dist.envs_per_actor as usize),
         metrics,

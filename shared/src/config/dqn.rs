@@ -28,20 +28,24 @@ pub enum AutoTag {
 /// with 2 actors at the default replay ratio (`docs/benchmarks.md`), rounded up.
 pub const ACTOR_CORES_TRAIN: f64 = 0.05;
 
-/// The fewest samples of the batch one learner thread gets under `auto`: below this a
-/// slice's forward and backward cost less than handing it to another thread.
-pub const MIN_SAMPLES_PER_THREAD: usize = 32;
+/// The least work one learner thread gets under `auto`, in multiply-adds of the
+/// forward pass (batch × parameters): below it, handing a slice to another thread
+/// costs more than it saves (measured on 2 cores: the 4-64-64-2 network at batch 256,
+/// 1.2 M, ran 1.3× slower on 2 threads; the original 16-5×200-2 at batch 256, 41 M,
+/// 1.66× faster).
+pub const MIN_WORK_PER_THREAD: usize = 8_000_000;
 
 impl Threads {
     /// The count to use. `auto` takes the cores left after `actors` actor processes
-    /// on this host (each [`ACTOR_CORES_TRAIN`]), at least 1, at most one thread per
-    /// [`MIN_SAMPLES_PER_THREAD`] samples of `batch`, and at most 16.
-    pub fn resolve(self, cores: usize, actors: usize, batch: usize) -> usize {
+    /// on this host (each [`ACTOR_CORES_TRAIN`]; rounded), at least 1, at most one thread per
+    /// [`MIN_WORK_PER_THREAD`] of an update's `work` (batch × parameters), and at most 16.
+    pub fn resolve(self, cores: usize, actors: usize, work: usize) -> usize {
         match self {
             Self::Count(n) => n,
             Self::Auto(_) => {
-                let free = (cores as f64 - actors as f64 * ACTOR_CORES_TRAIN).floor().max(1.0) as usize;
-                free.min((batch / MIN_SAMPLES_PER_THREAD).max(1)).min(16)
+                // Rounded: 2 cores with 2 actors (0.1 core) give the learner 2 threads.
+                let free = (cores as f64 - actors as f64 * ACTOR_CORES_TRAIN).round().max(1.0) as usize;
+                free.min((work / MIN_WORK_PER_THREAD).max(1)).min(16)
             }
         }
     }
@@ -52,6 +56,29 @@ impl Threads {
             Self::Count(n) => Some(n),
             Self::Auto(_) => None,
         }
+    }
+}
+
+#[cfg(test)]
+mod threads_tests {
+    use super::*;
+
+    #[test]
+    fn auto_takes_the_cores_the_actors_leave_within_the_batch() {
+        let auto = Threads::Auto(AutoTag::Auto);
+        let original = 256 * 161_002;
+        assert_eq!(auto.resolve(2, 2, original), 2, "2 actors need 0.1 core of 2");
+        assert_eq!(auto.resolve(16, 16, original), 5, "15 cores, but 41 M of work makes 5 slices");
+        assert_eq!(auto.resolve(16, 16, 4 * original), 15);
+        assert_eq!(auto.resolve(64, 0, 100 * original), 16, "at most 16");
+        assert_eq!(auto.resolve(1, 8, original), 1, "at least 1");
+        assert_eq!(auto.resolve(8, 0, 256 * 4_675), 1, "the default network is not split");
+        assert_eq!(Threads::Count(3).resolve(64, 0, 16), 3, "a count is kept");
+        assert_eq!("auto".parse::<Threads>(), Ok(auto));
+        assert_eq!("4".parse::<Threads>(), Ok(Threads::Count(4)));
+        assert!("four".parse::<Threads>().unwrap_err().contains("'four'"));
+        assert_eq!(serde_json::to_string(&auto).unwrap(), "\"auto\"");
+        assert_eq!(serde_json::from_str::<Threads>("2").unwrap(), Threads::Count(2));
     }
 }
 
