@@ -404,6 +404,7 @@ impl DqnLearner {
             self.nstep.push(t.stream(self.envs), t.episode, t.step, step, &mut emitted);
             for e in emitted.drain(..) {
                 self.store(&e);
+                self.nstep.recycle(e);
             }
             self.emitted = emitted;
         } else {

@@ -55,6 +55,14 @@ pub struct NStepTransition {
     pub priority: f32,
 }
 
+/// `src` in a buffer from `spare` (or a new one).
+fn copied(src: &[f32], spare: &mut Vec<Vec<f32>>) -> Vec<f32> {
+    let mut v = spare.pop().unwrap_or_default();
+    v.clear();
+    v.extend_from_slice(src);
+    v
+}
+
 /// The window of one actor stream.
 #[derive(Debug, Clone)]
 pub struct NStep {
@@ -78,23 +86,29 @@ impl NStep {
 
     /// Takes the stream's next step; appends to `out` the transitions it completes.
     pub fn push(&mut self, s: Step<'_>, out: &mut Vec<NStepTransition>) {
-        self.window.push_back((s.obs.to_vec(), s.action, s.reward, s.priority));
+        self.push_with(s, out, &mut Vec::new());
+    }
+
+    /// [`NStep::push`] with observation buffers taken from `spare` (allocating only
+    /// when it is empty; [`Streams::recycle`] gives them back).
+    fn push_with(&mut self, s: Step<'_>, out: &mut Vec<NStepTransition>, spare: &mut Vec<Vec<f32>>) {
+        self.window.push_back((copied(s.obs, spare), s.action, s.reward, s.priority));
         if s.terminated || s.truncated {
             while !self.window.is_empty() {
                 let discount = if s.terminated { 0.0 } else { self.gamma.powi(self.window.len() as i32) };
-                out.push(self.emit(s.next_obs, discount));
+                out.push(self.emit(copied(s.next_obs, spare), discount));
             }
         } else if self.window.len() == self.n {
             let discount = self.gamma.powi(self.n as i32);
-            out.push(self.emit(s.next_obs, discount));
+            out.push(self.emit(copied(s.next_obs, spare), discount));
         }
     }
 
     /// The oldest step's transition over the whole window, which it leaves.
-    fn emit(&mut self, next_obs: &[f32], discount: f32) -> NStepTransition {
+    fn emit(&mut self, next_obs: Vec<f32>, discount: f32) -> NStepTransition {
         let reward = self.window.iter().rev().fold(0.0, |acc, (_, _, r, _)| r + self.gamma * acc);
         let (obs, action, _, priority) = self.window.pop_front().unwrap_or_default();
-        NStepTransition { obs, action, reward, next_obs: next_obs.to_vec(), discount, priority }
+        NStepTransition { obs, action, reward, next_obs, discount, priority }
     }
 
     /// A gap in the stream (a step missing): the steps waiting cannot be completed
@@ -116,12 +130,14 @@ pub struct Streams {
     /// Per actor index: its window and the (episode, step) expected next.
     actors: Vec<(NStep, Option<(u64, u32)>)>,
     dropped: u64,
+    /// Observation buffers of transitions already stored, reused (no allocation per step).
+    spare: Vec<Vec<f32>>,
 }
 
 impl Streams {
     /// Windows of `n` steps, discount `gamma`.
     pub fn new(n: usize, gamma: f32) -> Self {
-        Self { n, gamma, actors: Vec::new(), dropped: 0 }
+        Self { n, gamma, actors: Vec::new(), dropped: 0, spare: Vec::new() }
     }
 
     /// Steps dropped from windows by gaps.
@@ -139,8 +155,17 @@ impl Streams {
         if *expected != Some((episode, step)) {
             self.dropped += window.clear() as u64;
         }
-        window.push(s, out);
+        window.push_with(s, out, &mut self.spare);
         *expected = if s.terminated || s.truncated { None } else { Some((episode, step + 1)) };
+    }
+
+    /// Takes back the buffers of a transition [`Streams::push`] handed out, once it is
+    /// stored, for the next steps (at most a few windows' worth are kept).
+    pub fn recycle(&mut self, t: NStepTransition) {
+        if self.spare.len() < 4 * self.n + 64 {
+            self.spare.push(t.obs);
+            self.spare.push(t.next_obs);
+        }
     }
 
     /// Actor `actor`'s stream has a gap here (a step that could not be taken).
