@@ -703,6 +703,17 @@ mod tests {
         assert_eq!(four.steps(), 10);
     }
 
+    /// |r + γ·max Q(s′) − Q(s, a)| of `t` by hand from `net`'s forward passes on the
+    /// stack `obs` it acted on and the next one (no bootstrap after a termination).
+    fn td_error_by_hand(net: &Mlp, obs: &[f32], t: &Transition, gamma: f32) -> f32 {
+        let q = |x: &[f32]| net.forward(x, 1, &mut Workspace::default()).to_vec();
+        let mut next = obs[4..].to_vec();
+        next.extend_from_slice(&t.next_state);
+        let bootstrap =
+            if t.terminated == 1 { 0.0 } else { gamma * q(&next).into_iter().fold(f32::NEG_INFINITY, f32::max) };
+        (t.reward + bootstrap - q(obs)[usize::from(t.action)]).abs()
+    }
+
     /// With several envs, the priorities are each env's one-step |TD error| (from
     /// forward passes of its own stacks, by hand) and the actions those of the same
     /// actor without priorities.
@@ -713,7 +724,6 @@ mod tests {
         let mut with = Actor::with_envs(0, 1, 2, net.clone(), vec![schedule; 3]);
         let mut without = Actor::with_envs(0, 1, 2, net.clone(), vec![schedule; 3]);
         with.set_priorities(Some(0.9));
-        let q = |obs: &[f32]| net.forward(obs, 1, &mut Workspace::default()).to_vec();
         let (mut a, mut b) = (Vec::new(), Vec::new());
         let mut terminal = 0;
         for _ in 0..300 {
@@ -722,15 +732,8 @@ mod tests {
             without.step_all(&mut b).unwrap();
             for (((t, _), (u, _)), obs) in a.iter().zip(&b).zip(&stacks) {
                 assert_eq!((t.action, t.next_state, u.priority), (u.action, u.next_state, 0.0));
-                let mut next = obs[4..].to_vec();
-                next.extend_from_slice(&t.next_state);
-                let bootstrap = if t.terminated == 1 {
-                    terminal += 1;
-                    0.0
-                } else {
-                    0.9 * q(&next).into_iter().fold(f32::NEG_INFINITY, f32::max)
-                };
-                let expected = (t.reward + bootstrap - q(obs)[usize::from(t.action)]).abs();
+                let expected = td_error_by_hand(&net, obs, t, 0.9);
+                terminal += u32::from(t.terminated);
                 assert!((t.priority - expected).abs() < 1e-5, "{} vs {expected}", t.priority);
             }
         }
@@ -746,7 +749,6 @@ mod tests {
         let (mut with, mut without) = (actor(2, 0.3), actor(2, 0.3));
         with.set_priorities(Some(0.9));
         let net = Mlp::from_params(with.layout().clone(), with.policy().params().to_vec()).unwrap();
-        let q = |obs: &[f32]| net.forward(obs, 1, &mut Workspace::default()).to_vec();
         let mut terminal = 0;
         for _ in 0..300 {
             let obs = with.observation().to_vec();
@@ -754,15 +756,8 @@ mod tests {
             let (u, _) = without.step().unwrap();
             assert_eq!((t.action, t.state, t.next_state), (u.action, u.state, u.next_state));
             assert_eq!(u.priority, 0.0);
-            let mut next = obs[4..].to_vec();
-            next.extend_from_slice(&t.next_state);
-            let bootstrap = if t.terminated == 1 {
-                terminal += 1;
-                0.0
-            } else {
-                0.9 * q(&next).into_iter().fold(f32::NEG_INFINITY, f32::max)
-            };
-            let expected = (t.reward + bootstrap - q(&obs)[usize::from(t.action)]).abs();
+            let expected = td_error_by_hand(&net, &obs, &t, 0.9);
+            terminal += u32::from(t.terminated);
             assert!((t.priority - expected).abs() < 1e-5, "{} vs {expected}", t.priority);
         }
         assert!(terminal > 0, "the check covered terminations");

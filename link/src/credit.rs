@@ -134,7 +134,7 @@ mod tests {
                 w.written(k);
             }
             let (_, _) = w.send(false);
-            partial += u64::from(w.sent_total() % 16 != 0);
+            partial += u64::from(!w.sent_total().is_multiple_of(16));
         }
         assert_eq!((w.sent_total(), partial), (144, 0));
     }
