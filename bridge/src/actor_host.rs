@@ -35,7 +35,7 @@ use link::{Capacity, LearnerPorts, Names};
 use serde::Serialize;
 use zenoh::Wait;
 
-use crate::frame::{decode, encode_as, Frame, Join, Message, Welcome};
+use crate::frame::{bundle, decode, encode_as, Frame, Join, Message, Welcome};
 use crate::net::{self, key, leaf, zenoh_err};
 use crate::BridgeError;
 
@@ -86,6 +86,8 @@ pub struct ConnectReport {
     pub batches_sent: u64,
     /// Transitions in them.
     pub transitions_sent: u64,
+    /// Network messages the batches went in ([`crate::frame::bundle`]: a round's batches each).
+    pub bundles_sent: u64,
     /// Batches put on the link again (see [`RESEND_AFTER`]).
     pub batches_resent: u64,
     /// Batches of a replaced actor process given up unacknowledged after 3 resends
@@ -262,8 +264,9 @@ pub fn serve(opts: ConnectOptions) -> Result<ConnectReport, BridgeError> {
             ports.serve_late_joiners()?;
             last_tick = Instant::now();
         }
-        // Local actors → learner.
+        // Local actors → learner: what this round took in, as one bundle.
         let mut n = 0;
+        let mut round = Vec::new();
         while n < 256 {
             let mut out = None;
             if !ports.receive(|slot, b| out = Some((slot, *b)))? {
@@ -272,10 +275,17 @@ pub fn serve(opts: ConnectOptions) -> Result<ConnectReport, BridgeError> {
             n += 1;
             let Some((slot, b)) = out else { continue };
             let bytes = encode_as(host_id, opts.protocol, &Message::Batch(Box::new(b)));
-            batches.put(bytes.clone()).wait().map_err(zenoh_err("put batch"))?;
             report.batches_sent += 1;
             report.transitions_sent += u64::from(b.count);
-            locals.entry(slot).or_default().sent(&b, bytes, Instant::now());
+            round.push((slot, b, bytes));
+        }
+        if !round.is_empty() {
+            let message = bundle(round.iter().map(|(_, _, bytes)| bytes.as_slice()));
+            batches.put(message).wait().map_err(zenoh_err("put batches"))?;
+            report.bundles_sent += 1;
+            for (slot, b, bytes) in round {
+                locals.entry(slot).or_default().sent(&b, bytes, Instant::now());
+            }
         }
         // Credit for what went on the link, once half a window more is due to someone.
         if let Some(c) = remote.as_ref().filter(|_| config.link_window > 0 && n > 0) {
@@ -297,9 +307,10 @@ pub fn serve(opts: ConnectOptions) -> Result<ConnectReport, BridgeError> {
         if last_resend.elapsed() >= Duration::from_millis(250) && last_word.elapsed() < Duration::from_millis(500) {
             for local in locals.values_mut() {
                 let (due, abandoned) = local.resend(Instant::now());
-                for bytes in due {
-                    batches.put(bytes).wait().map_err(zenoh_err("put batch"))?;
-                    report.batches_resent += 1;
+                report.batches_resent += due.len() as u64;
+                if !due.is_empty() {
+                    let message = bundle(due.iter().map(Vec::as_slice));
+                    batches.put(message).wait().map_err(zenoh_err("put resent batches"))?;
                 }
                 report.batches_abandoned += abandoned;
             }

@@ -15,11 +15,17 @@
 //!
 //! A peer with another framing version, protocol version or byte order is refused
 //! with an error naming both sides' values.
+//!
+//! A *bundle* ([`bundle`], framing 2) carries several such frames in one network
+//! message: each as its length (4 bytes, little-endian) and its bytes. An actor host
+//! puts the batches of one round on the link as one bundle, so the per-message cost of
+//! the link is paid once per round instead of once per batch.
 
 use link::wire::{Control, Plain, TransitionBatch, WeightsHeader, WireConfig, PROTOCOL_VERSION};
 
 /// Version of this framing; bumped on any change to the header or the payloads' layout.
-pub const FRAMING_VERSION: u16 = 1;
+/// 2: bundles of frames.
+pub const FRAMING_VERSION: u16 = 2;
 /// Bytes of the header.
 pub const HEADER_BYTES: usize = 24;
 const MAGIC: [u8; 4] = *b"ZCDQ";
@@ -157,6 +163,30 @@ fn header(kind: Kind, host: u64, protocol: u32, capacity: usize) -> Vec<u8> {
 /// Encodes `message` from host `host` as this build's protocol version speaks it.
 pub fn encode(host: u64, message: &Message) -> Vec<u8> {
     encode_as(host, PROTOCOL_VERSION, message)
+}
+
+/// Several encoded frames as one network message (see the module docs).
+pub fn bundle<'a>(frames: impl IntoIterator<Item = &'a [u8]>) -> Vec<u8> {
+    let mut v = Vec::new();
+    for f in frames {
+        v.extend_from_slice(&(f.len() as u32).to_le_bytes());
+        v.extend_from_slice(f);
+    }
+    v
+}
+
+/// The frames of a bundle, in order; `Err` if a length runs past the end (nothing of
+/// such a bundle can be trusted).
+pub fn unbundle(bytes: &[u8]) -> Result<Vec<&[u8]>, FrameError> {
+    let mut out = Vec::new();
+    let mut rest = bytes;
+    while !rest.is_empty() {
+        let len = u32_at(rest, 0).ok_or(FrameError::NotOurs(bytes.len()))? as usize;
+        let frame = rest.get(4..4 + len).ok_or(FrameError::NotOurs(bytes.len()))?;
+        out.push(frame);
+        rest = &rest[4 + len..];
+    }
+    Ok(out)
 }
 
 /// Encodes `message` claiming wire protocol `protocol` (tests use it to play a peer
@@ -348,6 +378,30 @@ mod tests {
         bytes[4] = FRAMING_VERSION as u8;
         bytes[7] = if OUR_ORDER == LITTLE { BIG } else { LITTLE };
         assert_eq!(decode(&bytes).unwrap_err(), FrameError::ByteOrder);
+    }
+
+    /// A bundle gives back its frames in order, each decoding to its message; a
+    /// length that runs past the end refuses the bundle.
+    #[test]
+    fn bundles_carry_frames_in_order() {
+        let frames: Vec<Vec<u8>> = (1..=3u32)
+            .map(|k| {
+                encode(
+                    7,
+                    &Message::Batch(Box::new(TransitionBatch { count: k, seq: u64::from(k), ..Default::default() })),
+                )
+            })
+            .collect();
+        let b = bundle(frames.iter().map(Vec::as_slice));
+        let back = unbundle(&b).unwrap();
+        assert_eq!(back, frames.iter().map(Vec::as_slice).collect::<Vec<_>>());
+        for (k, f) in back.iter().enumerate() {
+            let Ok(Frame { host: 7, message: Message::Batch(m) }) = decode(f) else { panic!("frame {k}") };
+            assert_eq!(m.seq, k as u64 + 1);
+        }
+        assert_eq!(unbundle(&[]).unwrap().len(), 0);
+        assert!(unbundle(&b[..b.len() - 1]).is_err());
+        assert!(unbundle(&[9, 0, 0]).is_err());
     }
 
     #[test]

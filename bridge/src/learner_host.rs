@@ -35,7 +35,7 @@ use serde::Serialize;
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::Wait;
 
-use crate::frame::{decode, encode, encode_weights, Frame, Join, Message, Welcome};
+use crate::frame::{decode, encode, encode_weights, unbundle, Frame, Join, Message, Welcome};
 use crate::net::{self, key, leaf, zenoh_err};
 use crate::BridgeError;
 
@@ -278,7 +278,7 @@ pub fn serve(opts: ListenOptions) -> Result<ListenReport, BridgeError> {
             let next =
                 if got == 0 && idle { batches.recv_timeout(Duration::from_micros(200)) } else { batches.try_recv() };
             let Ok(Some(sample)) = next else { break };
-            wake |= s.batch(&sample.payload().to_bytes())?;
+            wake |= s.bundle(&sample.payload().to_bytes())?;
             got += 1;
         }
         idle = got == 0;
@@ -409,7 +409,24 @@ impl Server {
         Ok(welcome(first))
     }
 
-    /// Takes one message from the batches channel; returns whether a batch went to the learner.
+    /// Takes one message from the batches channel, a bundle of batch frames; returns
+    /// whether a batch went to the learner.
+    fn bundle(&mut self, bytes: &[u8]) -> Result<bool, BridgeError> {
+        let frames = match unbundle(bytes) {
+            Ok(frames) => frames,
+            Err(e) => {
+                self.refuse(format!("a bundle from an actor host: {e}"));
+                return Ok(false);
+            }
+        };
+        let mut any = false;
+        for f in frames {
+            any |= self.batch(f)?;
+        }
+        Ok(any)
+    }
+
+    /// Takes one batch frame; returns whether the batch went to the learner.
     fn batch(&mut self, bytes: &[u8]) -> Result<bool, BridgeError> {
         let (host, b) = match decode(bytes) {
             Ok(Frame { host, message: Message::Batch(b) }) => (host, b),
