@@ -29,7 +29,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use link::validate::{check_batch, check_transition, Malformed, Rules};
-use link::wire::{TransitionBatch, MAX_ACTORS};
+use link::wire::{TransitionBatch, BATCH_FINAL, MAX_ACTORS};
 use link::{BridgeSlot, LearnerView, Names};
 use serde::Serialize;
 use zenoh::qos::{CongestionControl, Priority};
@@ -117,12 +117,19 @@ pub struct ListenReport {
     pub stop_reason: &'static str,
 }
 
+/// How long after the learner's last control the bridge keeps sending its stop to
+/// actor hosts whose actors have not all sent their final batch (a host whose link
+/// came back late still hears it).
+pub const STOP_GRACE: Duration = Duration::from_secs(15);
+
 /// A remote actor index: its port towards the learner and where its current process's
 /// batches stand.
 struct Slot {
     port: BridgeSlot,
     host: u64,
     seq: Sequence,
+    /// Its current process's final batch went to the learner.
+    finished: bool,
 }
 
 /// Where the batches of one actor index stand: its current process and how far its
@@ -246,6 +253,7 @@ pub fn serve(opts: ListenOptions) -> Result<ListenReport, BridgeError> {
     let start = Instant::now();
     let (mut version, mut last_report) = (None, Instant::now());
     let mut stop_seen = false;
+    let mut last_stop_put = Instant::now();
     let mut last_heartbeat = Instant::now();
     let mut idle = false;
     let stop_reason = loop {
@@ -306,9 +314,21 @@ pub fn serve(opts: ListenOptions) -> Result<ListenReport, BridgeError> {
             last_heartbeat = Instant::now();
             stop_seen |= c.stop != 0;
         }
-        // The learner ended the run and is gone (its last control is 2 s old).
-        if stop_seen && last_heartbeat.elapsed() > Duration::from_secs(2) {
-            break "learner-stopped";
+        // The learner ended the run: its stop goes out again every 100 ms, for an actor
+        // host whose link came back only now, until every remote actor has sent its
+        // final batch (then 2 s after the learner's last control), or for STOP_GRACE.
+        if stop_seen {
+            if last_stop_put.elapsed() >= Duration::from_millis(100) {
+                if let Some(c) = &s.last_control {
+                    control_pub.put(c.clone()).wait().map_err(zenoh_err("put control"))?;
+                }
+                last_stop_put = Instant::now();
+            }
+            let all_final = s.slots.values().all(|slot| slot.finished);
+            let quiet = last_heartbeat.elapsed();
+            if (all_final && quiet > Duration::from_secs(2)) || quiet > STOP_GRACE {
+                break "learner-stopped";
+            }
         }
         if s.view.termination_requested() {
             break "signal";
@@ -393,7 +413,7 @@ impl Server {
         }
         for index in first..first + count {
             let port = BridgeSlot::open(&self.names, index).map_err(|e| format!("actor slot {index}: {e}"))?;
-            self.slots.insert(index, Slot { port, host, seq: Sequence::default() });
+            self.slots.insert(index, Slot { port, host, seq: Sequence::default(), finished: false });
         }
         eprintln!("bridge: host {name} joined with actors {first}..={}", first + count - 1);
         self.hosts.push(Host {
@@ -507,6 +527,7 @@ fn forward(
         // Not booked unless delivered, so the resend can deliver it later.
         Verdict::Forward if !slot.port.forward(b)? => r.delivery_failures += 1,
         Verdict::Forward => {
+            slot.finished = b.flags & BATCH_FINAL != 0;
             let (batches, transitions) = slot.seq.passed(b);
             r.batches_lost += batches;
             r.transitions_lost += transitions;

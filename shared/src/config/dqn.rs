@@ -30,10 +30,11 @@ pub const ACTOR_CORES_TRAIN: f64 = 0.05;
 
 /// The least work one learner thread gets under `auto`, in multiply-adds of the
 /// forward pass (batch × parameters): below it, handing a slice to another thread
-/// costs more than it saves (measured on 2 cores: the 4-64-64-2 network at batch 256,
-/// 1.2 M, ran 1.3× slower on 2 threads; the original 16-5×200-2 at batch 256, 41 M,
-/// 1.66× faster).
-pub const MIN_WORK_PER_THREAD: usize = 8_000_000;
+/// costs more than it saves. Measured in train mode with 2 actors on 2 cores
+/// (`docs/benchmarks.md`, "Issue 16"): the original 16-5×200-2 network at batch 64
+/// (10.5 M) ran 1.15× faster on 2 threads; the 4-64-64-2 network at batch 64 (0.3 M)
+/// ran 0.57× as fast.
+pub const MIN_WORK_PER_THREAD: usize = 4_000_000;
 
 impl Threads {
     /// The count to use. `auto` takes the cores left after `actors` actor processes
@@ -68,7 +69,8 @@ mod threads_tests {
         let auto = Threads::Auto(AutoTag::Auto);
         let original = 256 * 161_002;
         assert_eq!(auto.resolve(2, 2, original), 2, "2 actors need 0.1 core of 2");
-        assert_eq!(auto.resolve(16, 16, original), 5, "15 cores, but 41 M of work makes 5 slices");
+        assert_eq!(auto.resolve(16, 16, original), 10, "15 cores, but 41 M of work makes 10 slices");
+        assert_eq!(auto.resolve(2, 2, original / 4), 2, "the original network at batch 64");
         assert_eq!(auto.resolve(16, 16, 4 * original), 15);
         assert_eq!(auto.resolve(64, 0, 100 * original), 16, "at most 16");
         assert_eq!(auto.resolve(1, 8, original), 1, "at least 1");
