@@ -75,8 +75,6 @@ pub struct DqnLearner {
     ingest: Ingest,
     /// n-step windows, one per stream (actor, env).
     nstep: Streams,
-    /// Environments per actor (`--envs-per-actor`; streams are `actor · envs + env`).
-    envs: usize,
     /// Env steps over which β is annealed to its end value.
     beta_budget: u64,
     /// Replay sampling (ChaCha12, the algorithm behind `StdRng`, which can be saved).
@@ -197,7 +195,6 @@ impl DqnLearner {
             replay,
             ingest: Ingest::new(frames),
             nstep: Streams::new(cfg.n_step, cfg.gamma),
-            envs: 1,
             beta_budget: 100_000,
             rng: ChaCha12Rng::seed_from_u64(seed),
             updates: 0,
@@ -233,8 +230,7 @@ impl DqnLearner {
     /// Takes transitions of actors that step `envs` environments each: frame stacks
     /// and n-step windows are kept per (actor, env) stream.
     pub fn with_envs_per_actor(mut self, envs: usize) -> Self {
-        self.envs = envs.max(1);
-        self.ingest = std::mem::replace(&mut self.ingest, Ingest::new(1)).with_envs(self.envs);
+        self.ingest = std::mem::replace(&mut self.ingest, Ingest::new(1)).with_envs(envs);
         self
     }
 
@@ -401,14 +397,14 @@ impl DqnLearner {
                 priority: t.priority,
             };
             let mut emitted = std::mem::take(&mut self.emitted);
-            self.nstep.push(t.stream(self.envs), t.episode, t.step, step, &mut emitted);
+            self.nstep.push(t.stream(self.ingest.envs()), t.episode, t.step, step, &mut emitted);
             for e in emitted.drain(..) {
                 self.store(&e);
                 self.nstep.recycle(e);
             }
             self.emitted = emitted;
         } else {
-            self.nstep.gap(t.stream(self.envs));
+            self.nstep.gap(t.stream(self.ingest.envs()));
         }
         if t.is_last() {
             self.episodes += 1;
@@ -480,7 +476,7 @@ impl DqnLearner {
         let (loss, q_sum) = self.gradient();
         if self.replay.is_prioritized() {
             self.abs_td.clear();
-            let parts = self.shards.len().min(n).max(1);
+            let parts = self.parts();
             self.abs_td.extend(self.shards[..parts].iter().flat_map(|s| s.delta.iter().map(|d| d.abs())));
             self.replay.update_priorities(&self.batch.slots, &self.abs_td);
         }
@@ -503,7 +499,7 @@ impl DqnLearner {
         // Split the batch into one contiguous slice per thread; shard 0 runs here.
         // The gradients are summed in shard order, so a run is reproducible for a
         // given thread count.
-        let parts = self.shards.len().min(n).max(1);
+        let parts = self.parts();
         let (first, rest) = self.shards.split_at_mut(1);
         let range = |k: usize| k * n / parts..(k + 1) * n / parts;
         match &self.pool {
@@ -520,10 +516,15 @@ impl DqnLearner {
         (used.iter().map(|s| s.loss).sum(), used.iter().map(|s| s.q_sum).sum())
     }
 
+    /// Shards the batch in `self.batch` is split over: one per thread, at most one per sample.
+    fn parts(&self) -> usize {
+        self.shards.len().min(self.batch.len()).max(1)
+    }
+
     /// Sums the shards' gradients (in shard order, into shard 0's), clamps them and
     /// takes the optimizer step, split over the pool by slices of the parameters.
     fn step_optimizer(&mut self) {
-        let parts = self.shards.len().min(self.batch.len()).max(1);
+        let parts = self.parts();
         let (first, rest) = self.shards.split_at_mut(1);
         let others = &rest[..parts - 1];
         let clamp = self.cfg.grad_clamp;

@@ -42,6 +42,11 @@ impl Ingest {
         Self { envs: envs.max(1), ..self }
     }
 
+    /// Environments per actor the streams are counted with.
+    pub fn envs(&self) -> usize {
+        self.envs
+    }
+
     /// Transitions skipped because their actor's stack had a gap.
     pub fn skipped(&self) -> u64 {
         self.skipped
