@@ -130,6 +130,8 @@ struct Slot {
     seq: Sequence,
     /// Its current process's final batch went to the learner.
     finished: bool,
+    /// A batch went to the learner since it was last woken for this slot.
+    unannounced: bool,
 }
 
 /// Where the batches of one actor index stand: its current process and how far its
@@ -291,9 +293,11 @@ pub fn serve(opts: ListenOptions) -> Result<ListenReport, BridgeError> {
         }
         idle = got == 0;
         if wake {
-            // Every slot's notifier wakes the same learner listener.
-            if let Some(slot) = s.slots.values().next() {
+            // One wake per slot that got batches: its event id tells the learner
+            // which queues to read.
+            for slot in s.slots.values_mut().filter(|slot| slot.unannounced) {
                 slot.port.wake_learner()?;
+                slot.unannounced = false;
             }
         }
         // Learner → actor hosts.
@@ -413,7 +417,8 @@ impl Server {
         }
         for index in first..first + count {
             let port = BridgeSlot::open(&self.names, index).map_err(|e| format!("actor slot {index}: {e}"))?;
-            self.slots.insert(index, Slot { port, host, seq: Sequence::default(), finished: false });
+            self.slots
+                .insert(index, Slot { port, host, seq: Sequence::default(), finished: false, unannounced: false });
         }
         eprintln!("bridge: host {name} joined with actors {first}..={}", first + count - 1);
         self.hosts.push(Host {
@@ -528,6 +533,7 @@ fn forward(
         Verdict::Forward if !slot.port.forward(b)? => r.delivery_failures += 1,
         Verdict::Forward => {
             slot.finished = b.flags & BATCH_FINAL != 0;
+            slot.unannounced = true;
             let (batches, transitions) = slot.seq.passed(b);
             r.batches_lost += batches;
             r.transitions_lost += transitions;

@@ -29,6 +29,40 @@ pub struct UpdateStats {
     pub mean_q: f32,
 }
 
+/// Sums over updates: their losses and |TD errors|.
+#[derive(Debug, Clone, Copy, Default)]
+struct Tally {
+    updates: u64,
+    loss: f64,
+    abs_td: f64,
+    samples: u64,
+}
+
+impl Tally {
+    fn add(&mut self, loss: f32, abs_td: f64, samples: usize) {
+        self.updates += 1;
+        self.loss += f64::from(loss);
+        self.abs_td += abs_td;
+        self.samples += samples as u64;
+    }
+
+    fn means(self) -> Option<TallyMeans> {
+        (self.updates > 0).then(|| TallyMeans {
+            loss: self.loss / self.updates as f64,
+            abs_td: self.abs_td / self.samples.max(1) as f64,
+        })
+    }
+}
+
+/// Means over a stretch of updates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TallyMeans {
+    /// TD loss of an update (as `--loss` defines it over its batch).
+    pub loss: f64,
+    /// |δ| of a sample.
+    pub abs_td: f64,
+}
+
 /// Everything of a learner that a resumed run needs to go on exactly where it
 /// stopped (a checkpoint holds it); the replay buffer only if asked for.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -91,6 +125,8 @@ pub struct DqnLearner {
     next_obs: Vec<f32>,
     emitted: Vec<NStepTransition>,
     abs_td: Vec<f32>,
+    /// The updates since [`Self::take_tally`] last read them.
+    tally: Tally,
     /// One per learner thread; shard `k` computes the gradient of the `k`-th slice of the batch.
     shards: Vec<Shard>,
     /// The learner's other threads (`--learner-threads N`: N − 1 of them, started once);
@@ -208,6 +244,7 @@ impl DqnLearner {
             next_obs: vec![0.0; obs_dim],
             emitted: Vec::new(),
             abs_td: Vec::new(),
+            tally: Tally::default(),
             shards: (0..threads.max(1)).map(|_| Shard { grad: vec![0.0; n], ..Shard::default() }).collect(),
             pool: (threads > 1).then(|| {
                 rayon::ThreadPoolBuilder::new()
@@ -379,42 +416,91 @@ impl DqnLearner {
     /// network's outputs is still refused here (returns false, nothing changes),
     /// since it would index another sample's Q-value in the update.
     pub fn observe(&mut self, t: &Transition) -> bool {
-        if usize::from(t.action) >= self.online.layout().output() {
-            return false;
+        self.observe_all(std::slice::from_ref(t)) == 1
+    }
+
+    /// Takes transitions in order, as [`Self::observe`] each, and stores the n-step
+    /// transitions they complete into the replay at once (one batch insert: the
+    /// rows are written one after another and a prioritized buffer's sum tree is
+    /// refreshed once for all of them). The learner state after it is exactly that
+    /// after observing them one by one. Returns how many were taken (the others had
+    /// an action beyond the network's outputs).
+    pub fn observe_all(&mut self, ts: &[Transition]) -> u64 {
+        let mut emitted = std::mem::take(&mut self.emitted);
+        let mut taken = 0;
+        for t in ts {
+            if usize::from(t.action) >= self.online.layout().output() {
+                continue;
+            }
+            taken += 1;
+            self.transitions += 1;
+            self.lag_sum += self.updates.saturating_sub(t.policy_version) as f64;
+            self.lag_count += 1;
+            if self.ingest.stack(t, &mut self.obs, &mut self.next_obs) {
+                let terminated = t.terminated != 0 || (self.cfg.truncation_as_terminal && t.truncated != 0);
+                let step = Step {
+                    obs: &self.obs,
+                    action: t.action,
+                    reward: t.reward,
+                    next_obs: &self.next_obs,
+                    terminated,
+                    truncated: !terminated && t.truncated != 0,
+                    priority: t.priority,
+                };
+                self.nstep.push(t.stream(self.ingest.envs()), t.episode, t.step, step, &mut emitted);
+            } else {
+                self.nstep.gap(t.stream(self.ingest.envs()));
+            }
+            if self.cfg.no_replay {
+                // Each stored transition may train (and on the target the episode
+                // rule refreshes below): store in order.
+                self.store_all(&mut emitted);
+            }
+            if t.is_last() {
+                self.episodes += 1;
+                if let TargetUpdate::Episodes(n) = self.target_rule {
+                    if self.episodes.is_multiple_of(n) {
+                        self.sync_target();
+                    }
+                }
+            }
         }
-        self.transitions += 1;
-        self.lag_sum += self.updates.saturating_sub(t.policy_version) as f64;
-        self.lag_count += 1;
-        if self.ingest.stack(t, &mut self.obs, &mut self.next_obs) {
-            let terminated = t.terminated != 0 || (self.cfg.truncation_as_terminal && t.truncated != 0);
-            let step = Step {
-                obs: &self.obs,
-                action: t.action,
-                reward: t.reward,
-                next_obs: &self.next_obs,
-                terminated,
-                truncated: !terminated && t.truncated != 0,
-                priority: t.priority,
-            };
-            let mut emitted = std::mem::take(&mut self.emitted);
-            self.nstep.push(t.stream(self.ingest.envs()), t.episode, t.step, step, &mut emitted);
+        self.store_all(&mut emitted);
+        self.emitted = emitted;
+        taken
+    }
+
+    /// Stores the n-step transitions `emitted` (emptied; their buffers go back to the
+    /// n-step windows) and earns their credit: one batch insert into the replay, or
+    /// without replay one at a time (each may train first).
+    fn store_all(&mut self, emitted: &mut Vec<NStepTransition>) {
+        if self.cfg.no_replay {
             for e in emitted.drain(..) {
                 self.store(&e);
                 self.nstep.recycle(e);
             }
-            self.emitted = emitted;
-        } else {
-            self.nstep.gap(t.stream(self.ingest.envs()));
+            return;
         }
-        if t.is_last() {
-            self.episodes += 1;
-            if let TargetUpdate::Episodes(n) = self.target_rule {
-                if self.episodes.is_multiple_of(n) {
-                    self.sync_target();
-                }
-            }
+        let before = self.replay.len();
+        let actor_priorities = self.cfg.priority.actor_priorities();
+        self.replay.push_all(emitted.iter().map(|e| {
+            let t = StackedRef {
+                obs: &e.obs,
+                next_obs: &e.next_obs,
+                action: e.action,
+                reward: e.reward,
+                discount: e.discount,
+            };
+            (t, actor_priorities.then_some(e.priority))
+        }));
+        // Credit for each transition stored once the buffer was ready (as `store` earns it).
+        let ready_at = self.cfg.learning_starts.max(self.cfg.batch);
+        let capacity = self.replay.capacity();
+        let ready = (1..=emitted.len()).filter(|k| (before + k).min(capacity) >= ready_at).count();
+        self.credit += self.cfg.updates_per_step * ready as f64;
+        for e in emitted.drain(..) {
+            self.nstep.recycle(e);
         }
-        true
     }
 
     /// Stores one (n-step) transition and earns its credit.
@@ -429,6 +515,17 @@ impl DqnLearner {
         if self.ready() && !self.cfg.no_replay {
             self.credit += self.cfg.updates_per_step;
         }
+    }
+
+    /// Transitions the replay buffer holds, and its capacity.
+    pub fn replay_fill(&self) -> (usize, usize) {
+        (self.replay.len(), self.replay.capacity())
+    }
+
+    /// What the updates since the last call had on average (none: `None`), for the
+    /// run's TensorBoard scalars; starts a new tally.
+    pub fn take_tally(&mut self) -> Option<TallyMeans> {
+        std::mem::take(&mut self.tally).means()
     }
 
     /// Updates earned but not yet run.
@@ -480,6 +577,9 @@ impl DqnLearner {
             self.abs_td.extend(self.shards[..parts].iter().flat_map(|s| s.delta.iter().map(|d| d.abs())));
             self.replay.update_priorities(&self.batch.slots, &self.abs_td);
         }
+        let parts = self.parts();
+        let abs_td: f64 = self.shards[..parts].iter().flat_map(|s| &s.delta).map(|d| f64::from(d.abs())).sum();
+        self.tally.add(loss, abs_td, n);
         self.step_optimizer();
         self.updates += 1;
         if let TargetUpdate::Updates(every) = self.target_rule {
@@ -596,6 +696,37 @@ mod tests {
             action: (step % 2) as u8,
             terminated: u8::from(last),
             ..Default::default()
+        }
+    }
+
+    /// Taking a batch's transitions together (one batch insert into the replay) leaves
+    /// the learner exactly as taking them one by one: replay (with priorities, past a
+    /// wrap of the ring), credit, counters; for n-step, PER and no replay alike.
+    #[test]
+    fn transitions_taken_together_leave_the_state_of_one_by_one() {
+        let runs: [&[&str]; 4] = [
+            &["--batch", "8", "--learning-starts", "20", "--buffer", "50", "--updates-per-step", "0.5"],
+            &["--batch", "8", "--learning-starts", "20", "--buffer", "50", "--per", "--n-step", "3"],
+            &["--batch", "8", "--buffer", "50", "--per", "--per-init", "actor"],
+            &["--batch", "8", "--no-replay"],
+        ];
+        for args in runs {
+            let ts: Vec<Transition> = (0..130u32)
+                .map(|s| Transition {
+                    priority: (s % 7) as f32 * 0.5,
+                    episode: u64::from(s / 40),
+                    ..transition(s % 40, s % 40 == 39)
+                })
+                .collect();
+            let mut one = DqnLearner::new(&cfg(args), 1, net(), 0);
+            let mut all = DqnLearner::new(&cfg(args), 1, net(), 0);
+            for chunk in ts.chunks(32) {
+                chunk.iter().for_each(|t| assert!(one.observe(t)));
+                assert_eq!(all.observe_all(chunk), chunk.len() as u64);
+                assert_eq!(one.state(true), all.state(true), "{args:?}");
+                assert_eq!(one.pending_updates(), all.pending_updates(), "{args:?}");
+            }
+            assert!(one.state(true).replay.is_some_and(|r| !r.is_empty()), "{args:?}");
         }
     }
 

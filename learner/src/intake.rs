@@ -60,6 +60,11 @@ pub struct Intake {
     echo: bool,
     /// Debugging: the stack of every stored transition.
     stack_record: Option<(PathBuf, StackRecord)>,
+    /// The checked transitions of the batch being taken in, handed to the learner
+    /// together at its end (one batch insert into the replay).
+    staged: Vec<Transition>,
+    /// Episodes that end among `staged`.
+    staged_episodes: u64,
 }
 
 /// What one [`Intake::ingest`] did.
@@ -86,6 +91,8 @@ impl Intake {
             log: EpisodeLog::new(metrics),
             echo: true,
             stack_record: None,
+            staged: Vec::new(),
+            staged_episodes: 0,
         }
     }
 
@@ -93,6 +100,11 @@ impl Intake {
     /// `record` at `path` (the first write error is reported like one of metrics.csv).
     pub fn with_stack_record(self, path: PathBuf, record: StackRecord) -> Self {
         Self { stack_record: Some((path, record)), ..self }
+    }
+
+    /// The same intake, writing the episodes to the run's TensorBoard `events` too.
+    pub fn with_events(self, events: crate::tensorboard::EventWriter) -> Self {
+        Self { log: self.log.with_events(events), ..self }
     }
 
     /// The same intake, printing nothing on stderr (everything is still counted).
@@ -199,6 +211,7 @@ impl Intake {
                 }
             }
         }
+        self.observe_staged(learner);
         self.books.receive(slot, at, taken);
         self.steps[slot] += taken;
         Taken { transitions: taken, booked: true }
@@ -232,29 +245,46 @@ impl Intake {
         // check_transition refused an env beyond the run's.
         let Some(book) = book.env_mut(usize::from(t.env)) else { unreachable!("env checked") };
         book.stream.admit(t)?;
-        let skipped = learner.skipped();
-        learner.observe(t);
-        if let Some((path, r)) = self.stack_record.as_mut().filter(|_| learner.skipped() == skipped) {
-            if let Err(e) = r.write(incarnation, t.episode, t.step, learner.last_stacked_obs()) {
-                self.log.fail(path.clone(), e);
+        self.staged.push(*t);
+        if t.is_last() {
+            self.staged_episodes += 1;
+        }
+        if self.stack_record.is_some() {
+            // The stack recorded is the learner's right after this transition: one at a time.
+            let skipped = learner.skipped();
+            self.observe_staged(learner);
+            if let Some((path, r)) = self.stack_record.as_mut().filter(|_| learner.skipped() == skipped) {
+                if let Err(e) = r.write(incarnation, t.episode, t.step, learner.last_stacked_obs()) {
+                    self.log.fail(path.clone(), e);
+                }
             }
         }
+        let Some(book) = self.books.book_mut(slot, at).env_mut(usize::from(t.env)) else { unreachable!("env checked") };
         book.episode_return += f64::from(t.reward);
         if t.is_last() {
             let ret = std::mem::take(&mut book.episode_return);
             self.log.episode(EpisodeRow {
                 wall,
                 actor: slot,
-                // The run's episode number (0-based): unique over actors, restarts and resumes.
-                episode: learner.episodes() - 1,
+                // The run's episode number (0-based): unique over actors, restarts and resumes
+                // (the learner counts the staged episodes when it takes them).
+                episode: learner.episodes() + self.staged_episodes - 1,
                 ret,
                 length: t.step + 1,
                 epsilon: f64::from(t.epsilon),
                 policy_version: t.policy_version,
                 updates: learner.updates(),
+                env_steps: learner.transitions() + self.staged.len() as u64,
             });
         }
         Ok(())
+    }
+
+    /// Hands the staged transitions to the learner.
+    fn observe_staged(&mut self, learner: &mut DqnLearner) {
+        learner.observe_all(&self.staged);
+        self.staged.clear();
+        self.staged_episodes = 0;
     }
 
     /// Where the run stands: `prior` (the parts before a resume) plus this part. A

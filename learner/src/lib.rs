@@ -25,6 +25,7 @@
 
 pub mod checkpoint;
 pub mod dqn;
+pub mod export;
 pub mod ingest;
 pub mod intake;
 pub mod nstep;
@@ -34,3 +35,4 @@ pub mod replay;
 pub mod run;
 pub mod sum_tree;
 pub mod targets;
+pub mod tensorboard;

@@ -9,6 +9,7 @@
 //! learner study --dir DIR          # report of scripts/experiments.sh
 //! learner soak --run DIR ...        # report of scripts/soak.sh (plot/scaling/study/soak: the report crate's commands)
 //! learner record --checkpoint FILE --out episode.gif   # a greedy episode as a GIF
+//! learner export --checkpoint FILE --out policy.safetensors|policy.onnx   # for PyTorch / ONNX Runtime
 //! ```
 #![forbid(unsafe_code)]
 
@@ -41,6 +42,22 @@ enum Command {
     Report(report::cli::Command),
     /// Render one greedy episode of a checkpoint's policy as an animated GIF.
     Record(RecordArgs),
+    /// Write a checkpoint's policy for other tools: safetensors (a PyTorch nn.Sequential
+    /// state_dict's names and shapes; numpy reads it) or ONNX (ONNX Runtime runs it).
+    Export(ExportArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct ExportArgs {
+    /// A checkpoint.bin written by `learner train`.
+    #[arg(long, value_name = "FILE")]
+    checkpoint: PathBuf,
+    /// The file to write (atomically).
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+    /// The format [default: onnx for a name ending in .onnx, safetensors otherwise].
+    #[arg(long, value_enum)]
+    format: Option<learner::export::Format>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -102,6 +119,7 @@ fn run() -> Result<ExitCode> {
         }
         Command::Eval(args) => eval(&args),
         Command::Record(args) => record(&args),
+        Command::Export(args) => export(&args),
         Command::Report(command) => Ok(command.execute().map(|()| ExitCode::SUCCESS)?),
     }
 }
@@ -220,6 +238,20 @@ fn record(args: &RecordArgs) -> Result<ExitCode> {
         rec.states.len() - 1,
         rec.ret
     );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `learner export`: the delivered policy of a checkpoint as safetensors or ONNX.
+fn export(args: &ExportArgs) -> Result<ExitCode> {
+    use learner::export::{export, format_of, Format};
+    let ck = Checkpoint::load(&args.checkpoint)?;
+    let format = args.format.unwrap_or_else(|| format_of(&args.out));
+    let bytes = export(&ck, format, &args.out).with_context(|| format!("checkpoint {}", args.checkpoint.display()))?;
+    let name = match format {
+        Format::Safetensors => "safetensors",
+        Format::Onnx => "onnx",
+    };
+    println!("{{\"out\":{:?},\"format\":\"{name}\",\"bytes\":{bytes}}}", args.out.display().to_string());
     Ok(ExitCode::SUCCESS)
 }
 

@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use crate::progress::RecentReturns;
+use crate::tensorboard::EventWriter;
 
 pub use shared::files::{atomic_write, write_json};
 
@@ -99,9 +100,9 @@ impl CsvLog {
 }
 
 /// Header of `metrics.csv`: one row per finished episode.
-pub const METRICS_HEADER: &str = "wall_s,actor,episode,return,length,epsilon,policy_version,updates";
+pub const METRICS_HEADER: &str = "wall_s,actor,episode,return,length,epsilon,policy_version,updates,env_steps";
 /// Header of `evals.csv`: one row per greedy evaluation.
-pub const EVALS_HEADER: &str = "wall_s,env_steps,updates,mean_return,min_return,max_return";
+pub const EVALS_HEADER: &str = "wall_s,env_steps,updates,mean_return,min_return,max_return,std_return";
 
 /// The `evals.csv` log and what the evaluations so far add up to.
 #[derive(Debug)]
@@ -154,7 +155,9 @@ impl EvalLog {
     ) -> io::Result<bool> {
         let mean = returns.iter().map(|&r| f64::from(r)).sum::<f64>() / returns.len().max(1) as f64;
         let (lo, hi) = returns.iter().fold((f32::MAX, f32::MIN), |(a, b), &r| (a.min(r), b.max(r)));
-        self.log.row(&[&format!("{wall:.3}"), &env_steps, &updates, &format!("{mean:.2}"), &lo, &hi])?;
+        let var = returns.iter().map(|&r| (f64::from(r) - mean).powi(2)).sum::<f64>() / returns.len().max(1) as f64;
+        let std = format!("{:.2}", var.sqrt());
+        self.log.row(&[&format!("{wall:.3}"), &env_steps, &updates, &format!("{mean:.2}"), &lo, &hi, &std])?;
         self.log.flush()?;
         self.best = Some(self.best.map_or(mean, |b| b.max(mean)));
         self.last = Some(mean);
@@ -185,6 +188,8 @@ pub struct EpisodeRow {
     pub policy_version: u64,
     /// Learner updates when it was logged.
     pub updates: u64,
+    /// Env steps the learner had taken in with its last step (the TensorBoard step).
+    pub env_steps: u64,
 }
 
 /// `metrics.csv` and what the run shows of it: the mean return of the last 20
@@ -195,24 +200,53 @@ pub struct EpisodeLog {
     log: CsvLog,
     last20: RecentReturns,
     io_error: Option<(PathBuf, io::Error)>,
+    /// The run's TensorBoard event file, if it writes one.
+    events: Option<EventWriter>,
 }
 
 impl EpisodeLog {
     /// Logs episodes into `log` (a fresh or resumed `metrics.csv`).
     pub fn new(log: CsvLog) -> Self {
-        Self { log, last20: RecentReturns::default(), io_error: None }
+        Self { log, last20: RecentReturns::default(), io_error: None, events: None }
     }
 
-    /// Logs one finished episode.
+    /// The same log, writing every episode (and [`Self::scalars`]) to `events` too.
+    pub fn with_events(self, events: EventWriter) -> Self {
+        Self { events: Some(events), ..self }
+    }
+
+    /// Logs one finished episode (in TensorBoard by env step: `episode/return`,
+    /// `episode/mean_return_20`, `episode/length`, `episode/epsilon`, `episode/policy_lag`).
     pub fn episode(&mut self, e: EpisodeRow) {
         self.last20.push(e.ret);
         let row = self.log.row_fmt(format_args!(
-            "{:.3},{},{},{},{},{:.5},{},{}",
-            e.wall, e.actor, e.episode, e.ret, e.length, e.epsilon, e.policy_version, e.updates
+            "{:.3},{},{},{},{},{:.5},{},{},{}",
+            e.wall, e.actor, e.episode, e.ret, e.length, e.epsilon, e.policy_version, e.updates, e.env_steps
         ));
-        if let Err(e) = row {
+        if let Err(err) = row {
             let path = self.log.path().to_owned();
-            self.fail(path, e);
+            self.fail(path, err);
+        }
+        let lag = e.updates.saturating_sub(e.policy_version) as f64;
+        self.scalars(
+            e.env_steps,
+            &[
+                ("episode/return", e.ret),
+                ("episode/mean_return_20", self.last20.mean()),
+                ("episode/length", f64::from(e.length)),
+                ("episode/epsilon", e.epsilon),
+                ("episode/policy_lag", lag),
+            ],
+        );
+    }
+
+    /// Writes scalars at env step `step` to the event file (if the run writes one).
+    pub fn scalars(&mut self, step: u64, values: &[(&str, f64)]) {
+        let Some(w) = self.events.as_mut() else { return };
+        let wall = crate::tensorboard::wall_now();
+        if let Err(err) = values.iter().try_for_each(|(tag, v)| w.scalar(wall, step, tag, *v)) {
+            let path = w.path().to_owned();
+            self.fail(path, err);
         }
     }
 
@@ -221,9 +255,16 @@ impl EpisodeLog {
         self.last20.mean()
     }
 
-    /// Writes what is buffered to disk.
+    /// Writes what is buffered to disk (metrics.csv, then the event file).
     pub fn flush(&mut self) -> io::Result<()> {
-        self.log.flush()
+        self.log.flush()?;
+        if let Some(w) = self.events.as_mut() {
+            if let Err(err) = w.flush() {
+                let path = w.path().to_owned();
+                self.fail(path, err);
+            }
+        }
+        Ok(())
     }
 
     /// Where `metrics.csv` is.

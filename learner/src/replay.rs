@@ -188,20 +188,33 @@ impl ReplayBuffer {
     /// gives it the priority of `abs_td` (an actor's |TD error|), or without one the
     /// largest priority so far.
     pub fn push(&mut self, t: StackedRef<'_>, abs_td: Option<f32>) {
+        self.push_all(std::iter::once((t, abs_td)));
+    }
+
+    /// Appends transitions in order, as [`Self::push`] each, with a prioritized
+    /// buffer's sum tree refreshed once for all of them (a batch insert: neighbouring
+    /// slots share their parents, so the tree's upper levels are recomputed once).
+    pub fn push_all<'a>(&mut self, items: impl IntoIterator<Item = (StackedRef<'a>, Option<f32>)>) {
         let d = self.obs_dim;
-        let i = self.head;
-        self.obs[i * d..(i + 1) * d].copy_from_slice(t.obs);
-        self.next_obs[i * d..(i + 1) * d].copy_from_slice(t.next_obs);
-        self.actions[i] = t.action;
-        self.rewards[i] = t.reward;
-        self.discounts[i] = t.discount;
-        if let Some(p) = &mut self.priorities {
-            let priority = abs_td.map_or(p.max, |d| p.of(f64::from(d)));
-            p.max = p.max.max(priority);
-            p.tree.set(i, priority);
+        let mut priorities = Vec::new();
+        for (t, abs_td) in items {
+            let i = self.head;
+            self.obs[i * d..(i + 1) * d].copy_from_slice(t.obs);
+            self.next_obs[i * d..(i + 1) * d].copy_from_slice(t.next_obs);
+            self.actions[i] = t.action;
+            self.rewards[i] = t.reward;
+            self.discounts[i] = t.discount;
+            if let Some(p) = &mut self.priorities {
+                let priority = abs_td.map_or(p.max, |d| p.of(f64::from(d)));
+                p.max = p.max.max(priority);
+                priorities.push((i, priority));
+            }
+            self.head = (self.head + 1) % self.capacity;
+            self.len = (self.len + 1).min(self.capacity);
         }
-        self.head = (self.head + 1) % self.capacity;
-        self.len = (self.len + 1).min(self.capacity);
+        if let Some(p) = &mut self.priorities {
+            p.tree.set_many(&priorities);
+        }
     }
 
     /// The transition `age` pushes ago (0 = the newest).
@@ -293,6 +306,35 @@ mod tests {
             let n = [k as f32 + 0.5, 0.0];
             let discount = if k % 3 == 0 { 0.0 } else { 0.9 };
             buf.push(StackedRef { obs: &o, next_obs: &n, action: (k % 2) as u8, reward: k as f32, discount }, None);
+        }
+    }
+
+    /// A batch insert is the same pushes one by one, uniform or prioritized, with and
+    /// without the actors' priorities, past the ring's wrap (a slot written twice).
+    #[test]
+    fn a_batch_insert_is_the_pushes_one_by_one() {
+        for prioritized in [false, true] {
+            for actor in [false, true] {
+                let new =
+                    || if prioritized { ReplayBuffer::prioritized(5, 2, 0.6, 1e-6) } else { ReplayBuffer::new(5, 2) };
+                let (mut one, mut all) = (new(), new());
+                let rows: Vec<([f32; 2], [f32; 2], f32)> =
+                    (0..12).map(|k| ([k as f32, 1.0], [k as f32 + 0.5, 0.0], 0.25 * (k % 5) as f32)).collect();
+                fn row(r: &([f32; 2], [f32; 2], f32), actor: bool) -> (StackedRef<'_>, Option<f32>) {
+                    let t = StackedRef { obs: &r.0, next_obs: &r.1, action: 1, reward: r.2 + 1.0, discount: 0.9 };
+                    (t, actor.then_some(r.2 * 8.0))
+                }
+                let item = |r| row(r, actor);
+                for chunk in [&rows[..3], &rows[3..11], &rows[11..]] {
+                    chunk.iter().for_each(|r| {
+                        let (t, p) = item(r);
+                        one.push(t, p)
+                    });
+                    all.push_all(chunk.iter().map(item));
+                    assert_eq!(one, all, "prioritized {prioritized}, actor priorities {actor}");
+                }
+                assert_eq!(all.get(0).unwrap().obs, &[11.0, 1.0]);
+            }
         }
     }
 

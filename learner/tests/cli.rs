@@ -100,14 +100,21 @@ fn inline_run_writes_its_run_directory() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let metrics = std::fs::read_to_string(dir.0.join("metrics.csv")).unwrap();
     let mut lines = metrics.lines();
-    assert_eq!(lines.next(), Some("wall_s,actor,episode,return,length,epsilon,policy_version,updates"));
+    assert_eq!(lines.next(), Some("wall_s,actor,episode,return,length,epsilon,policy_version,updates,env_steps"));
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
     assert!(rows.len() > 20);
-    // Episode numbers run 0, 1, 2, ... and lengths add up to the env steps of finished episodes.
+    // Episode numbers run 0, 1, 2, ..., lengths add up to the env steps of finished
+    // episodes, and each episode's env_steps is that sum at its end (one actor).
+    let mut ended = 0u64;
     for (i, r) in rows.iter().enumerate() {
         assert_eq!(r[2], i.to_string());
         assert_eq!(r[3].parse::<f64>().unwrap(), r[4].parse::<f64>().unwrap());
+        ended += r[4].parse::<u64>().unwrap();
+        assert_eq!(r[8].parse::<u64>().unwrap(), ended, "row {i}");
     }
+    // And a TensorBoard event file beside it (its contents: tests/tests/interop.rs).
+    let events = learner::tensorboard::event_files(&dir.0).unwrap();
+    assert_eq!(events.len(), 1, "{events:?}");
     let steps_in_rows: u64 = rows.iter().map(|r| r[4].parse::<u64>().unwrap()).sum();
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.0.join("summary.json")).unwrap()).unwrap();

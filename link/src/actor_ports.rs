@@ -149,7 +149,7 @@ impl ActorPorts {
             .create()
             .map_err(ipc("create control listener"))?;
         let transitions = open_transitions_publisher(&node, names, index)?;
-        let transitions_ev = open_transitions_notifier(&node, names)?;
+        let transitions_ev = open_transitions_notifier(&node, names, index)?;
         drop(config_sub);
         let link = ActorLink {
             _node: node,
@@ -317,6 +317,48 @@ mod tests {
             checked.recv().unwrap();
         }
         drop(published);
+        actors.join().unwrap();
+    }
+
+    /// The learner reads first the queues whose actor woke it (the notifier's event id
+    /// is its slot), and still finds a batch sent without a wake.
+    #[test]
+    fn the_learner_reads_the_queue_that_woke_it_first_and_misses_none() {
+        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().subsec_nanos();
+        let names = Names::new(&format!("event-ids-{}-{nanos}", std::process::id())).unwrap();
+        let learner =
+            LearnerPorts::create(&names, Capacity { actors: 4, num_params: 8, batches_in_flight: 4 }).unwrap();
+        use crate::wire::Plain;
+        let mut cfg = WireConfig::read_from(&[0; std::mem::size_of::<WireConfig>()]).unwrap();
+        cfg.protocol = PROTOCOL_VERSION;
+        learner.publish_config(&cfg).unwrap();
+        let (sent_tx, sent) = std::sync::mpsc::channel();
+        let (done_tx, done) = std::sync::mpsc::channel::<()>();
+        let actors = std::thread::spawn(move || {
+            let mut ports: Vec<ActorPorts> =
+                (0..4).map(|i| ActorPorts::open(&names, i, Duration::from_secs(5)).unwrap().0).collect();
+            // Slots 0 and 3 send a batch each; only slot 3 wakes the learner.
+            for i in [0, 3] {
+                let header = BatchHeader { actor: i, incarnation: 1, seq: 0, sent_total: 0, flags: 0 };
+                assert!(ports[i as usize].link.send(header).unwrap(), "the learner subscribed to slot {i}");
+            }
+            ports[3].link.wake_learner().unwrap();
+            sent_tx.send(()).unwrap();
+            // The ports stay open until the learner has read.
+            done.recv().unwrap();
+            ports.clear();
+        });
+        while sent.try_recv().is_err() {
+            assert!(!actors.is_finished(), "the actors failed to start");
+            learner.serve_late_joiners().unwrap();
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        learner.wait_for_data(Duration::from_secs(5)).unwrap();
+        let mut order = Vec::new();
+        while learner.receive(|slot, b| order.push((slot, b.actor))).unwrap() {}
+        // In turn from slot 0 it would be [0, 3].
+        assert_eq!(order, vec![(3, 3), (0, 0)]);
+        done_tx.send(()).unwrap();
         actors.join().unwrap();
     }
 }

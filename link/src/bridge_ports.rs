@@ -76,7 +76,7 @@ impl BridgeSlot {
     pub fn open(names: &Names, index: u32) -> Result<Self, TransportError> {
         let (node, _) = node(&format!("{}actor-{index}", names.node_prefix()))?;
         let transitions = open_transitions_publisher(&node, names, index)?;
-        let transitions_ev = open_transitions_notifier(&node, names)?;
+        let transitions_ev = open_transitions_notifier(&node, names, index)?;
         Ok(Self { _node: node, transitions, transitions_ev })
     }
 

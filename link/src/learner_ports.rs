@@ -32,6 +32,17 @@ impl Capacity {
     }
 }
 
+// Every slot has its bit in `LearnerPorts::ready` (actor counts are checked against MAX_ACTORS).
+const _: () = assert!(crate::wire::MAX_ACTORS + 4 <= 128);
+
+/// Marks slot `id` in `ready` (an event id beyond the slots, which only a foreign
+/// notifier could send, is ignored).
+fn mark(ready: &mut u128, id: usize, slots: usize) {
+    if id < slots.min(128) {
+        *ready |= 1u128 << id;
+    }
+}
+
 /// The learner's ports.
 pub struct LearnerPorts {
     /// Owns the ports' lifetime in iceoryx2 (dropping it deregisters this process).
@@ -39,6 +50,9 @@ pub struct LearnerPorts {
     term: TermFlag,
     transitions: Vec<Subscriber<Svc, TransitionBatch, ()>>,
     next: std::cell::Cell<usize>,
+    /// Slots to read first (bit `i`: `transitions/<i>`): those that woke the learner
+    /// (their event id) or last gave a batch. Slots ≤ `MAX_ACTORS + 4` fit in 128 bits.
+    ready: std::cell::Cell<u128>,
     transitions_ev: Listener<Svc>,
     weights: Publisher<Svc, [f32], WeightsHeader>,
     config: Publisher<Svc, WireConfig, ()>,
@@ -139,6 +153,7 @@ impl LearnerPorts {
             term,
             transitions,
             next: std::cell::Cell::new(0),
+            ready: std::cell::Cell::new(0),
             transitions_ev,
             weights,
             config,
@@ -196,30 +211,74 @@ impl LearnerPorts {
     }
 
     /// Hands the next batch sample, if any, to `f` with the index of the actor slot
-    /// (`transitions/<i>`) it came on (read in place from shared memory), taking
-    /// actors in turn. Returns whether there was one.
+    /// (`transitions/<i>`) it came on (read in place from shared memory). Returns
+    /// whether there was one.
+    ///
+    /// The slots known to have data come first, in turn: those whose actor woke the
+    /// learner (the notifier's event id is its slot) or that gave the last batches.
+    /// A ready slot found empty is dropped from the set. Only when no ready slot has
+    /// a batch are the notifications read (without blocking) and, if still none,
+    /// every slot polled in turn, so a batch sent without a wake is never left behind
+    /// and idle or unused slots cost nothing while data flows.
     pub fn receive(&self, f: impl FnOnce(usize, &TransitionBatch)) -> Result<bool, TransportError> {
+        let mut f = Some(f);
+        if self.ready.get() != 0 && self.poll(false, &mut f)? {
+            return Ok(true);
+        }
+        self.take_events()?;
+        if self.ready.get() != 0 && self.poll(false, &mut f)? {
+            return Ok(true);
+        }
+        self.poll(true, &mut f)
+    }
+
+    /// One turn over the ready slots (`all`: over every slot), from the one after
+    /// the last read: hands the first batch found to `f`.
+    fn poll(&self, all: bool, f: &mut Option<impl FnOnce(usize, &TransitionBatch)>) -> Result<bool, TransportError> {
         let n = self.transitions.len();
         for k in 0..n {
             let i = (self.next.get() + k) % n;
+            let bit = 1u128 << i;
+            if !all && self.ready.get() & bit == 0 {
+                continue;
+            }
             if let Some(sample) = self.transitions[i].receive().map_err(ipc("receive transitions"))? {
                 self.next.set((i + 1) % n);
-                f(i, sample.payload());
+                self.ready.set(self.ready.get() | bit);
+                if let Some(f) = f.take() {
+                    f(i, sample.payload());
+                }
                 return Ok(true);
             }
+            self.ready.set(self.ready.get() & !bit);
         }
         Ok(false)
     }
 
-    /// Blocks until an actor signals new data or `timeout` passes (no CPU while waiting).
+    /// Reads the queued notifications without blocking and marks their slots ready.
+    fn take_events(&self) -> Result<(), TransportError> {
+        let mut ready = self.ready.get();
+        let slots = self.transitions.len();
+        self.transitions_ev
+            .try_wait(|a| mark(&mut ready, a.id.as_value(), slots))
+            .map_err(ipc("read transitions events"))?;
+        self.ready.set(ready);
+        Ok(())
+    }
+
+    /// Blocks until an actor signals new data or `timeout` passes (no CPU while
+    /// waiting); the slots that signalled are read first by [`Self::receive`].
     pub fn wait_for_data(&self, timeout: Duration) -> Result<(), TransportError> {
-        if let Err(e) = self.transitions_ev.timed_wait(|_| {}, timeout) {
+        let slots = self.transitions.len();
+        let mut ready = self.ready.get();
+        let woke = self.transitions_ev.timed_wait(|a| mark(&mut ready, a.id.as_value(), slots), timeout);
+        self.ready.set(ready);
+        if let Err(e) = woke {
             // A signal interrupts the wait; the caller sees it in `termination_requested`.
             return if self.term.raised() { Ok(()) } else { Err(ipc("wait for transitions")(e)) };
         }
         // Several notifications may be queued; take them all so the next wait blocks.
-        self.transitions_ev.try_wait(|_| {}).map_err(ipc("drain transitions events"))?;
-        Ok(())
+        self.take_events()
     }
 
     /// Delivers the latest config, weights and control (history) to actors that

@@ -173,7 +173,13 @@ pub(crate) fn open_transitions_publisher(
     Ok(transitions)
 }
 
-pub(crate) fn open_transitions_notifier(node: &Node<Svc>, names: &Names) -> Result<Notifier<Svc>, TransportError> {
+/// The notifier of actor slot `index` on the learner's transitions event: it notifies
+/// with the slot as event id, so the learner knows which queue has data.
+pub(crate) fn open_transitions_notifier(
+    node: &Node<Svc>,
+    names: &Names,
+    index: u32,
+) -> Result<Notifier<Svc>, TransportError> {
     node.service_builder(&names.service(leaf::TRANSITIONS_EV)?)
         .event()
         .max_notifiers(1)
@@ -182,6 +188,7 @@ pub(crate) fn open_transitions_notifier(node: &Node<Svc>, names: &Names) -> Resu
         .open()
         .map_err(ipc("open transitions events"))?
         .notifier_builder()
+        .default_event_id(EventId::new(index as usize))
         .create()
         .map_err(ipc("create transitions notifier"))
 }

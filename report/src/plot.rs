@@ -104,8 +104,106 @@ pub fn running_stats(values: &[f64], window: usize) -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// Columns of a CSV file by header name (`None` for a column it does not have), one
+/// `Vec` per row; a row with a non-number in a named column is an error.
+pub(crate) fn read_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<Option<f64>>>, ReportError> {
+    let text = std::fs::read_to_string(path).map_err(ReportError::io(path))?;
+    let fmt = |problem: String| ReportError::Format { path: path.to_owned(), problem };
+    let mut lines = text.lines();
+    let header: Vec<&str> =
+        lines.next().ok_or_else(|| fmt("empty file, expected a CSV header".into()))?.split(',').collect();
+    let cols: Vec<Option<usize>> = names.iter().map(|n| header.iter().position(|c| c == n)).collect();
+    lines
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            let f: Vec<&str> = l.split(',').collect();
+            cols.iter()
+                .zip(names)
+                .map(|(c, name)| match c {
+                    None => Ok(None),
+                    Some(c) => f
+                        .get(*c)
+                        .and_then(|v| v.parse::<f64>().ok())
+                        .map(Some)
+                        .ok_or_else(|| fmt(format!("line {}: no numeric {name} in {l:?}", i + 2))),
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// One greedy evaluation on the learning curve: at the episode count when it ran,
+/// its mean return and the spread of its episodes (± std, or min–max for runs written
+/// before evals.csv had a std column).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EvalMark {
+    /// Episodes finished when it ran (its x).
+    pub episode: f64,
+    /// Mean return of its episodes.
+    pub mean: f64,
+    /// Lower end of the bar.
+    pub low: f64,
+    /// Upper end of the bar.
+    pub high: f64,
+}
+
+/// The evaluations of a run directory (`evals.csv`), placed at the episode count when
+/// each ran: the episodes of `metrics.csv` whose `env_steps` (or, for runs written
+/// before that column, the sum of lengths so far) is at most the evaluation's.
+pub fn eval_marks(dir: &Path) -> Result<Vec<EvalMark>, ReportError> {
+    let evals = dir.join("evals.csv");
+    if !evals.exists() {
+        return Ok(Vec::new());
+    }
+    let metrics = read_columns(&dir.join("metrics.csv"), &["env_steps", "length"])?;
+    let mut ended = 0.0;
+    let at: Vec<f64> = metrics
+        .iter()
+        .map(|r| {
+            ended += r[1].unwrap_or(0.0);
+            r[0].unwrap_or(ended)
+        })
+        .collect();
+    let rows = read_columns(&evals, &["env_steps", "mean_return", "std_return", "min_return", "max_return"])?;
+    Ok(rows
+        .iter()
+        .filter_map(|r| {
+            let (steps, mean) = (r[0]?, r[1]?);
+            let (low, high) = match r[2] {
+                Some(std) => (mean - std, mean + std),
+                None => (r[3].unwrap_or(mean), r[4].unwrap_or(mean)),
+            };
+            let episode = at.partition_point(|&s| s <= steps) as f64;
+            Some(EvalMark { episode: episode.max(1.0), mean, low, high })
+        })
+        .collect())
+}
+
+/// What the learning curve shows besides the episodes.
+#[derive(Debug, Clone, Default)]
+pub struct CurveExtras {
+    /// The greedy evaluations.
+    pub evals: Vec<EvalMark>,
+    /// The run's solve threshold and, if it solved, the episode count at the solving
+    /// evaluation.
+    pub solve: Option<(f64, Option<f64>)>,
+}
+
 /// Draws `out` (PNG) from `metrics` with a running window of `window` episodes.
 pub fn learning_curve(metrics: &Path, out: &Path, title: &str, window: usize) -> Result<(), ReportError> {
+    learning_curve_with(metrics, out, title, window, &CurveExtras::default())
+}
+
+/// [`learning_curve`] with the run's evaluations (markers with bars at the episode
+/// each ran) and the solve threshold and point.
+pub fn learning_curve_with(
+    metrics: &Path,
+    out: &Path,
+    title: &str,
+    window: usize,
+    extras: &CurveExtras,
+) -> Result<(), ReportError> {
     let returns = read_returns(metrics)?;
     let stats = running_stats(&returns, window);
     let draw_err = |e: String| ReportError::Draw { path: out.to_owned(), problem: e };
@@ -125,6 +223,8 @@ pub fn learning_curve(metrics: &Path, out: &Path, title: &str, window: usize) ->
         .configure_mesh()
         .x_desc("episode")
         .y_desc("return")
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .y_label_formatter(&|y| format!("{y:.0}"))
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(|e| draw_err(e.to_string()))?;
@@ -155,16 +255,50 @@ pub fn learning_curve(metrics: &Path, out: &Path, title: &str, window: usize) ->
         .map_err(|e| draw_err(e.to_string()))?
         .label(format!("running mean ({window} episodes)"))
         .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], BLUE.stroke_width(2)));
+    let orange = RGBColor(230, 120, 0);
+    if let Some((threshold, _)) = extras.solve {
+        chart
+            .draw_series(DashedLineSeries::new([(1.0, threshold), (n as f64, threshold)], 8, 6, BLACK.mix(0.5).into()))
+            .map_err(|e| draw_err(e.to_string()))?
+            .label(format!("solve threshold ({threshold:.0})"))
+            .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], BLACK.mix(0.5)));
+    }
+    if !extras.evals.is_empty() {
+        let bars = extras
+            .evals
+            .iter()
+            .map(|e| ErrorBar::new_vertical(e.episode, e.low.max(0.0), e.mean, e.high.min(520.0), orange.filled(), 8));
+        chart.draw_series(bars).map_err(|e| draw_err(e.to_string()))?;
+        chart
+            .draw_series(extras.evals.iter().map(|e| Circle::new((e.episode, e.mean), 4, orange.filled())))
+            .map_err(|e| draw_err(e.to_string()))?
+            .label("greedy evaluation (mean ± std)")
+            .legend(move |(x, y)| Circle::new((x + 9, y), 4, orange.filled()));
+    }
+    if let Some((threshold, Some(episode))) = extras.solve {
+        let red = RGBColor(200, 0, 0);
+        chart
+            .draw_series(std::iter::once(Cross::new((episode, threshold), 9, red.stroke_width(3))))
+            .map_err(|e| draw_err(e.to_string()))?
+            .label(format!("solved (episode {episode:.0})"))
+            .legend(move |(x, y)| Cross::new((x + 9, y), 6, red.stroke_width(2)));
+    }
     draw_legend(&mut chart, SeriesLabelPosition::UpperLeft).map_err(draw_err)?;
     root.present().map_err(|e| draw_err(e.to_string()))
 }
 
 /// Draws `dir/learning_curve.png` from `dir/metrics.csv` (what `learner train` does
-/// at the end of every run); returns the image's path.
+/// at the end of every run), with the evaluations of `dir/evals.csv` and the solve
+/// point of `dir/summary.json`; returns the image's path.
 pub fn plot_run(dir: &Path, window: usize) -> Result<PathBuf, ReportError> {
     let png = dir.join("learning_curve.png");
     let title = format!("CartPole-v1: {}", dir.file_name().map(|n| n.to_string_lossy()).unwrap_or_default());
-    learning_curve(&dir.join("metrics.csv"), &png, &title, window)?;
+    let config = read_json(&dir.join("config.json")).unwrap_or_default();
+    let threshold = config["train"]["run"]["solve_return"].as_f64().unwrap_or(475.0);
+    let summary = read_json(&dir.join("summary.json")).unwrap_or_default();
+    let solved = summary["solved_at_episode"].as_f64();
+    let extras = CurveExtras { evals: eval_marks(dir)?, solve: Some((threshold, solved)) };
+    learning_curve_with(&dir.join("metrics.csv"), &png, &title, window, &extras)?;
     Ok(png)
 }
 
@@ -276,6 +410,46 @@ mod tests {
         assert!(e.contains("line 2"), "{e}");
         std::fs::write(&p, "a,b\n").unwrap();
         assert!(read_returns(&p).unwrap_err().to_string().contains("\"return\""));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Each evaluation sits at the episodes finished by its env step (metrics.csv's
+    /// env_steps, or the lengths summed for older runs), with ± std, or min–max where
+    /// evals.csv has no std; the run's figure draws with them and the solve point.
+    #[test]
+    fn evaluations_sit_at_the_episode_they_ran() {
+        let dir = std::env::temp_dir().join(format!("zc-dqn-evals-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let rows =
+            "0.1,0,0,10,10,0.1,0,0,10\n0.2,1,1,20,20,0.1,0,0,30\n0.3,0,2,30,30,0.1,0,0,60\n0.4,1,3,40,40,0.1,0,0,100\n";
+        let header = "wall_s,actor,episode,return,length,epsilon,policy_version,updates,env_steps\n";
+        std::fs::write(dir.join("metrics.csv"), format!("{header}{rows}")).unwrap();
+        std::fs::write(
+            dir.join("evals.csv"),
+            "wall_s,env_steps,updates,mean_return,min_return,max_return,std_return\n1,30,5,50,40,60,5\n2,75,9,480,470,500,10\n",
+        )
+        .unwrap();
+        let marks = eval_marks(&dir).unwrap();
+        assert_eq!(
+            marks,
+            vec![
+                EvalMark { episode: 2.0, mean: 50.0, low: 45.0, high: 55.0 },
+                EvalMark { episode: 3.0, mean: 480.0, low: 470.0, high: 490.0 }
+            ]
+        );
+        // An older run: no env_steps in metrics.csv (lengths summed: 10, 30, 60, 100), no std.
+        let old = rows.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string() + "\n").collect::<String>();
+        std::fs::write(dir.join("metrics.csv"), format!("{}\n{old}", header.trim_end().rsplit_once(',').unwrap().0))
+            .unwrap();
+        std::fs::write(
+            dir.join("evals.csv"),
+            "wall_s,env_steps,updates,mean_return,min_return,max_return\n2,75,9,480,470,500\n",
+        )
+        .unwrap();
+        assert_eq!(eval_marks(&dir).unwrap(), vec![EvalMark { episode: 3.0, mean: 480.0, low: 470.0, high: 500.0 }]);
+        std::fs::write(dir.join("summary.json"), r#"{"solved_at_episode": 3}"#).unwrap();
+        let png = plot_run(&dir, 2).unwrap();
+        assert!(std::fs::metadata(&png).unwrap().len() > 1000);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -75,6 +75,36 @@ fn assert_episodes_continuous(out: &str) {
     }
 }
 
+/// The run's TensorBoard event file went on from the checkpoint as metrics.csv did:
+/// one file, each episode's return once at its env step (metrics.csv's last column),
+/// and no tag written twice for a step.
+fn assert_events_go_on_as_metrics(out: &str) {
+    use learner::tensorboard::{event_files, read_events};
+    let files = event_files(Path::new(out)).unwrap();
+    assert_eq!(files.len(), 1, "{files:?}");
+    let events = read_events(&files[0]).unwrap();
+    let text = std::fs::read_to_string(Path::new(out).join("metrics.csv")).unwrap();
+    let csv: Vec<(u64, f32)> = text
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (f[8].parse().unwrap(), f[3].parse().unwrap())
+        })
+        .collect();
+    let tb: Vec<(u64, f32)> = events
+        .iter()
+        .filter_map(|e| e.as_scalar().filter(|s| s.0 == "episode/return").map(|s| (e.step as u64, s.1)))
+        .collect();
+    assert_eq!(tb, csv, "episode/return in the event file against metrics.csv");
+    let mut seen = std::collections::HashSet::new();
+    for e in &events {
+        if let Some((tag, _)) = e.as_scalar() {
+            assert!(seen.insert((tag.to_string(), e.step)), "{tag} written twice at step {}", e.step);
+        }
+    }
+}
+
 fn json_lines(path: &Path) -> Vec<serde_json::Value> {
     std::fs::read_to_string(path)
         .unwrap_or_default()
@@ -178,6 +208,7 @@ fn a_killed_learner_is_resumed_and_its_waiting_actors_rejoin_it() {
     // metrics.csv goes on from the checkpoint: every episode once, as many as the run counts.
     assert_episodes_continuous(&out);
     assert_eq!(metrics(&out).len() as u64, summary["episodes"].as_u64().unwrap());
+    assert_events_go_on_as_metrics(&out);
     // The logs' clock goes on too.
     let walls: Vec<f64> = metrics(&out).iter().map(|r| r.0).collect();
     assert!(walls.windows(2).all(|w| w[0] <= w[1] + 0.01), "wall clock went back in metrics.csv");

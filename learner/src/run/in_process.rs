@@ -28,6 +28,7 @@ use super::summary::{io_err, RunError, RunProgress, Summary};
 use super::train::{train, Options, Start};
 use crate::dqn::DqnLearner;
 use crate::output::{write_json, CsvLog, EpisodeLog, EpisodeRow, EvalLog, METRICS_HEADER};
+use crate::tensorboard::EventWriter;
 
 /// One actor in this process and the queue between it and the learner.
 #[derive(Debug)]
@@ -41,8 +42,8 @@ pub struct InProcess {
 
 impl InProcess {
     /// `actor` feeding the learner, logging its episodes to `metrics`.
-    pub fn new(actor: Actor, metrics: CsvLog) -> Self {
-        Self { actor, queue: VecDeque::with_capacity(1), log: EpisodeLog::new(metrics), ended: Vec::new() }
+    pub fn new(actor: Actor, log: EpisodeLog) -> Self {
+        Self { actor, queue: VecDeque::with_capacity(1), log, ended: Vec::new() }
     }
 }
 
@@ -82,6 +83,7 @@ impl Experience for InProcess {
                 epsilon: e.epsilon,
                 policy_version: e.policy_version,
                 updates: learner.updates(),
+                env_steps: learner.transitions(),
             });
         }
         Ok(())
@@ -157,5 +159,7 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
     let evaluator = Evaluator::inline(layout, frames, cfg.run.eval_episodes, seed, 0);
     let start = Start { learner, evals, evaluator, prior: RunProgress::default() };
     let opts = Options { show_progress, collect_only: false };
-    train(cfg, out, &mut InProcess::new(actor, metrics), start, opts)
+    let events = EventWriter::create(out).map_err(io_err(out))?;
+    let log = EpisodeLog::new(metrics).with_events(events);
+    train(cfg, out, &mut InProcess::new(actor, log), start, opts)
 }

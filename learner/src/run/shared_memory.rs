@@ -35,6 +35,7 @@ use crate::checkpoint::Checkpoint;
 use crate::dqn::DqnLearner;
 use crate::intake::Intake;
 use crate::output::{write_json, CsvLog, EpisodeLog, EvalLog, METRICS_HEADER};
+use crate::tensorboard::EventWriter;
 
 /// Most batch samples taken in per round of the loop before control is published again.
 const MAX_BATCHES_PER_ROUND: usize = 256;
@@ -318,7 +319,11 @@ pub fn run_learner(
     write_config(cfg, dist, run_id, &layout, out)?;
     // A resumed run: the learner as checkpointed, the logs cut back to the checkpoint
     // (only once the ports exist, so a run that cannot start leaves its logs alone).
+    let resumed = resume.is_some();
     let (metrics, evals, prior) = open_logs(cfg, out, run_id, &layout, &mut learner, resume)?;
+    // The event file goes on after the checkpoint's env step, as metrics.csv does.
+    let events = if resumed { EventWriter::resume(out, learner.transitions()) } else { EventWriter::create(out) }
+        .map_err(io_err(out))?;
     ports.publish_config(&wire)?;
     ports.publish_weights(learner.updates(), layout.fingerprint(), learner.online().params())?;
     let mut control = Control { updates: learner.updates(), learner: rand::random::<u64>() | 1, ..Control::default() };
@@ -333,7 +338,8 @@ pub fn run_learner(
         &prior.actor_steps,
         Rules::CARTPOLE.with_envs(dist.envs_per_actor as usize),
         metrics,
-    );
+    )
+    .with_events(events);
     if let Some(path) = &dist.stack_record {
         intake = intake.with_stack_record(path.clone(), StackRecord::append(path).map_err(io_err(path))?);
     }

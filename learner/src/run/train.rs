@@ -26,6 +26,9 @@ const POLL_INTERVAL: Duration = Duration::from_millis(1);
 /// How often the progress display is refreshed at most, besides at episode ends.
 const SHOW_EVERY: Duration = Duration::from_millis(200);
 
+/// How often the loop writes its rates and training scalars to the event file.
+const SCALARS_EVERY: Duration = Duration::from_secs(1);
+
 /// What a run starts from: the learner (fresh, or restored from a checkpoint), the
 /// evaluation log and evaluator, and where earlier parts of the run left it.
 #[derive(Debug)]
@@ -66,6 +69,9 @@ struct Loop<'a, E: Experience> {
     next_eval: u64,
     last_published: u64,
     solving_policy: Option<Vec<f32>>,
+    /// When the last periodic scalars were written, and the counts then: env steps
+    /// (their TensorBoard step), updates, and each actor slot's env steps.
+    scalars_at: (Instant, u64, u64, Vec<u64>),
 }
 
 /// Trains from `start` on `exp`'s transitions, writing the run directory `out`
@@ -78,6 +84,7 @@ pub fn train<E: Experience>(
     opts: Options,
 ) -> Result<Summary, RunError> {
     let Start { learner, evals, evaluator, prior } = start;
+    let scalars_at = (Instant::now(), learner.transitions(), learner.updates(), prior.actor_steps.clone());
     let next_eval = learner.transitions() + cfg.run.eval_every;
     let last_published = learner.updates();
     let mut run = Loop {
@@ -96,6 +103,7 @@ pub fn train<E: Experience>(
         next_eval,
         last_published,
         solving_policy: None,
+        scalars_at,
     };
     let stop = run.rounds()?;
     run.finish(out, stop)
@@ -118,6 +126,7 @@ impl<E: Experience> Loop<'_, E> {
             if self.evaluate(wall)? && self.cfg.run.until_solved {
                 return Ok(StopReason::Solved);
             }
+            self.scalars();
             self.check_io()?;
             self.show();
             self.checkpoint(wall)?;
@@ -157,10 +166,50 @@ impl<E: Experience> Loop<'_, E> {
             Err(source) => return Err(RunError::Io { path: self.evals.path().to_owned(), source }),
         };
         self.status.last_eval = self.evals.last;
+        let (lo, hi) = r.returns.iter().fold((f32::MAX, f32::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+        let mean = self.evals.last.unwrap_or(f64::NAN);
+        self.exp.episodes().scalars(
+            r.env_steps,
+            &[("eval/mean_return", mean), ("eval/min_return", f64::from(lo)), ("eval/max_return", f64::from(hi))],
+        );
         if solved_now {
             self.solving_policy = Some(r.params);
         }
         Ok(solved_now)
+    }
+
+    /// Every [`SCALARS_EVERY`], once the run took in env steps since the last time:
+    /// rates over that stretch, replay fill, the updates' mean TD loss and |δ|, the
+    /// mean policy lag, and each actor's env steps/s, at the env step now.
+    fn scalars(&mut self) {
+        let (at, steps_then, updates_then, _) = &self.scalars_at;
+        let seconds = at.elapsed().as_secs_f64();
+        let steps = self.exp.env_steps(&self.learner);
+        if seconds < SCALARS_EVERY.as_secs_f64() || steps <= *steps_then {
+            return;
+        }
+        let (steps_then, updates_then) = (*steps_then, *updates_then);
+        let (len, capacity) = self.learner.replay_fill();
+        let mut values: Vec<(String, f64)> = vec![
+            ("rate/env_steps_per_s".into(), (steps - steps_then) as f64 / seconds),
+            ("rate/updates_per_s".into(), (self.learner.updates() - updates_then) as f64 / seconds),
+            ("replay/fill".into(), len as f64 / capacity.max(1) as f64),
+        ];
+        if let Some(t) = self.learner.take_tally() {
+            values.push(("train/td_loss".into(), t.loss));
+            values.push(("train/mean_abs_td".into(), t.abs_td));
+        }
+        if self.exp.publish_every().is_some() {
+            values.push(("policy/mean_lag".into(), self.learner.mean_policy_lag()));
+        }
+        let actors = self.exp.progress(&self.learner, &self.prior, false).actor_steps;
+        for (i, &n) in actors.iter().enumerate() {
+            let before = self.scalars_at.3.get(i).copied().unwrap_or(0);
+            values.push((format!("actor/{i}/env_steps_per_s"), n.saturating_sub(before) as f64 / seconds));
+        }
+        let values: Vec<(&str, f64)> = values.iter().map(|(t, v)| (t.as_str(), *v)).collect();
+        self.exp.episodes().scalars(steps, &values);
+        self.scalars_at = (Instant::now(), steps, self.learner.updates(), actors);
     }
 
     /// Writes what metrics.csv has buffered to disk.

@@ -1,0 +1,235 @@
+//! TensorBoard event files: every run writes `events.out.tfevents.*` beside
+//! `metrics.csv`, so `tensorboard --logdir runs` shows its scalars and puts runs side
+//! by side on one chart.
+//!
+//! The file is TensorFlow's record format: per record a little-endian `u64` length,
+//! the masked CRC-32C of those 8 bytes, the data, and the masked CRC-32C of the data
+//! (`crc32c` computes them). Each record is an `Event` protobuf (`prost` encodes it):
+//! the first says `file_version: "brain.Event:2"`, the others carry one
+//! `Summary.Value` with a `simple_value` each.
+//!
+//! Scalars are by env step. A resumed run goes on in the same file: the events after
+//! the checkpoint's env step (which the resumed run writes again) are cut first
+//! (rewritten atomically), so no step is written twice.
+
+use std::fs::File;
+use std::io::{self, BufWriter, Read, Write};
+use std::path::{Path, PathBuf};
+
+use prost::Message;
+
+/// What the first record of every event file says.
+pub const FILE_VERSION: &str = "brain.Event:2";
+
+/// `tensorflow.Event` (the fields written here).
+#[allow(missing_docs)]
+#[derive(Clone, PartialEq, prost::Message)]
+pub struct Event {
+    #[prost(double, tag = "1")]
+    pub wall_time: f64,
+    #[prost(int64, tag = "2")]
+    pub step: i64,
+    #[prost(string, optional, tag = "3")]
+    pub file_version: Option<String>,
+    #[prost(message, optional, tag = "5")]
+    pub summary: Option<Summary>,
+}
+
+/// `tensorflow.Summary`.
+#[allow(missing_docs)]
+#[derive(Clone, PartialEq, prost::Message)]
+pub struct Summary {
+    #[prost(message, repeated, tag = "1")]
+    pub value: Vec<Value>,
+}
+
+/// `tensorflow.Summary.Value` with a scalar.
+#[allow(missing_docs)]
+#[derive(Clone, PartialEq, prost::Message)]
+pub struct Value {
+    #[prost(string, tag = "1")]
+    pub tag: String,
+    #[prost(float, optional, tag = "2")]
+    pub simple_value: Option<f32>,
+}
+
+impl Event {
+    /// A scalar event.
+    pub fn scalar(wall_time: f64, step: u64, tag: &str, value: f32) -> Self {
+        let value = Value { tag: tag.to_string(), simple_value: Some(value) };
+        Self { wall_time, step: step as i64, file_version: None, summary: Some(Summary { value: vec![value] }) }
+    }
+
+    /// The scalar this event carries, if it is one: (tag, value).
+    pub fn as_scalar(&self) -> Option<(&str, f32)> {
+        let v = self.summary.as_ref()?.value.first()?;
+        Some((v.tag.as_str(), v.simple_value?))
+    }
+}
+
+/// TensorFlow's masked CRC-32C.
+fn masked_crc(bytes: &[u8]) -> u32 {
+    let crc = crc32c::crc32c(bytes);
+    crc.rotate_right(15).wrapping_add(0xa282_ead8)
+}
+
+/// One record's bytes.
+fn record(data: &[u8]) -> Vec<u8> {
+    let len = (data.len() as u64).to_le_bytes();
+    let mut out = Vec::with_capacity(data.len() + 16);
+    out.extend_from_slice(&len);
+    out.extend_from_slice(&masked_crc(&len).to_le_bytes());
+    out.extend_from_slice(data);
+    out.extend_from_slice(&masked_crc(data).to_le_bytes());
+    out
+}
+
+/// The events of a file, checksums checked; a torn last record (a killed run) ends
+/// the list, a bad checksum before it is an error.
+pub fn read_events(path: &Path) -> io::Result<Vec<Event>> {
+    let mut bytes = Vec::new();
+    File::open(path)?.read_to_end(&mut bytes)?;
+    let bad = |what: String| io::Error::new(io::ErrorKind::InvalidData, format!("{}: {what}", path.display()));
+    let (mut events, mut at) = (Vec::new(), 0usize);
+    while at + 12 <= bytes.len() {
+        let len_bytes = &bytes[at..at + 8];
+        let len = u64::from_le_bytes(len_bytes.try_into().expect("8 bytes")) as usize;
+        let crc = u32::from_le_bytes(bytes[at + 8..at + 12].try_into().expect("4 bytes"));
+        if crc != masked_crc(len_bytes) {
+            return Err(bad(format!("record at byte {at}: length checksum does not match")));
+        }
+        let Some(end) = (at + 12).checked_add(len).filter(|&e| e + 4 <= bytes.len()) else { break };
+        let data = &bytes[at + 12..end];
+        let crc = u32::from_le_bytes(bytes[end..end + 4].try_into().expect("4 bytes"));
+        if crc != masked_crc(data) {
+            return Err(bad(format!("record at byte {at}: data checksum does not match")));
+        }
+        events.push(Event::decode(data).map_err(|e| bad(format!("record at byte {at}: {e}")))?);
+        at = end + 4;
+    }
+    Ok(events)
+}
+
+/// The event files in `dir`, oldest name first.
+pub fn event_files(dir: &Path) -> io::Result<Vec<PathBuf>> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("events.out.tfevents.")))
+        .collect();
+    files.sort();
+    Ok(files)
+}
+
+/// Appends scalar events to a run's event file.
+#[derive(Debug)]
+pub struct EventWriter {
+    out: BufWriter<File>,
+    path: PathBuf,
+}
+
+impl EventWriter {
+    /// A new event file in `dir`, named as TensorFlow names them
+    /// (`events.out.tfevents.<seconds>.<host>`), starting with the version record.
+    pub fn create(dir: &Path) -> io::Result<Self> {
+        let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+        let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+            .ok()
+            .map(|h| h.trim().to_string())
+            .filter(|h| !h.is_empty() && !h.contains('/'))
+            .unwrap_or_else(|| "localhost".into());
+        let path = dir.join(format!("events.out.tfevents.{secs}.{host}"));
+        let mut w = Self { out: BufWriter::new(File::create(&path)?), path };
+        let version = Event { wall_time: wall_now(), file_version: Some(FILE_VERSION.into()), ..Default::default() };
+        w.write(&version)?;
+        w.flush()?;
+        Ok(w)
+    }
+
+    /// Goes on with the event file of a resumed run in `dir`: keeps its events of env
+    /// steps up to `env_steps` (the checkpoint's), cuts the rest (the file is rewritten
+    /// atomically), and appends after them. Without an event file it starts one.
+    pub fn resume(dir: &Path, env_steps: u64) -> io::Result<Self> {
+        let files = event_files(dir)?;
+        let Some(path) = files.first().cloned() else { return Self::create(dir) };
+        let mut kept = Vec::new();
+        for f in &files {
+            for e in read_events(f)? {
+                if e.file_version.is_some() && !kept.is_empty() {
+                    continue;
+                }
+                if e.file_version.is_some() || e.step as u64 <= env_steps {
+                    kept.push(record(&e.encode_to_vec()));
+                }
+            }
+        }
+        shared::files::atomic_write(&path, &kept.concat())?;
+        for f in &files[1..] {
+            std::fs::remove_file(f)?;
+        }
+        let file = std::fs::OpenOptions::new().append(true).open(&path)?;
+        Ok(Self { out: BufWriter::new(file), path })
+    }
+
+    /// Where the file is.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn write(&mut self, e: &Event) -> io::Result<()> {
+        self.out.write_all(&record(&e.encode_to_vec()))
+    }
+
+    /// Writes scalar `tag` = `value` at env step `step` (`wall`: Unix seconds).
+    pub fn scalar(&mut self, wall: f64, step: u64, tag: &str, value: f64) -> io::Result<()> {
+        self.write(&Event::scalar(wall, step, tag, value as f32))
+    }
+
+    /// Writes what is buffered.
+    pub fn flush(&mut self) -> io::Result<()> {
+        self.out.flush()
+    }
+}
+
+/// Now, in Unix seconds (an event's `wall_time`).
+pub fn wall_now() -> f64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// TensorFlow's own example: the masked CRC-32C of the empty string's length
+    /// record, and a round trip of scalars through a file.
+    #[test]
+    fn records_round_trip_with_their_checksums() {
+        // CRC-32C of "123456789" is 0xE3069283 (the check value of the standard).
+        assert_eq!(crc32c::crc32c(b"123456789"), 0xE306_9283);
+        let dir = std::env::temp_dir().join(format!("tb-{}-{:?}", std::process::id(), std::thread::current().id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut w = EventWriter::create(&dir).unwrap();
+        for s in 0..10u64 {
+            w.scalar(1.5, s * 100, "episode/return", s as f64 * 2.0).unwrap();
+        }
+        w.flush().unwrap();
+        let path = w.path().to_owned();
+        drop(w);
+        let events = read_events(&path).unwrap();
+        assert_eq!(events[0].file_version.as_deref(), Some(FILE_VERSION));
+        let scalars: Vec<(i64, f32)> = events[1..].iter().map(|e| (e.step, e.as_scalar().unwrap().1)).collect();
+        assert_eq!(scalars, (0..10).map(|s| (s * 100, s as f32 * 2.0)).collect::<Vec<_>>());
+        // A resume at step 450 keeps steps 0..=400 and appends after them.
+        let mut w = EventWriter::resume(&dir, 450).unwrap();
+        w.scalar(2.0, 500, "episode/return", 99.0).unwrap();
+        w.flush().unwrap();
+        let steps: Vec<i64> = read_events(&path).unwrap()[1..].iter().map(|e| e.step).collect();
+        assert_eq!(steps, vec![0, 100, 200, 300, 400, 500]);
+        // A flipped byte is found.
+        let mut bytes = std::fs::read(&path).unwrap();
+        let n = bytes.len();
+        bytes[n - 6] ^= 1;
+        std::fs::write(&path, bytes).unwrap();
+        assert!(read_events(&path).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
