@@ -5,6 +5,7 @@
 #   scripts/train.sh [--actors N] [--max-restarts N] [--wait-for-learner S] [learner train flags...]
 #   scripts/train.sh --resume DIR [--actors N] [--max-seconds S] [...]
 #   scripts/train.sh --remote-actors R --listen tcp/0.0.0.0:PORT [--actors L] [...]
+#   scripts/train.sh --top [...]   (the same run, watched live in `learner top`)
 #   (--no-build, or ZCDQN_NO_BUILD=1 set: use the binaries in target/release as they are)
 #
 # Builds the release binaries, then runs `launch train` with these flags: it starts
@@ -14,14 +15,22 @@
 # memory. With no stopping flag it trains until solved (at most 150000 env steps).
 # Output: --out DIR (default runs/<run id>), DIR/actor-<i>.json per actor process.
 # The rules in full: `target/release/launch --help` and docs/reliability.md.
+# --top: training runs in the background (its output in ${TMPDIR:-/tmp}/train-<run id>.log)
+# and the terminal shows `learner top` until the run ends; q closes the view and the
+# run goes on (attach again with `target/release/learner top --run-id ID`), Ctrl-C
+# outside the view stops it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 build=1; [[ -z "${ZCDQN_NO_BUILD:-}" ]] || build=0
 packages=(-p learner -p actor -p launcher)
-args=()
+args=() top=0 run_id="" prev=""
 for a in "$@"; do
+  [[ "$prev" == --run-id ]] && run_id=$a
+  prev=$a
   case "$a" in
     --no-build) build=0 ;;
+    --top) top=1 ;;
+    --run-id=*) run_id=${a#--run-id=}; args+=("$a") ;;
     --remote-actors|--remote-actors=*) packages+=(-p bridge --features bridge/remote); args+=("$a") ;;
     -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;;
     *) args+=("$a") ;;
@@ -29,4 +38,23 @@ for a in "$@"; do
 done
 (( ! build )) || cargo build --release -q "${packages[@]}"
 [[ -x target/release/launch ]] || { echo "train.sh: target/release/launch is missing (build without --no-build)" >&2; exit 1; }
-exec -a train.sh target/release/launch train "${args[@]}"
+if (( ! top )); then
+  exec -a train.sh target/release/launch train "${args[@]}"
+fi
+if [[ -z "$run_id" ]]; then
+  run_id="run-$(date +%s)-$$"
+  args=(--run-id "$run_id" "${args[@]}")
+fi
+log="${TMPDIR:-/tmp}/train-$run_id.log"
+(exec -a train.sh target/release/launch train "${args[@]}") >"$log" 2>&1 &
+pid=$!
+trap 'kill -INT "$pid" 2>/dev/null || true' INT TERM
+target/release/learner top --run-id "$run_id" --wait 30 ||
+  echo "train.sh: the view could not attach; see $log" >&2
+if kill -0 "$pid" 2>/dev/null; then
+  echo "train.sh: training goes on (pid $pid, output in $log); watch it again with: target/release/learner top --run-id $run_id" >&2
+fi
+status=0
+wait "$pid" || status=$?
+tail -n 2 "$log" >&2
+exit "$status"

@@ -65,6 +65,20 @@ pub struct Intake {
     staged: Vec<Transition>,
     /// Episodes that end among `staged`.
     staged_episodes: u64,
+    /// Per slot: processes that took it over, and the ε and policy version of its
+    /// newest transition (for the run's status).
+    slot_info: Vec<SlotInfo>,
+}
+
+/// What the run's status shows of an actor slot beyond its books.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SlotInfo {
+    /// Processes that took the slot over from an earlier one.
+    pub restarts: u32,
+    /// ε of the newest transition taken in.
+    pub epsilon: f32,
+    /// Policy version of the newest transition taken in.
+    pub policy_version: u64,
 }
 
 /// What one [`Intake::ingest`] did.
@@ -93,6 +107,7 @@ impl Intake {
             stack_record: None,
             staged: Vec::new(),
             staged_episodes: 0,
+            slot_info: vec![SlotInfo::default(); slots],
         }
     }
 
@@ -147,6 +162,12 @@ impl Intake {
         self.books.current(i)
     }
 
+    /// Slot `i`'s status beyond its books, and whether its current process sent its
+    /// final batch (`None`: no process sent on it).
+    pub fn slot(&self, i: usize) -> (SlotInfo, Option<bool>) {
+        (self.slot_info.get(i).copied().unwrap_or_default(), self.books.current_ended(i))
+    }
+
     /// Slots whose current process has not sent its final batch.
     pub fn waiting_for_final(&self) -> usize {
         self.books.waiting_for_final()
@@ -194,6 +215,7 @@ impl Intake {
             Ok(Admit::Booked { at, restart }) => {
                 if let Some(after_final) = restart {
                     self.restarted(slot, after_final);
+                    self.slot_info[slot].restarts += 1;
                 }
                 at
             }
@@ -246,6 +268,7 @@ impl Intake {
         let Some(book) = book.env_mut(usize::from(t.env)) else { unreachable!("env checked") };
         book.stream.admit(t)?;
         self.staged.push(*t);
+        (self.slot_info[slot].epsilon, self.slot_info[slot].policy_version) = (t.epsilon, t.policy_version);
         if t.is_last() {
             self.staged_episodes += 1;
         }

@@ -9,6 +9,7 @@
 //! learner study --dir DIR          # report of scripts/experiments.sh
 //! learner soak --run DIR ...        # report of scripts/soak.sh (plot/scaling/study/soak: the report crate's commands)
 //! learner record --checkpoint FILE --out episode.gif   # a greedy episode as a GIF
+//! learner top --run-id ID [--once]   # live view of a running multi-process run
 //! learner export --checkpoint FILE --out policy.safetensors|policy.onnx   # for PyTorch / ONNX Runtime
 //! ```
 #![forbid(unsafe_code)]
@@ -42,9 +43,24 @@ enum Command {
     Report(report::cli::Command),
     /// Render one greedy episode of a checkpoint's policy as an animated GIF.
     Record(RecordArgs),
+    /// A live view of a running multi-process run (from its learner's status service).
+    Top(TopArgs),
     /// Write a checkpoint's policy for other tools: safetensors (a PyTorch nn.Sequential
     /// state_dict's names and shapes; numpy reads it) or ONNX (ONNX Runtime runs it).
     Export(ExportArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct TopArgs {
+    /// The run id the learner serves (printed when it starts).
+    #[arg(long)]
+    run_id: String,
+    /// Print one frame as plain text and exit.
+    #[arg(long)]
+    once: bool,
+    /// Seconds to wait for the run's learner.
+    #[arg(long, default_value_t = 10.0, value_name = "S")]
+    wait: f64,
 }
 
 #[derive(Debug, clap::Args)]
@@ -120,6 +136,7 @@ fn run() -> Result<ExitCode> {
         Command::Eval(args) => eval(&args),
         Command::Record(args) => record(&args),
         Command::Export(args) => export(&args),
+        Command::Top(args) => top(&args),
         Command::Report(command) => Ok(command.execute().map(|()| ExitCode::SUCCESS)?),
     }
 }
@@ -238,6 +255,37 @@ fn record(args: &RecordArgs) -> Result<ExitCode> {
         rec.states.len() - 1,
         rec.ret
     );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `learner top`: attaches to the run's status service; prints one frame (`--once`)
+/// or keeps a terminal view until the run ends or `q`.
+fn top(args: &TopArgs) -> Result<ExitCode> {
+    if !(args.wait.is_finite() && args.wait >= 0.0) {
+        return usage_error(format!("invalid value '{}' for --wait: seconds >= 0", args.wait));
+    }
+    let names = match link::Names::new(&args.run_id) {
+        Ok(n) => n,
+        Err(e) => return usage_error(format!("--run-id: {e}")),
+    };
+    let reader = link::StatusReader::open(&names, std::time::Duration::from_secs_f64(args.wait))?;
+    if args.once {
+        // The newest status comes with the subscription (history 1); a learner that has
+        // not published one yet does within a quarter second.
+        let start = std::time::Instant::now();
+        let status = loop {
+            if let Some(s) = reader.latest()? {
+                break s;
+            }
+            if start.elapsed().as_secs_f64() > args.wait.max(1.0) {
+                anyhow::bail!("run {}: its learner published no status within {:.1} s", args.run_id, args.wait);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        };
+        print!("{}", report::top::frame_text(&args.run_id, &status));
+        return Ok(ExitCode::SUCCESS);
+    }
+    report::top::watch(&args.run_id, || reader.latest())?;
     Ok(ExitCode::SUCCESS)
 }
 

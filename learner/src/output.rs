@@ -115,12 +115,15 @@ pub struct EvalLog {
     pub last: Option<f64>,
     /// (wall seconds, env steps, episodes) at the first mean reaching `solve_return`.
     pub solved: Option<(f64, u64, u64)>,
+    /// The newest evaluations of this process: (env steps, mean), oldest first.
+    pub recent: std::collections::VecDeque<(u64, f32)>,
 }
 
 impl EvalLog {
     /// Creates `path` with its header.
     pub fn create(path: &Path, solve_return: f64) -> io::Result<Self> {
-        Ok(Self { log: CsvLog::create(path, EVALS_HEADER)?, solve_return, best: None, last: None, solved: None })
+        let log = CsvLog::create(path, EVALS_HEADER)?;
+        Ok(Self { log, solve_return, best: None, last: None, solved: None, recent: Default::default() })
     }
 
     /// Goes on with the `evals.csv` of a resumed run: keeps the evaluations made at
@@ -136,7 +139,7 @@ impl EvalLog {
         let at_or_before =
             |row: &str| row.split(',').nth(1).and_then(|v| v.parse::<u64>().ok()).is_some_and(|s| s <= env_steps);
         let (log, _) = CsvLog::resume(path, EVALS_HEADER, at_or_before)?;
-        Ok(Self { log, solve_return, best, last: None, solved })
+        Ok(Self { log, solve_return, best, last: None, solved, recent: Default::default() })
     }
 
     /// Where the log is.
@@ -161,6 +164,10 @@ impl EvalLog {
         self.log.flush()?;
         self.best = Some(self.best.map_or(mean, |b| b.max(mean)));
         self.last = Some(mean);
+        if self.recent.len() == link::status::STATUS_EVALS {
+            self.recent.pop_front();
+        }
+        self.recent.push_back((env_steps, mean as f32));
         let first_solve = mean >= self.solve_return && self.solved.is_none();
         if first_solve {
             self.solved = Some((wall, env_steps, episodes));
@@ -202,12 +209,23 @@ pub struct EpisodeLog {
     io_error: Option<(PathBuf, io::Error)>,
     /// The run's TensorBoard event file, if it writes one.
     events: Option<EventWriter>,
+    /// The newest returns, oldest first (the run's status shows them).
+    recent: std::collections::VecDeque<f32>,
 }
+
+/// Returns [`EpisodeLog::recent_returns`] keeps.
+pub const RECENT_RETURNS: usize = link::status::STATUS_RETURNS;
 
 impl EpisodeLog {
     /// Logs episodes into `log` (a fresh or resumed `metrics.csv`).
     pub fn new(log: CsvLog) -> Self {
-        Self { log, last20: RecentReturns::default(), io_error: None, events: None }
+        Self {
+            log,
+            last20: RecentReturns::default(),
+            io_error: None,
+            events: None,
+            recent: std::collections::VecDeque::with_capacity(RECENT_RETURNS),
+        }
     }
 
     /// The same log, writing every episode (and [`Self::scalars`]) to `events` too.
@@ -219,6 +237,10 @@ impl EpisodeLog {
     /// `episode/mean_return_20`, `episode/length`, `episode/epsilon`, `episode/policy_lag`).
     pub fn episode(&mut self, e: EpisodeRow) {
         self.last20.push(e.ret);
+        if self.recent.len() == RECENT_RETURNS {
+            self.recent.pop_front();
+        }
+        self.recent.push_back(e.ret as f32);
         let row = self.log.row_fmt(format_args!(
             "{:.3},{},{},{},{},{:.5},{},{},{}",
             e.wall, e.actor, e.episode, e.ret, e.length, e.epsilon, e.policy_version, e.updates, e.env_steps
@@ -253,6 +275,11 @@ impl EpisodeLog {
     /// Mean return of the last 20 finished episodes.
     pub fn mean_return_20(&self) -> f64 {
         self.last20.mean()
+    }
+
+    /// The newest returns (at most [`RECENT_RETURNS`]), oldest first.
+    pub fn recent_returns(&self) -> impl Iterator<Item = f32> + '_ {
+        self.recent.iter().copied()
     }
 
     /// Writes what is buffered to disk (metrics.csv, then the event file).

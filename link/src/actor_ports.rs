@@ -361,4 +361,62 @@ mod tests {
         done_tx.send(()).unwrap();
         actors.join().unwrap();
     }
+
+    /// A slot that wakes the learner while two others keep it busy is read within the
+    /// round over the busy ones (it does not wait until they run dry).
+    #[test]
+    fn a_slot_that_wakes_the_learner_is_read_within_a_round() {
+        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().subsec_nanos();
+        let names = Names::new(&format!("event-fair-{}-{nanos}", std::process::id())).unwrap();
+        let learner =
+            LearnerPorts::create(&names, Capacity { actors: 3, num_params: 8, batches_in_flight: 4 }).unwrap();
+        use crate::wire::Plain;
+        let mut cfg = WireConfig::read_from(&[0; std::mem::size_of::<WireConfig>()]).unwrap();
+        cfg.protocol = PROTOCOL_VERSION;
+        learner.publish_config(&cfg).unwrap();
+        let (done_tx, done) = std::sync::mpsc::channel();
+        let (go_tx, go) = std::sync::mpsc::channel::<()>();
+        let actors = std::thread::spawn(move || {
+            let mut ports: Vec<ActorPorts> =
+                (0..3).map(|i| ActorPorts::open(&names, i, Duration::from_secs(5)).unwrap().0).collect();
+            let mut send = move |i: u32, seq: u64| {
+                let header = BatchHeader { actor: i, incarnation: 1, seq, sent_total: 0, flags: 0 };
+                assert!(ports[i as usize].link.send(header).unwrap());
+                ports[i as usize].link.wake_learner().unwrap();
+            };
+            // Slots 0 and 2 fill their queues.
+            for seq in 0..4 {
+                send(0, seq);
+                send(2, seq);
+            }
+            done_tx.send(()).unwrap();
+            go.recv().unwrap();
+            send(1, 0);
+            done_tx.send(()).unwrap();
+            go.recv().unwrap();
+            // The ports (moved into `send`) close here.
+        });
+        while done.try_recv().is_err() {
+            assert!(!actors.is_finished(), "the actors failed to start");
+            learner.serve_late_joiners().unwrap();
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        learner.wait_for_data(Duration::from_secs(5)).unwrap();
+        let mut order = Vec::new();
+        for _ in 0..2 {
+            assert!(learner.receive(|slot, _| order.push(slot)).unwrap());
+        }
+        go_tx.send(()).unwrap();
+        done.recv().unwrap();
+        for _ in 0..3 {
+            assert!(learner.receive(|slot, _| order.push(slot)).unwrap());
+        }
+        assert_eq!(order[..2], [0, 2]);
+        assert!(order[2..].contains(&1), "slot 1 waited behind the busy slots: {order:?}");
+        while learner.receive(|slot, _| order.push(slot)).unwrap() {}
+        assert_eq!(order.iter().filter(|&&s| s == 1).count(), 1);
+        assert_eq!(order.len(), 9);
+        go_tx.send(()).unwrap();
+        actors.join().unwrap();
+    }
 }

@@ -264,6 +264,12 @@ impl Books {
         self.slots.get(i)?.last().map(|b| (b.incarnation, b.acked))
     }
 
+    /// Whether slot `i`'s current process sent its final batch (`None`: no process
+    /// sent on it).
+    pub fn current_ended(&self, i: usize) -> Option<bool> {
+        self.slots.get(i)?.last().map(Book::ended)
+    }
+
     /// Slots whose current process has not sent its final batch.
     pub fn waiting_for_final(&self) -> usize {
         self.slots.iter().filter_map(|b| b.last()).filter(|b| !b.ended()).count()

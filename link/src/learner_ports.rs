@@ -32,6 +32,9 @@ impl Capacity {
     }
 }
 
+/// Rounds over the ready slots between looks at every slot.
+pub const SWEEP_ROUNDS: u32 = 8;
+
 // Every slot has its bit in `LearnerPorts::ready` (actor counts are checked against MAX_ACTORS).
 const _: () = assert!(crate::wire::MAX_ACTORS + 4 <= 128);
 
@@ -53,11 +56,16 @@ pub struct LearnerPorts {
     /// Slots to read first (bit `i`: `transitions/<i>`): those that woke the learner
     /// (their event id) or last gave a batch. Slots ≤ `MAX_ACTORS + 4` fit in 128 bits.
     ready: std::cell::Cell<u128>,
+    /// Batches taken since the round over the ready slots began.
+    taken: std::cell::Cell<u32>,
+    /// Rounds so far.
+    rounds: std::cell::Cell<u32>,
     transitions_ev: Listener<Svc>,
     weights: Publisher<Svc, [f32], WeightsHeader>,
     config: Publisher<Svc, WireConfig, ()>,
     control: Publisher<Svc, Control, ()>,
     control_ev: Vec<Notifier<Svc>>,
+    status: Publisher<Svc, crate::status::RunStatus, ()>,
 }
 
 impl std::fmt::Debug for LearnerPorts {
@@ -148,12 +156,19 @@ impl LearnerPorts {
                     .map_err(ipc("create control notifier"))
             })
             .collect::<Result<Vec<_>, _>>()?;
+        let status = crate::status::status_service(&node, names)?
+            .publisher_builder()
+            .create()
+            .map_err(ipc("create status publisher"))?;
         Ok(Self {
+            status,
             _node: node,
             term,
             transitions,
             next: std::cell::Cell::new(0),
             ready: std::cell::Cell::new(0),
+            taken: std::cell::Cell::new(0),
+            rounds: std::cell::Cell::new(0),
             transitions_ev,
             weights,
             config,
@@ -191,6 +206,12 @@ impl LearnerPorts {
         Ok(())
     }
 
+    /// Publishes the run's status for viewers (`learner top`); a copy of a few KB.
+    pub fn publish_status(&self, status: &crate::status::RunStatus) -> Result<(), TransportError> {
+        self.status.send_copy(*status).map_err(ipc("publish status"))?;
+        Ok(())
+    }
+
     /// Publishes `control` (actors read it when they next look; see [`Self::wake_actor`]).
     pub fn publish_control(&self, control: &Control) -> Result<(), TransportError> {
         self.control.send_copy(*control).map_err(ipc("publish control"))?;
@@ -214,14 +235,19 @@ impl LearnerPorts {
     /// (`transitions/<i>`) it came on (read in place from shared memory). Returns
     /// whether there was one.
     ///
-    /// The slots known to have data come first, in turn: those whose actor woke the
+    /// The slots known to have data are read in turn: those whose actor woke the
     /// learner (the notifier's event id is its slot) or that gave the last batches.
-    /// A ready slot found empty is dropped from the set. Only when no ready slot has
-    /// a batch are the notifications read (without blocking) and, if still none,
-    /// every slot polled in turn, so a batch sent without a wake is never left behind
-    /// and idle or unused slots cost nothing while data flows.
+    /// A ready slot found empty is dropped from the set. After each round over the
+    /// ready slots the notifications are read (without blocking), so a slot that woke
+    /// the learner joins within a round, and every [`SWEEP_ROUNDS`] rounds every slot
+    /// is looked at; when no ready slot has a batch, every slot is polled in turn. So
+    /// a batch sent without a wake is never left behind, no sender starves the
+    /// others, and idle or unused slots cost next to nothing while data flows.
     pub fn receive(&self, f: impl FnOnce(usize, &TransitionBatch)) -> Result<bool, TransportError> {
         let mut f = Some(f);
+        if self.taken.get() >= self.ready.get().count_ones().max(1) {
+            self.end_round()?;
+        }
         if self.ready.get() != 0 && self.poll(false, &mut f)? {
             return Ok(true);
         }
@@ -230,6 +256,25 @@ impl LearnerPorts {
             return Ok(true);
         }
         self.poll(true, &mut f)
+    }
+
+    /// A round over the ready slots is over: the slots that woke the learner since
+    /// join them, and every [`SWEEP_ROUNDS`] rounds every slot that holds a batch.
+    fn end_round(&self) -> Result<(), TransportError> {
+        self.taken.set(0);
+        self.take_events()?;
+        let rounds = self.rounds.get().wrapping_add(1);
+        self.rounds.set(rounds);
+        if rounds.is_multiple_of(SWEEP_ROUNDS) {
+            let mut ready = self.ready.get();
+            for (i, sub) in self.transitions.iter().enumerate() {
+                if sub.has_samples().map_err(ipc("look at transitions"))? {
+                    ready |= 1u128 << i;
+                }
+            }
+            self.ready.set(ready);
+        }
+        Ok(())
     }
 
     /// One turn over the ready slots (`all`: over every slot), from the one after
@@ -244,6 +289,7 @@ impl LearnerPorts {
             }
             if let Some(sample) = self.transitions[i].receive().map_err(ipc("receive transitions"))? {
                 self.next.set((i + 1) % n);
+                self.taken.set(self.taken.get() + 1);
                 self.ready.set(self.ready.get() | bit);
                 if let Some(f) = f.take() {
                     f(i, sample.payload());
@@ -287,6 +333,7 @@ impl LearnerPorts {
         self.config.update_connections().map_err(ipc("connect config subscribers"))?;
         self.weights.update_connections().map_err(ipc("connect weights subscribers"))?;
         self.control.update_connections().map_err(ipc("connect control subscribers"))?;
+        self.status.update_connections().map_err(ipc("connect status subscribers"))?;
         Ok(())
     }
 

@@ -11,6 +11,7 @@
 //! - [`names`]: a run's service names (`zcdqn/<run id>/…`).
 //! - [`learner_ports`], [`actor_ports`], [`bridge_ports`]: the iceoryx2 ports of each
 //!   role; role code sees their small methods, never iceoryx2 types.
+//! - [`status`]: the run's status service ([`status::RunStatus`]) that `learner top` reads.
 //! - [`node`]: what the ports share (node, termination flag, dead-process cleanup, QoS).
 //! - [`error`]: [`TransportError`], keeping iceoryx2's error as its source.
 //! - [`config`]: [`DistributedConfig`], the multi-process run's flags.
@@ -29,6 +30,7 @@ pub mod error;
 pub mod learner_ports;
 pub mod names;
 pub mod node;
+pub mod status;
 pub mod validate;
 pub mod wire;
 
@@ -39,3 +41,4 @@ pub use error::TransportError;
 pub use learner_ports::{Capacity, LearnerPorts};
 pub use names::{leaf, random_run_id, Names};
 pub use node::{cleanup_dead_processes, DeadProcess};
+pub use status::{ActorStatus, RunStatus, StatusReader};

@@ -503,3 +503,62 @@ fn the_launcher_stops_the_run_past_the_restart_limit_and_on_a_refusal() {
     assert!(err.contains("launch: actor 0 refused to run (exit 2); see its message above; stopping the run"), "{err}");
     assert!(err.contains("--wait-for-learner"), "the actor's own message: {err}");
 }
+
+/// `learner top --once` against a live run of 3 actors, one of them killed and
+/// restarted by the launcher: the frame shows every actor alive, the restart on the
+/// killed one's row, and the learner's numbers. Attaching twice shows it detaches.
+#[test]
+fn learner_top_shows_a_live_run_and_the_restart_of_a_killed_actor() {
+    let _one = serial();
+    let dir = TempDir::new("top");
+    let out = dir.join("run");
+    let run_id = unique_run_id("top");
+    let mut train = train_sh(&["--actors", "3", "--run-id", &run_id, "--max-seconds", "10", "--quiet", "--out", &out]);
+    let err = stderr_of(&mut train);
+    wait_for_rows(&out, 10, Duration::from_secs(1));
+    let top = || {
+        let o = Command::new(integration_tests::bin("learner"))
+            .args(["top", "--run-id", &run_id, "--once"])
+            .output()
+            .expect("run learner top");
+        assert!(o.status.success(), "learner top failed: {}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8(o.stdout).unwrap()
+    };
+    let rows = |frame: &str| -> Vec<Vec<String>> {
+        frame
+            .lines()
+            .map(|l| l.split_whitespace().map(str::to_string).collect::<Vec<_>>())
+            .filter(|f| f.len() == 7 && f[0].parse::<u32>().is_ok())
+            .collect()
+    };
+    let first = top();
+    assert_eq!(rows(&first).len(), 3, "{first}");
+    assert!(rows(&first).iter().all(|r| r[1] == "alive" && r[6] == "0"), "{first}");
+    let actor = children(train.id(), "actor", "--index 1");
+    assert_eq!(actor.len(), 1);
+    sigkill(actor[0]);
+    // The launcher restarts it (backoff 0.5 s); the learner counts the new process.
+    let start = Instant::now();
+    let frame = loop {
+        let frame = top();
+        let r = rows(&frame);
+        if r.len() == 3 && r[1][6] == "1" && r[1][1] == "alive" {
+            break frame;
+        }
+        assert!(start.elapsed() < Duration::from_secs(20), "no restart shown: {frame}");
+        std::thread::sleep(Duration::from_millis(250));
+    };
+    eprintln!("learner top --once:\n{frame}");
+    let r = rows(&frame);
+    assert!(r[0][6] == "0" && r[2][6] == "0", "{frame}");
+    assert!(frame.contains("env steps") && frame.contains("replay ratio kept"), "{frame}");
+    let status = wait_exit(&mut train, Duration::from_secs(60));
+    let err = err.join().unwrap();
+    assert!(status.success(), "train.sh failed: {err}");
+    let summary = read_json(&Path::new(&out).join("summary.json"));
+    assert_eq!(summary["actor_restarts"], 1, "{summary}");
+    // What the status cost the learner, measured over the run.
+    let (status_s, wall_s) = (summary["status_s"].as_f64().unwrap(), summary["wall_s"].as_f64().unwrap());
+    eprintln!("status publishing: {status_s:.6} s of {wall_s:.1} s");
+    assert!(status_s > 0.0, "{summary}");
+}

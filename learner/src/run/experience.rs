@@ -76,4 +76,10 @@ pub trait Experience {
 
     /// What this experience adds to the summary.
     fn part(&self) -> Part;
+
+    /// Completes the run's status (`learner top`) with what only it knows, its actors,
+    /// and publishes it for viewers; an experience with no one to read it does nothing.
+    fn publish_status(&mut self, _status: &mut link::RunStatus) -> Result<(), RunError> {
+        Ok(())
+    }
 }

@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 use link::credit::credit_due;
 use link::validate::Rules;
 use link::wire::{schedule_kind, Control, WireConfig, MAX_ACTORS, MAX_LAYER_SIZES, PROTOCOL_VERSION};
-use link::{random_run_id, Capacity, DistributedConfig, LearnerPorts, Names};
+use link::{random_run_id, ActorStatus, Capacity, DistributedConfig, LearnerPorts, Names, RunStatus};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use shared::config::{TrainConfig, APEX_ALPHA, APEX_BASE};
@@ -129,6 +129,10 @@ pub struct SharedMemory {
     last_tick: Instant,
     last_cleanup: Instant,
     envs_per_actor: u32,
+    /// Per slot: the incarnation found dead (until a newer one sends).
+    dead: Vec<u64>,
+    /// When the last status went out and each slot's env steps then.
+    status_prev: (Instant, Vec<u64>),
 }
 
 impl Experience for SharedMemory {
@@ -237,6 +241,39 @@ impl Experience for SharedMemory {
         }
     }
 
+    fn publish_status(&mut self, status: &mut RunStatus) -> Result<(), RunError> {
+        use link::status::state;
+        let seconds = self.status_prev.0.elapsed().as_secs_f64().max(1e-9);
+        let steps = self.intake.steps();
+        let slots = self.intake.slots().min(MAX_ACTORS);
+        let used = (0..slots).rposition(|i| self.intake.current(i).is_some()).map_or(0, |i| i + 1);
+        status.actors = used as u32;
+        for (i, &now) in steps.iter().enumerate().take(used) {
+            let (info, ended) = self.intake.slot(i);
+            let incarnation = self.intake.current(i).map_or(0, |c| c.0);
+            let before = self.status_prev.1.get(i).copied().unwrap_or(now);
+            if now > before {
+                // Whatever died on this slot, a process sends on it now.
+                self.dead[i] = 0;
+            }
+            status.actor[i] = ActorStatus {
+                env_steps: now,
+                policy_version: info.policy_version,
+                steps_per_s: (now.saturating_sub(before) as f64 / seconds) as f32,
+                epsilon: info.epsilon,
+                restarts: info.restarts,
+                state: match ended {
+                    None => state::NONE,
+                    Some(true) => state::FINISHED,
+                    Some(false) if self.dead[i] != 0 && self.dead[i] == incarnation => state::DEAD,
+                    Some(false) => state::ALIVE,
+                },
+            };
+        }
+        self.status_prev = (Instant::now(), steps.to_vec());
+        Ok(self.ports.publish_status(status)?)
+    }
+
     fn part(&self) -> Part {
         Part {
             mode: "multiprocess",
@@ -284,8 +321,15 @@ impl SharedMemory {
         Ok(())
     }
 
-    fn report_dead(&self) {
-        report_dead(&self.ports.cleanup_dead_nodes(), &self.names);
+    /// Reports the actors found dead and marks their slots dead until a newer process sends.
+    fn report_dead(&mut self) {
+        let dead = self.ports.cleanup_dead_nodes();
+        report_dead(&dead, &self.names);
+        for i in dead.iter().filter_map(|d| d.actor_of(&self.names)).map(|i| i as usize) {
+            if let (Some(mark), Some((incarnation, _))) = (self.dead.get_mut(i), self.intake.current(i)) {
+                *mark = incarnation;
+            }
+        }
     }
 }
 
@@ -356,6 +400,8 @@ pub fn run_learner(
         last_tick: now,
         last_cleanup: now,
         envs_per_actor: dist.envs_per_actor,
+        dead: vec![0; capacity.slots()],
+        status_prev: (now, prior.actor_steps.clone()),
     };
     let start = Start { learner, evals, evaluator, prior };
     train(cfg, out, &mut exp, start, Options { show_progress, collect_only: dist.collect_only })

@@ -143,6 +143,9 @@ pub struct Summary {
     pub envs_per_actor: u32,
     /// Weight versions published to actors (multi-process runs).
     pub weights_published: u64,
+    /// Seconds the learner spent building and publishing the run's status for
+    /// `learner top` (4 times a second), over this part of the run.
+    pub status_s: f64,
     /// Whether `checkpoint.bin` was written at the end (a failed write is reported, not fatal).
     pub checkpoint_written: bool,
     /// What crashes and restarts cost the run (all zero inline).

@@ -26,6 +26,9 @@ const POLL_INTERVAL: Duration = Duration::from_millis(1);
 /// How often the progress display is refreshed at most, besides at episode ends.
 const SHOW_EVERY: Duration = Duration::from_millis(200);
 
+/// How often the loop publishes the run's status (`learner top`).
+const STATUS_EVERY: Duration = Duration::from_millis(250);
+
 /// How often the loop writes its rates and training scalars to the event file.
 const SCALARS_EVERY: Duration = Duration::from_secs(1);
 
@@ -72,6 +75,9 @@ struct Loop<'a, E: Experience> {
     /// When the last periodic scalars were written, and the counts then: env steps
     /// (their TensorBoard step), updates, and each actor slot's env steps.
     scalars_at: (Instant, u64, u64, Vec<u64>),
+    /// When the last status went out, the env steps and updates then, and the time
+    /// spent on statuses so far.
+    status_at: (Instant, u64, u64, Duration),
 }
 
 /// Trains from `start` on `exp`'s transitions, writing the run directory `out`
@@ -103,6 +109,7 @@ pub fn train<E: Experience>(
         next_eval,
         last_published,
         solving_policy: None,
+        status_at: (Instant::now(), scalars_at.1, scalars_at.2, Duration::ZERO),
         scalars_at,
     };
     let stop = run.rounds()?;
@@ -127,6 +134,9 @@ impl<E: Experience> Loop<'_, E> {
                 return Ok(StopReason::Solved);
             }
             self.scalars();
+            if self.status_at.0.elapsed() >= STATUS_EVERY {
+                self.publish_status(false)?;
+            }
             self.check_io()?;
             self.show();
             self.checkpoint(wall)?;
@@ -210,6 +220,43 @@ impl<E: Experience> Loop<'_, E> {
         let values: Vec<(&str, f64)> = values.iter().map(|(t, v)| (t.as_str(), *v)).collect();
         self.exp.episodes().scalars(steps, &values);
         self.scalars_at = (Instant::now(), steps, self.learner.updates(), actors);
+    }
+
+    /// Publishes the run's status for `learner top` (`finished`: the last one).
+    fn publish_status(&mut self, finished: bool) -> Result<(), RunError> {
+        let t0 = Instant::now();
+        let (at, steps_then, updates_then, spent) = self.status_at;
+        let seconds = at.elapsed().as_secs_f64().max(1e-9);
+        let (steps, updates) = (self.exp.env_steps(&self.learner), self.learner.updates());
+        let (replay_len, replay_capacity) = self.learner.replay_fill();
+        let training_from = self.cfg.dqn.learning_starts.max(self.cfg.dqn.batch) as u64;
+        let mut s = link::RunStatus {
+            finished: u32::from(finished),
+            wall_s: self.wall(),
+            env_steps: steps,
+            updates,
+            episodes: self.learner.episodes(),
+            env_steps_per_s: steps.saturating_sub(steps_then) as f64 / seconds,
+            updates_per_s: updates.saturating_sub(updates_then) as f64 / seconds,
+            replay_len: replay_len as u64,
+            replay_capacity: replay_capacity as u64,
+            updates_per_step: self.cfg.dqn.updates_per_step,
+            ratio_kept: updates as f64 / steps.saturating_sub(training_from).max(1) as f64,
+            mean_return_20: self.exp.mean_return_20(),
+            policy_lag: self.learner.mean_policy_lag(),
+            ..Default::default()
+        };
+        for (k, &(at, mean)) in self.evals.recent.iter().enumerate() {
+            (s.eval_steps[k], s.eval_means[k]) = (at, mean);
+            s.evals = k as u32 + 1;
+        }
+        for (k, r) in self.exp.episodes().recent_returns().enumerate() {
+            s.recent_returns[k] = r;
+            s.returns = k as u32 + 1;
+        }
+        self.exp.publish_status(&mut s)?;
+        self.status_at = (Instant::now(), steps, updates, spent + t0.elapsed());
+        Ok(())
     }
 
     /// Writes what metrics.csv has buffered to disk.
@@ -315,6 +362,7 @@ impl<E: Experience> Loop<'_, E> {
         };
         let (frames, seed) = (self.cfg.network.frames, self.cfg.run.seed);
         let final_eval = evaluate(&policy, frames, self.cfg.run.eval_episodes, seed_for(seed, Stream::FinalEvaluation));
+        self.publish_status(true)?;
         let mut summary = self.summary(&run, stop, wall_s, train_cpu, final_eval.mean());
         summary.checkpoint_written = self.checkpoints.write_final(&self.learner, policy.params(), frames, run);
         let summary_path = out.join("summary.json");
@@ -367,6 +415,7 @@ impl<E: Experience> Loop<'_, E> {
             learner_threads: self.cfg.dqn.learner_threads.count().unwrap_or(1),
             envs_per_actor: part.envs_per_actor.max(1),
             weights_published: run.weights_published,
+            status_s: self.status_at.3.as_secs_f64(),
             checkpoint_written: false,
             faults: run.faults.clone(),
         }
