@@ -10,6 +10,11 @@
 # with venv (Debian: apt-get install python3 python3-venv) and the package index.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+case "${1:-}" in
+  -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;;
+  "") ;;
+  *) echo "python_env.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
+esac
 req=scripts/requirements-interop.txt
 hash=$(sha256sum "$req" | cut -c1-12)
 venv=${ZCDQN_VENV:-${XDG_CACHE_HOME:-$HOME/.cache}/zc-dqn/venv-$hash}

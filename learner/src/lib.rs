@@ -1,7 +1,7 @@
 //! # learner
 //!
 //! The learning half of DQN and the training loop (inline or as the learner process).
-//! Reports (plots, study, scaling, GIFs) are the `report` crate's.
+//! Reports of finished runs (plots, study, scaling, GIFs) are the `report` crate's.
 //!
 //! - [`replay`]: [`replay::ReplayBuffer`], a fixed-capacity ring, sampled uniformly or
 //!   by priority (`--per`), each slot with its bootstrap discount.
@@ -17,6 +17,9 @@
 //! - [`checkpoint`]: [`checkpoint::Checkpoint`], `checkpoint.bin` (networks, optimizer, counters).
 //! - [`output`]: run directory files (config, metrics, summary), written safely.
 //! - [`progress`]: the progress display of a run.
+//! - [`tensorboard`]: the run's TensorBoard event file (records, `Event` protobufs).
+//! - [`export`]: a checkpoint's policy as safetensors or ONNX (`learner export`).
+//! - [`top`]: `learner top`, the live view of a running run from its status service.
 //!
 //! Data flow: `Transition` → `Ingest` (stack) → `Streams` (n-step) → `ReplayBuffer`
 //! → `DqnLearner::update` (priorities back into the buffer) → online parameters → the
@@ -36,3 +39,4 @@ pub mod run;
 pub mod sum_tree;
 pub mod targets;
 pub mod tensorboard;
+pub mod top;

@@ -282,10 +282,10 @@ fn top(args: &TopArgs) -> Result<ExitCode> {
             }
             std::thread::sleep(std::time::Duration::from_millis(50));
         };
-        print!("{}", report::top::frame_text(&args.run_id, &status));
+        print!("{}", learner::top::frame_text(&args.run_id, &status));
         return Ok(ExitCode::SUCCESS);
     }
-    report::top::watch(&args.run_id, || reader.latest())?;
+    learner::top::watch(&args.run_id, || reader.latest())?;
     Ok(ExitCode::SUCCESS)
 }
 

@@ -259,21 +259,40 @@ mod tests {
     use super::*;
     use crate::learner_ports::{Capacity, LearnerPorts};
 
+    /// A learner of a fresh run named after `tag`, for `actors` actors with parameters of
+    /// `num_params` floats, its config published (zeros but the protocol).
+    fn test_learner(tag: &str, actors: usize, num_params: usize) -> (Names, LearnerPorts) {
+        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().subsec_nanos();
+        let names = Names::new(&format!("{tag}-{}-{nanos}", std::process::id())).unwrap();
+        let learner = LearnerPorts::create(&names, Capacity { actors, num_params, batches_in_flight: 4 }).unwrap();
+        use crate::wire::Plain;
+        let mut cfg = WireConfig::read_from(&[0; std::mem::size_of::<WireConfig>()]).unwrap();
+        cfg.protocol = PROTOCOL_VERSION;
+        learner.publish_config(&cfg).unwrap();
+        (names, learner)
+    }
+
+    /// Serves config to the actors joining until `ready` says they are set up.
+    fn serve_until(
+        learner: &LearnerPorts,
+        ready: &std::sync::mpsc::Receiver<()>,
+        actors: &std::thread::JoinHandle<()>,
+    ) {
+        while ready.try_recv().is_err() {
+            assert!(!actors.is_finished(), "the actors failed to start");
+            learner.serve_late_joiners().unwrap();
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
     /// An actor holding a weights sample in place reads what was published in it, while
     /// the learner publishes a hundred newer versions meanwhile (it never waits for a
     /// loan, and never writes into a held sample); a reader that switches to the newest
     /// reads that one.
     #[test]
     fn a_held_weights_sample_stays_as_published_while_newer_ones_go_out() {
-        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().subsec_nanos();
-        let names = Names::new(&format!("held-weights-{}-{nanos}", std::process::id())).unwrap();
         let n = 4096;
-        let learner =
-            LearnerPorts::create(&names, Capacity { actors: 2, num_params: n, batches_in_flight: 4 }).unwrap();
-        use crate::wire::Plain;
-        let mut cfg = WireConfig::read_from(&[0; std::mem::size_of::<WireConfig>()]).unwrap();
-        cfg.protocol = PROTOCOL_VERSION;
-        learner.publish_config(&cfg).unwrap();
+        let (names, learner) = test_learner("held-weights", 2, n);
         learner.publish_weights(1, 7, &vec![1.0; n]).unwrap();
         // The actors in a thread of their own, the learner here serving them (config
         // and weights reach a new subscriber through the learner's history).
@@ -306,11 +325,7 @@ mod tests {
             // Nothing newer than the newest.
             assert!(actors[1].weights.take_weights(Some(100)).unwrap().is_none());
         });
-        while ready.try_recv().is_err() {
-            assert!(!actors.is_finished(), "the actors failed to start");
-            learner.serve_late_joiners().unwrap();
-            std::thread::sleep(Duration::from_millis(5));
-        }
+        serve_until(&learner, &ready, &actors);
         for v in 2..=100u64 {
             learner.publish_weights(v, 7, &vec![v as f32; n]).unwrap();
             published.send(v).unwrap();
@@ -324,14 +339,7 @@ mod tests {
     /// is its slot), and still finds a batch sent without a wake.
     #[test]
     fn the_learner_reads_the_queue_that_woke_it_first_and_misses_none() {
-        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().subsec_nanos();
-        let names = Names::new(&format!("event-ids-{}-{nanos}", std::process::id())).unwrap();
-        let learner =
-            LearnerPorts::create(&names, Capacity { actors: 4, num_params: 8, batches_in_flight: 4 }).unwrap();
-        use crate::wire::Plain;
-        let mut cfg = WireConfig::read_from(&[0; std::mem::size_of::<WireConfig>()]).unwrap();
-        cfg.protocol = PROTOCOL_VERSION;
-        learner.publish_config(&cfg).unwrap();
+        let (names, learner) = test_learner("event-ids", 4, 8);
         let (sent_tx, sent) = std::sync::mpsc::channel();
         let (done_tx, done) = std::sync::mpsc::channel::<()>();
         let actors = std::thread::spawn(move || {
@@ -348,11 +356,7 @@ mod tests {
             done.recv().unwrap();
             ports.clear();
         });
-        while sent.try_recv().is_err() {
-            assert!(!actors.is_finished(), "the actors failed to start");
-            learner.serve_late_joiners().unwrap();
-            std::thread::sleep(Duration::from_millis(5));
-        }
+        serve_until(&learner, &sent, &actors);
         learner.wait_for_data(Duration::from_secs(5)).unwrap();
         let mut order = Vec::new();
         while learner.receive(|slot, b| order.push((slot, b.actor))).unwrap() {}
@@ -366,14 +370,7 @@ mod tests {
     /// round over the busy ones (it does not wait until they run dry).
     #[test]
     fn a_slot_that_wakes_the_learner_is_read_within_a_round() {
-        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().subsec_nanos();
-        let names = Names::new(&format!("event-fair-{}-{nanos}", std::process::id())).unwrap();
-        let learner =
-            LearnerPorts::create(&names, Capacity { actors: 3, num_params: 8, batches_in_flight: 4 }).unwrap();
-        use crate::wire::Plain;
-        let mut cfg = WireConfig::read_from(&[0; std::mem::size_of::<WireConfig>()]).unwrap();
-        cfg.protocol = PROTOCOL_VERSION;
-        learner.publish_config(&cfg).unwrap();
+        let (names, learner) = test_learner("event-fair", 3, 8);
         let (done_tx, done) = std::sync::mpsc::channel();
         let (go_tx, go) = std::sync::mpsc::channel::<()>();
         let actors = std::thread::spawn(move || {
@@ -396,11 +393,7 @@ mod tests {
             go.recv().unwrap();
             // The ports (moved into `send`) close here.
         });
-        while done.try_recv().is_err() {
-            assert!(!actors.is_finished(), "the actors failed to start");
-            learner.serve_late_joiners().unwrap();
-            std::thread::sleep(Duration::from_millis(5));
-        }
+        serve_until(&learner, &done, &actors);
         learner.wait_for_data(Duration::from_secs(5)).unwrap();
         let mut order = Vec::new();
         for _ in 0..2 {

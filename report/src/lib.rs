@@ -1,8 +1,7 @@
 //! # report
 //!
-//! What a person looks at: after runs, read only from the files runs wrote, and
-//! while a run goes, [`top`] from the status its learner publishes; nothing here runs
-//! inside training or reaches into the training loop.
+//! What a person looks at after runs, read only from the files runs wrote; nothing
+//! here runs inside training or reaches into the training loop.
 //!
 //! - [`plot`]: `learning_curve.png` of a run (return per episode, running mean,
 //!   mean ± std), `rss.png` of a soak; [`plot::ReportError`], the reports' error.
@@ -12,7 +11,6 @@
 //! - [`tune`]: the report of a settings sweep by time-to-solve (`scripts/tune.sh`).
 //! - [`stats`]: IQM, bootstrap confidence intervals, probability of improvement.
 //! - [`record`]: a greedy episode of a policy network as an animated GIF.
-//! - [`top`]: `learner top`, the live view of a running run (plain text or ratatui).
 //! - [`cli`]: the report commands, shared by the `report` binary and `learner`'s aliases.
 //!
 //! Data flow: run directories (metrics.csv, evals.csv, summary.json, actor-*.json) →
@@ -26,5 +24,4 @@ pub mod scaling;
 pub mod soak;
 pub mod stats;
 pub mod study;
-pub mod top;
 pub mod tune;

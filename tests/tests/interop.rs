@@ -152,17 +152,20 @@ fn plays_in_gymnasium(python: &Path, t: &Trained, policy: &Path) -> f64 {
     let flat: Vec<f32> = obs.concat();
     let mut ws = Workspace::default();
     let ours = net.forward(&flat, obs.len(), &mut ws).to_vec();
-    let mut worst = 0.0f32;
+    let (mut worst, mut worst_abs, mut largest) = (0.0f32, 0.0f32, 0.0f32);
     for (i, q) in theirs.iter().enumerate() {
         for (j, &v) in q.iter().enumerate() {
             let o = ours[i * q.len() + j];
             // 1e-5, relative above 1 (Q-values reach ~100, where an f32 ulp is 8e-6).
             let err = (v - o).abs() / o.abs().max(1.0);
-            worst = worst.max(err);
+            (worst, worst_abs, largest) = (worst.max(err), worst_abs.max((v - o).abs()), largest.max(o.abs()));
             assert!(err <= 1e-5, "observation {i}, action {j}: {} gives {v}, ours {o}", policy.display());
         }
     }
-    eprintln!("{}: largest Q-value difference {worst:e} (relative above 1)", policy.display());
+    eprintln!(
+        "{}: largest Q-value difference {worst:e} relative above 1, {worst_abs:e} absolute (|Q| up to {largest})",
+        policy.display()
+    );
     mean
 }
 

@@ -133,7 +133,7 @@ impl<E: Experience> Loop<'_, E> {
             if self.evaluate(wall)? && self.cfg.run.until_solved {
                 return Ok(StopReason::Solved);
             }
-            self.scalars();
+            self.scalars(false);
             if self.status_at.0.elapsed() >= STATUS_EVERY {
                 self.publish_status(false)?;
             }
@@ -188,14 +188,15 @@ impl<E: Experience> Loop<'_, E> {
         Ok(solved_now)
     }
 
-    /// Every [`SCALARS_EVERY`], once the run took in env steps since the last time:
+    /// Every [`SCALARS_EVERY`] (and with `last`, at the end of the run), once the run
+    /// took in env steps since the last time:
     /// rates over that stretch, replay fill, the updates' mean TD loss and |δ|, the
     /// mean policy lag, and each actor's env steps/s, at the env step now.
-    fn scalars(&mut self) {
+    fn scalars(&mut self, last: bool) {
         let (at, steps_then, updates_then, _) = &self.scalars_at;
         let seconds = at.elapsed().as_secs_f64();
         let steps = self.exp.env_steps(&self.learner);
-        if seconds < SCALARS_EVERY.as_secs_f64() || steps <= *steps_then {
+        if (seconds < SCALARS_EVERY.as_secs_f64() && !last) || steps <= *steps_then {
             return;
         }
         let (steps_then, updates_then) = (*steps_then, *updates_then);
@@ -349,6 +350,7 @@ impl<E: Experience> Loop<'_, E> {
             // So the replay ratio holds exactly.
             self.learner.train_pending();
         }
+        self.scalars(true);
         self.flush_episodes()?;
         self.check_io()?;
         let run = self.snapshot(wall_s, true);
