@@ -211,6 +211,38 @@ pub struct EpisodeLog {
     events: Option<EventWriter>,
     /// The newest returns, oldest first (the run's status shows them).
     recent: std::collections::VecDeque<f32>,
+    /// Sums over the episodes logged since [`EpisodeLog::take_stretch`].
+    stretch: Stretch,
+}
+
+/// The episodes of a stretch of the run: how many, and their mean length, ε and policy
+/// lag (sums while the stretch is open), with the mean return of the last 20 at its end.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Stretch {
+    /// Episodes.
+    pub episodes: u64,
+    /// Mean length.
+    pub length: f64,
+    /// Mean ε of their last steps.
+    pub epsilon: f64,
+    /// Mean policy lag of their last steps (updates behind).
+    pub policy_lag: f64,
+    /// Mean return of the last 20 episodes at the stretch's end.
+    pub mean_return_20: f64,
+}
+
+impl Stretch {
+    fn add(&mut self, length: f64, epsilon: f64, lag: f64) {
+        self.episodes += 1;
+        self.length += length;
+        self.epsilon += epsilon;
+        self.policy_lag += lag;
+    }
+
+    fn means(self) -> Self {
+        let n = self.episodes.max(1) as f64;
+        Self { length: self.length / n, epsilon: self.epsilon / n, policy_lag: self.policy_lag / n, ..self }
+    }
 }
 
 /// Returns [`EpisodeLog::recent_returns`] keeps.
@@ -225,6 +257,7 @@ impl EpisodeLog {
             io_error: None,
             events: None,
             recent: std::collections::VecDeque::with_capacity(RECENT_RETURNS),
+            stretch: Stretch::default(),
         }
     }
 
@@ -233,8 +266,8 @@ impl EpisodeLog {
         Self { events: Some(events), ..self }
     }
 
-    /// Logs one finished episode (in TensorBoard by env step: `episode/return`,
-    /// `episode/mean_return_20`, `episode/length`, `episode/epsilon`, `episode/policy_lag`).
+    /// Logs one finished episode (in TensorBoard `episode/return` at its env step; the
+    /// other episode scalars are means over stretches, see [`Self::take_stretch`]).
     pub fn episode(&mut self, e: EpisodeRow) {
         self.last20.push(e.ret);
         if self.recent.len() == RECENT_RETURNS {
@@ -250,16 +283,15 @@ impl EpisodeLog {
             self.fail(path, err);
         }
         let lag = e.updates.saturating_sub(e.policy_version) as f64;
-        self.scalars(
-            e.env_steps,
-            &[
-                ("episode/return", e.ret),
-                ("episode/mean_return_20", self.last20.mean()),
-                ("episode/length", f64::from(e.length)),
-                ("episode/epsilon", e.epsilon),
-                ("episode/policy_lag", lag),
-            ],
-        );
+        self.stretch.add(f64::from(e.length), e.epsilon, lag);
+        self.scalars(e.env_steps, &[("episode/return", e.ret)]);
+    }
+
+    /// Means over the episodes logged since the last call (none: `None`), and the mean
+    /// return of the last 20 episodes; starts a new stretch.
+    pub fn take_stretch(&mut self) -> Option<Stretch> {
+        let s = std::mem::take(&mut self.stretch);
+        (s.episodes > 0).then(|| Stretch { mean_return_20: self.last20.mean(), ..s.means() })
     }
 
     /// Writes scalars at env step `step` to the event file (if the run writes one).

@@ -262,9 +262,19 @@ mod tests {
     /// A learner of a fresh run named after `tag`, for `actors` actors with parameters of
     /// `num_params` floats, its config published (zeros but the protocol).
     fn test_learner(tag: &str, actors: usize, num_params: usize) -> (Names, LearnerPorts) {
+        test_learner_with(tag, actors, num_params, 4)
+    }
+
+    /// [`test_learner`] with `batches_in_flight` batches queued per actor.
+    fn test_learner_with(
+        tag: &str,
+        actors: usize,
+        num_params: usize,
+        batches_in_flight: usize,
+    ) -> (Names, LearnerPorts) {
         let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().subsec_nanos();
         let names = Names::new(&format!("{tag}-{}-{nanos}", std::process::id())).unwrap();
-        let learner = LearnerPorts::create(&names, Capacity { actors, num_params, batches_in_flight: 4 }).unwrap();
+        let learner = LearnerPorts::create(&names, Capacity { actors, num_params, batches_in_flight }).unwrap();
         use crate::wire::Plain;
         let mut cfg = WireConfig::read_from(&[0; std::mem::size_of::<WireConfig>()]).unwrap();
         cfg.protocol = PROTOCOL_VERSION;
@@ -366,23 +376,26 @@ mod tests {
         actors.join().unwrap();
     }
 
-    /// A slot that wakes the learner while two others keep it busy is read within the
-    /// round over the busy ones (it does not wait until they run dry).
+    /// A slot that wakes the learner while two others keep it busy is read within
+    /// [`EVENTS_ROUNDS`] rounds over the busy ones (it does not wait until they run dry).
     #[test]
-    fn a_slot_that_wakes_the_learner_is_read_within_a_round() {
-        let (names, learner) = test_learner("event-fair", 3, 8);
+    fn a_slot_that_wakes_the_learner_is_read_while_others_keep_it_busy() {
+        use crate::learner_ports::EVENTS_ROUNDS;
+        const BUSY: u64 = 60;
+        let (names, learner) = test_learner_with("event-fair", 3, 8, BUSY as usize);
         let (done_tx, done) = std::sync::mpsc::channel();
         let (go_tx, go) = std::sync::mpsc::channel::<()>();
         let actors = std::thread::spawn(move || {
-            let mut ports: Vec<ActorPorts> =
+            let ports: Vec<ActorPorts> =
                 (0..3).map(|i| ActorPorts::open(&names, i, Duration::from_secs(5)).unwrap().0).collect();
+            let mut ports = ports;
             let mut send = move |i: u32, seq: u64| {
                 let header = BatchHeader { actor: i, incarnation: 1, seq, sent_total: 0, flags: 0 };
                 assert!(ports[i as usize].link.send(header).unwrap());
                 ports[i as usize].link.wake_learner().unwrap();
             };
             // Slots 0 and 2 fill their queues.
-            for seq in 0..4 {
+            for seq in 0..BUSY {
                 send(0, seq);
                 send(2, seq);
             }
@@ -401,14 +414,16 @@ mod tests {
         }
         go_tx.send(()).unwrap();
         done.recv().unwrap();
-        for _ in 0..3 {
+        // Rounds of 2 batches: slot 1 within EVENTS_ROUNDS of them (and one more).
+        let bound = 2 * (EVENTS_ROUNDS as usize + 1);
+        for _ in 0..bound {
             assert!(learner.receive(|slot, _| order.push(slot)).unwrap());
         }
         assert_eq!(order[..2], [0, 2]);
         assert!(order[2..].contains(&1), "slot 1 waited behind the busy slots: {order:?}");
         while learner.receive(|slot, _| order.push(slot)).unwrap() {}
         assert_eq!(order.iter().filter(|&&s| s == 1).count(), 1);
-        assert_eq!(order.len(), 9);
+        assert_eq!(order.len() as u64, 2 * BUSY + 1);
         go_tx.send(()).unwrap();
         actors.join().unwrap();
     }

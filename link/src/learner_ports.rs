@@ -32,8 +32,12 @@ impl Capacity {
     }
 }
 
+/// Rounds over the ready slots between reads of the notifications (a system call,
+/// about 5 µs here: reading them every round cost the learner 0.07 core at 2 actors).
+pub const EVENTS_ROUNDS: u32 = 16;
+
 /// Rounds over the ready slots between looks at every slot.
-pub const SWEEP_ROUNDS: u32 = 8;
+pub const SWEEP_ROUNDS: u32 = 64;
 
 // Every slot has its bit in `LearnerPorts::ready` (actor counts are checked against MAX_ACTORS).
 const _: () = assert!(crate::wire::MAX_ACTORS + 4 <= 128);
@@ -238,9 +242,10 @@ impl LearnerPorts {
     /// The slots known to have data are read in turn: those whose actor woke the
     /// learner (the notifier's event id is its slot) or that gave the last batches.
     /// A ready slot found empty is dropped from the set. After each round over the
-    /// ready slots the notifications are read (without blocking), so a slot that woke
-    /// the learner joins within a round, and every [`SWEEP_ROUNDS`] rounds every slot
-    /// is looked at; when no ready slot has a batch, every slot is polled in turn. So
+    /// ready slots: every [`EVENTS_ROUNDS`] rounds the notifications are read (without
+    /// blocking), so a slot that woke the learner joins within that many rounds, and
+    /// every [`SWEEP_ROUNDS`] rounds every slot is looked at; when no ready slot has a
+    /// batch, the notifications are read and then every slot is polled in turn. So
     /// a batch sent without a wake is never left behind, no sender starves the
     /// others, and idle or unused slots cost next to nothing while data flows.
     pub fn receive(&self, f: impl FnOnce(usize, &TransitionBatch)) -> Result<bool, TransportError> {
@@ -258,13 +263,16 @@ impl LearnerPorts {
         self.poll(true, &mut f)
     }
 
-    /// A round over the ready slots is over: the slots that woke the learner since
-    /// join them, and every [`SWEEP_ROUNDS`] rounds every slot that holds a batch.
+    /// A round over the ready slots is over: every [`EVENTS_ROUNDS`] rounds the slots
+    /// that woke the learner since join them, and every [`SWEEP_ROUNDS`] rounds every
+    /// slot that holds a batch.
     fn end_round(&self) -> Result<(), TransportError> {
         self.taken.set(0);
-        self.take_events()?;
         let rounds = self.rounds.get().wrapping_add(1);
         self.rounds.set(rounds);
+        if rounds.is_multiple_of(EVENTS_ROUNDS) {
+            self.take_events()?;
+        }
         if rounds.is_multiple_of(SWEEP_ROUNDS) {
             let mut ready = self.ready.get();
             for (i, sub) in self.transitions.iter().enumerate() {

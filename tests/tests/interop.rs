@@ -261,28 +261,34 @@ fn tensorboard_reads_the_runs_scalars_as_metrics_csv_has_them() {
     ] {
         assert!(scalars.contains_key(tag), "no {tag} in {tags:?}");
     }
-    // Per episode: step = its env_steps, values = metrics.csv's, in order, once each.
+    // Per episode: step = its env_steps, value = metrics.csv's return, in order, once each.
     let metrics = std::fs::read_to_string(Path::new(&t.out).join("metrics.csv")).unwrap();
     let rows: Vec<Vec<f64>> =
         metrics.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
-    let column = |value: &dyn Fn(&[f64]) -> f64| -> Vec<(u64, f64)> {
-        rows.iter().map(|r| (r[8] as u64, f64::from(value(r) as f32))).collect()
-    };
-    assert_eq!(scalars["episode/return"], column(&|r| r[3]));
-    assert_eq!(scalars["episode/length"], column(&|r| r[4]));
-    // Lag: updates − policy version.
-    assert_eq!(scalars["episode/policy_lag"], column(&|r| r[7] - r[6]));
-    let eps = &scalars["episode/epsilon"];
-    assert_eq!(eps.len(), rows.len());
-    for (e, r) in eps.iter().zip(&rows) {
-        assert!((e.1 - r[5]).abs() <= 6e-6, "ε {} vs metrics.csv {}", e.1, r[5]);
-    }
-    // The running mean is of the last 20 returns.
-    for (k, &(step, v)) in scalars["episode/mean_return_20"].iter().enumerate() {
-        let window = &rows[k.saturating_sub(19)..=k];
-        let mean = window.iter().map(|r| r[3]).sum::<f64>() / window.len() as f64;
-        assert_eq!(step, rows[k][8] as u64);
-        assert!((v - mean).abs() <= 1e-4 * mean.max(1.0), "episode {k}: {v} vs {mean}");
+    let returns: Vec<(u64, f64)> = rows.iter().map(|r| (r[8] as u64, f64::from(r[3] as f32))).collect();
+    assert_eq!(scalars["episode/return"], returns);
+    // The other episode scalars: at each point, means over the episodes since the
+    // previous point (env steps in (previous step, step]), and the mean return of the
+    // last 20 episodes so far.
+    let mut from = 0u64;
+    let lengths = &scalars["episode/length"];
+    assert!(!lengths.is_empty());
+    for (k, &(step, length)) in lengths.iter().enumerate() {
+        let stretch: Vec<&Vec<f64>> = rows.iter().filter(|r| (from + 1..=step).contains(&(r[8] as u64))).collect();
+        assert!(!stretch.is_empty(), "no episodes up to step {step}");
+        let mean = |f: &dyn Fn(&[f64]) -> f64| stretch.iter().map(|r| f(r)).sum::<f64>() / stretch.len() as f64;
+        let close = |a: f64, b: f64, tol: f64| (a - b).abs() <= tol * b.abs().max(1.0);
+        assert!(close(length, mean(&|r| r[4]), 1e-5), "length at {step}: {length} vs {}", mean(&|r| r[4]));
+        let eps = scalars["episode/epsilon"][k];
+        assert!(eps.0 == step && close(eps.1, mean(&|r| r[5]), 1e-4), "ε at {step}: {eps:?}");
+        let lag = scalars["episode/policy_lag"][k];
+        assert!(lag.0 == step && close(lag.1, mean(&|r| r[7] - r[6]), 1e-5), "lag at {step}: {lag:?}");
+        let done = rows.iter().filter(|r| r[8] as u64 <= step).count();
+        let last20 = &rows[done.saturating_sub(20)..done];
+        let m20 = last20.iter().map(|r| r[3]).sum::<f64>() / last20.len() as f64;
+        let got = scalars["episode/mean_return_20"][k];
+        assert!(got.0 == step && close(got.1, m20, 1e-5), "mean return (20) at {step}: {got:?} vs {m20}");
+        from = step;
     }
     let steps: Vec<u64> = scalars["episode/return"].iter().map(|p| p.0).collect();
     assert!(steps.windows(2).all(|w| w[0] < w[1]), "episode steps not increasing");

@@ -189,9 +189,10 @@ impl<E: Experience> Loop<'_, E> {
     }
 
     /// Every [`SCALARS_EVERY`] (and with `last`, at the end of the run), once the run
-    /// took in env steps since the last time:
-    /// rates over that stretch, replay fill, the updates' mean TD loss and |δ|, the
-    /// mean policy lag, and each actor's env steps/s, at the env step now.
+    /// took in env steps since the last time, at the env step now: over that stretch
+    /// the episodes' mean length, ε and policy lag and the mean return of the last 20,
+    /// the rates, replay fill, the updates' mean TD loss and |δ|, the mean policy lag
+    /// of every transition so far, and each actor's env steps/s.
     fn scalars(&mut self, last: bool) {
         let (at, steps_then, updates_then, _) = &self.scalars_at;
         let seconds = at.elapsed().as_secs_f64();
@@ -206,6 +207,12 @@ impl<E: Experience> Loop<'_, E> {
             ("rate/updates_per_s".into(), (self.learner.updates() - updates_then) as f64 / seconds),
             ("replay/fill".into(), len as f64 / capacity.max(1) as f64),
         ];
+        if let Some(e) = self.exp.episodes().take_stretch() {
+            values.push(("episode/mean_return_20".into(), e.mean_return_20));
+            values.push(("episode/length".into(), e.length));
+            values.push(("episode/epsilon".into(), e.epsilon));
+            values.push(("episode/policy_lag".into(), e.policy_lag));
+        }
         if let Some(t) = self.learner.take_tally() {
             values.push(("train/td_loss".into(), t.loss));
             values.push(("train/mean_abs_td".into(), t.abs_td));
