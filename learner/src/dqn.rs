@@ -476,7 +476,7 @@ impl DqnLearner {
     fn store_all(&mut self, emitted: &mut Vec<NStepTransition>) {
         if self.cfg.no_replay {
             for e in emitted.drain(..) {
-                self.store(&e);
+                self.store_without_replay(&e);
                 self.nstep.recycle(e);
             }
             return;
@@ -503,18 +503,16 @@ impl DqnLearner {
         }
     }
 
-    /// Stores one (n-step) transition and earns its credit.
-    fn store(&mut self, e: &NStepTransition) {
-        if self.cfg.no_replay && self.ready() {
+    /// Without replay: trains on the full store first if it is (each transition is
+    /// trained on once), then stores one (n-step) transition; no credit is earned.
+    fn store_without_replay(&mut self, e: &NStepTransition) {
+        if self.ready() {
             self.update();
         }
         let t =
             StackedRef { obs: &e.obs, next_obs: &e.next_obs, action: e.action, reward: e.reward, discount: e.discount };
         let priority = self.cfg.priority.actor_priorities().then_some(e.priority);
         self.replay.push(t, priority);
-        if self.ready() && !self.cfg.no_replay {
-            self.credit += self.cfg.updates_per_step;
-        }
     }
 
     /// Transitions the replay buffer holds, and its capacity.

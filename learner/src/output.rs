@@ -147,20 +147,19 @@ impl EvalLog {
         self.log.path()
     }
 
-    /// Logs one greedy evaluation; returns true if it is the first that solves.
+    /// Logs one greedy evaluation (`stats` of its returns); returns true if it is the
+    /// first that solves.
     pub fn record(
         &mut self,
         wall: f64,
         env_steps: u64,
         updates: u64,
         episodes: u64,
-        returns: &[f32],
+        stats: &EvalStats,
     ) -> io::Result<bool> {
-        let mean = returns.iter().map(|&r| f64::from(r)).sum::<f64>() / returns.len().max(1) as f64;
-        let (lo, hi) = returns.iter().fold((f32::MAX, f32::MIN), |(a, b), &r| (a.min(r), b.max(r)));
-        let var = returns.iter().map(|&r| (f64::from(r) - mean).powi(2)).sum::<f64>() / returns.len().max(1) as f64;
-        let std = format!("{:.2}", var.sqrt());
-        self.log.row(&[&format!("{wall:.3}"), &env_steps, &updates, &format!("{mean:.2}"), &lo, &hi, &std])?;
+        let EvalStats { mean, min, max, std } = *stats;
+        let (mean_s, std_s) = (format!("{mean:.2}"), format!("{std:.2}"));
+        self.log.row(&[&format!("{wall:.3}"), &env_steps, &updates, &mean_s, &min, &max, &std_s])?;
         self.log.flush()?;
         self.best = Some(self.best.map_or(mean, |b| b.max(mean)));
         self.last = Some(mean);
@@ -173,6 +172,30 @@ impl EvalLog {
             self.solved = Some((wall, env_steps, episodes));
         }
         Ok(first_solve)
+    }
+}
+
+/// What evals.csv records of one greedy evaluation's returns.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EvalStats {
+    /// Mean return.
+    pub mean: f64,
+    /// Lowest return.
+    pub min: f32,
+    /// Highest return.
+    pub max: f32,
+    /// Standard deviation of the returns (population).
+    pub std: f64,
+}
+
+impl EvalStats {
+    /// The stats of `returns`.
+    pub fn of(returns: &[f32]) -> Self {
+        let n = returns.len().max(1) as f64;
+        let mean = returns.iter().map(|&r| f64::from(r)).sum::<f64>() / n;
+        let (min, max) = returns.iter().fold((f32::MAX, f32::MIN), |(a, b), &r| (a.min(r), b.max(r)));
+        let var = returns.iter().map(|&r| (f64::from(r) - mean).powi(2)).sum::<f64>() / n;
+        Self { mean, min, max, std: var.sqrt() }
     }
 }
 

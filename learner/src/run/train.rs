@@ -12,7 +12,7 @@ use shared::sys::process_cpu_seconds;
 
 use crate::checkpoint::Periodic;
 use crate::dqn::DqnLearner;
-use crate::output::{write_json, EvalLog};
+use crate::output::{write_json, EvalLog, EvalStats};
 use crate::progress::{Progress, Status};
 
 use super::evaluator::Evaluator;
@@ -171,16 +171,19 @@ impl<E: Experience> Loop<'_, E> {
         }
         let Some(r) = self.evaluator.poll() else { return Ok(false) };
         let (updates, episodes) = (self.learner.updates(), self.learner.episodes());
-        let solved_now = match self.evals.record(wall, r.env_steps, updates, episodes, &r.returns) {
+        let stats = EvalStats::of(&r.returns);
+        let solved_now = match self.evals.record(wall, r.env_steps, updates, episodes, &stats) {
             Ok(solved) => solved,
             Err(source) => return Err(RunError::Io { path: self.evals.path().to_owned(), source }),
         };
         self.status.last_eval = self.evals.last;
-        let (lo, hi) = r.returns.iter().fold((f32::MAX, f32::MIN), |(a, b), &x| (a.min(x), b.max(x)));
-        let mean = self.evals.last.unwrap_or(f64::NAN);
         self.exp.episodes().scalars(
             r.env_steps,
-            &[("eval/mean_return", mean), ("eval/min_return", f64::from(lo)), ("eval/max_return", f64::from(hi))],
+            &[
+                ("eval/mean_return", stats.mean),
+                ("eval/min_return", f64::from(stats.min)),
+                ("eval/max_return", f64::from(stats.max)),
+            ],
         );
         if solved_now {
             self.solving_policy = Some(r.params);
