@@ -12,7 +12,10 @@
 //! Unlike Gymnasium, stepping a finished episode is an error ([`StepError`]) instead
 //! of a warning followed by undefined behaviour.
 
-use rand::Rng;
+use rand::{Rng, RngCore};
+
+pub use crate::env::{Step, StepError};
+use crate::env::{padded, Env, EnvId, EnvSpec, Obs, TimeLimit};
 
 /// Gravity, m/s².
 pub const GRAVITY: f64 = 9.8;
@@ -41,89 +44,67 @@ pub const STATE_DIM: usize = 4;
 /// Number of discrete actions: 0 pushes left, 1 pushes right.
 pub const NUM_ACTIONS: usize = 2;
 
-/// What [`CartPole::step`] refuses.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum StepError {
-    /// The episode already ended (terminated or truncated); call `reset` first.
-    #[error("step called on a finished episode (terminated or truncated); call reset first")]
-    EpisodeOver,
-    /// The action is neither 0 nor 1.
-    #[error("invalid action {0}: CartPole accepts 0 (push left) or 1 (push right)")]
-    InvalidAction(u32),
-}
-
-/// The outcome of one step.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Step {
-    /// Observation after the step (the `f64` state cast to `f32`).
-    pub obs: [f32; STATE_DIM],
-    /// Always 1.0, including on the terminating step.
-    pub reward: f32,
-    /// The pole fell or the cart left the track.
-    pub terminated: bool,
-    /// The 500-step limit was reached (can coincide with `terminated`).
-    pub truncated: bool,
-}
+/// CartPole-v1 in Gymnasium's registry.
+pub const SPEC: EnvSpec = EnvSpec {
+    id: EnvId::CartPole,
+    name: "CartPole-v1",
+    obs_dim: STATE_DIM,
+    state_dim: STATE_DIM,
+    state_names: &["x", "x_dot", "theta", "theta_dot"],
+    num_actions: NUM_ACTIONS,
+    time_limit: MAX_EPISODE_STEPS,
+    solved_return: 475.0,
+    return_range: (0.0, 500.0),
+};
 
 /// One CartPole-v1 environment with its time limit.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct CartPole {
     state: [f64; STATE_DIM],
-    elapsed: u32,
-    done: bool,
-}
-
-impl Default for CartPole {
-    fn default() -> Self {
-        Self::new()
-    }
+    limit: TimeLimit,
 }
 
 impl CartPole {
-    /// An environment in the all-zero state; call [`CartPole::reset`] before use.
+    /// An environment in the all-zero state; call [`Env::reset`] before use.
     pub fn new() -> Self {
-        Self { state: [0.0; STATE_DIM], elapsed: 0, done: false }
+        Self::default()
+    }
+}
+
+impl Env for CartPole {
+    fn spec(&self) -> &'static EnvSpec {
+        &SPEC
     }
 
     /// Starts an episode from a state drawn uniformly in `(-0.05, 0.05)`.
-    pub fn reset<R: Rng + ?Sized>(&mut self, rng: &mut R) -> [f32; STATE_DIM] {
-        let state = std::array::from_fn(|_| rng.random_range(-0.05..0.05));
-        self.set_state(state);
+    fn reset(&mut self, rng: &mut dyn RngCore) -> Obs {
+        let state: [f64; STATE_DIM] = std::array::from_fn(|_| rng.random_range(-0.05..0.05));
+        self.set_state(&state);
         self.obs()
     }
 
-    /// Places the environment in `state` with its step counter at 0 (a fresh episode).
-    pub fn set_state(&mut self, state: [f64; STATE_DIM]) {
-        self.state = state;
-        self.elapsed = 0;
-        self.done = false;
+    fn set_state(&mut self, state: &[f64]) {
+        self.state.copy_from_slice(state);
+        self.limit.restart();
     }
 
-    /// The full-precision internal state.
-    pub fn state(&self) -> [f64; STATE_DIM] {
-        self.state
+    fn state(&self) -> &[f64] {
+        &self.state
     }
 
-    /// The current observation.
-    pub fn obs(&self) -> [f32; STATE_DIM] {
-        self.state.map(|v| v as f32)
+    /// The state cast to `f32`.
+    fn obs(&self) -> Obs {
+        padded(&self.state.map(|v| v as f32))
     }
 
-    /// Steps taken in this episode.
-    pub fn elapsed_steps(&self) -> u32 {
-        self.elapsed
+    fn elapsed_steps(&self) -> u32 {
+        self.limit.elapsed()
     }
 
     /// Applies `action` (0 = left, 1 = right) for one 20 ms tick.
-    pub fn step(&mut self, action: u32) -> Result<Step, StepError> {
-        if self.done {
-            return Err(StepError::EpisodeOver);
-        }
-        let force = match action {
-            1 => FORCE_MAG,
-            0 => -FORCE_MAG,
-            other => return Err(StepError::InvalidAction(other)),
-        };
+    fn step(&mut self, action: u32) -> Result<Step, StepError> {
+        self.limit.check(&SPEC, action)?;
+        let force = if action == 1 { FORCE_MAG } else { -FORCE_MAG };
         let [x, x_dot, theta, theta_dot] = self.state;
         let costheta = theta.cos();
         let sintheta = theta.sin();
@@ -140,14 +121,12 @@ impl CartPole {
         let theta = theta + TAU * theta_dot;
         let theta_dot = theta_dot + TAU * thetaacc;
         self.state = [x, x_dot, theta, theta_dot];
-        self.elapsed += 1;
 
         // Written as Gymnasium writes it, comparison by comparison.
         #[allow(clippy::manual_range_contains)]
         let terminated =
             x < -X_THRESHOLD || x > X_THRESHOLD || theta < -THETA_THRESHOLD_RADIANS || theta > THETA_THRESHOLD_RADIANS;
-        let truncated = self.elapsed >= MAX_EPISODE_STEPS;
-        self.done = terminated || truncated;
+        let truncated = self.limit.count(&SPEC, terminated);
         Ok(Step { obs: self.obs(), reward: 1.0, terminated, truncated })
     }
 }
@@ -173,7 +152,7 @@ mod tests {
         // From the zero state, pushing right: sin = 0, cos = 1, temp = 10/1.1,
         // thetaacc = -temp / (0.5 * (4/3 - 0.1/1.1)), xacc = temp - 0.05 * thetaacc / 1.1.
         let mut env = CartPole::new();
-        env.set_state([0.0; 4]);
+        env.set_state(&[0.0; 4]);
         let s = env.step(1).unwrap();
         let temp = 10.0 / 1.1;
         let thetaacc = -temp / (0.5 * (4.0 / 3.0 - 0.1 / 1.1));
@@ -186,9 +165,9 @@ mod tests {
     fn termination_is_strict_and_rewarded() {
         let mut env = CartPole::new();
         // Exactly at the threshold after the step is not terminal: x stays 2.4 with zero velocity.
-        env.set_state([X_THRESHOLD, 0.0, 0.0, 0.0]);
+        env.set_state(&[X_THRESHOLD, 0.0, 0.0, 0.0]);
         assert!(!env.step(0).unwrap().terminated);
-        env.set_state([X_THRESHOLD, 1.0, 0.0, 0.0]);
+        env.set_state(&[X_THRESHOLD, 1.0, 0.0, 0.0]);
         let s = env.step(1).unwrap();
         assert!(s.terminated && !s.truncated);
         assert_eq!(s.reward, 1.0);
@@ -198,11 +177,11 @@ mod tests {
     #[test]
     fn truncates_at_500_and_rejects_further_steps() {
         let mut env = CartPole::new();
-        env.set_state([0.0; 4]);
+        env.set_state(&[0.0; 4]);
         // Keep the pole up with a simple controller until the limit.
         let mut last = None;
         for _ in 0..MAX_EPISODE_STEPS {
-            let [x, xd, th, thd] = env.state();
+            let &[x, xd, th, thd] = env.state() else { unreachable!() };
             let a = u32::from(th + 0.5 * thd + 0.05 * x + 0.1 * xd > 0.0);
             last = Some(env.step(a).unwrap());
         }
@@ -215,7 +194,7 @@ mod tests {
     #[test]
     fn invalid_action_is_an_error() {
         let mut env = CartPole::new();
-        env.set_state([0.0; 4]);
-        assert_eq!(env.step(2), Err(StepError::InvalidAction(2)));
+        env.set_state(&[0.0; 4]);
+        assert_eq!(env.step(2), Err(StepError::InvalidAction { action: 2, env: "CartPole-v1", actions: 2 }));
     }
 }

@@ -1,62 +1,72 @@
-//! The CartPole conformance reader behind the `cartpole-replay` binary: parses one
-//! input line (`{"state":[4 numbers],"actions":[0/1,...]}`) and replays the actions
-//! from that state. Input comes from outside (other implementations' fixtures), so
-//! [`parse_line`] refuses anything malformed with a message, and [`replay`] takes any
-//! state, non-finite ones included, without panicking (both are fuzzed with proptest).
+//! The conformance reader behind the `env-replay` and `cartpole-replay` binaries:
+//! parses one input line (`{"state":[numbers],"actions":[...]}` with the env's
+//! internal `f64` state) and replays the actions from that state. Input comes from
+//! outside (other implementations' fixtures), so [`parse_env_line`] refuses anything
+//! malformed with a message, and [`replay_env`] takes any state, non-finite ones
+//! included, without panicking or hanging (both are fuzzed with proptest).
 
 use serde::Serialize;
 use serde_json::Value;
 
-use crate::cartpole::CartPole;
+use crate::env::EnvId;
 
 /// One replayed trajectory: an entry per step taken.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Trajectory {
-    /// State after each step, in full `f64` precision.
-    pub states: Vec<[f64; 4]>,
+    /// Internal state after each step, in full `f64` precision.
+    pub states: Vec<Vec<f64>>,
     /// Reward of each step.
     pub rewards: Vec<f64>,
     /// Whether each step terminated the episode.
     pub terminated: Vec<bool>,
-    /// Whether each step truncated it (500 steps).
+    /// Whether each step truncated it (the time limit).
     pub truncated: Vec<bool>,
 }
 
-/// Parses one input line into the start state and the actions.
-pub fn parse_line(line: &str) -> Result<([f64; 4], Vec<u32>), String> {
+/// Parses one input line of `env` into the start state and the actions.
+pub fn parse_env_line(env: EnvId, line: &str) -> Result<(Vec<f64>, Vec<u32>), String> {
+    let spec = env.spec();
+    let (n, names) = (spec.state_dim, spec.state_names.join(", "));
     let v: Value = serde_json::from_str(line).map_err(|e| format!("invalid JSON: {e}"))?;
     let obj = v.as_object().ok_or("expected a JSON object with \"state\" and \"actions\"")?;
-    let state = obj.get("state").ok_or("missing field \"state\" (4 numbers)")?;
-    let state = state.as_array().ok_or("\"state\" must be an array of 4 numbers")?;
-    if state.len() != 4 {
-        return Err(format!("\"state\" has {} values, expected 4 (x, x_dot, theta, theta_dot)", state.len()));
+    let state = obj.get("state").ok_or(format!("missing field \"state\" ({n} numbers: {names})"))?;
+    let state = state.as_array().ok_or(format!("\"state\" must be an array of {n} numbers ({names})"))?;
+    if state.len() != n {
+        return Err(format!("\"state\" has {} values, expected {n} ({names}) for {}", state.len(), spec.name));
     }
-    let mut s = [0.0; 4];
-    for (i, (dst, src)) in s.iter_mut().zip(state).enumerate() {
-        *dst = src.as_f64().ok_or(format!("\"state\"[{i}] is {src}, expected a number"))?;
-    }
-    let actions = obj.get("actions").ok_or("missing field \"actions\" (array of 0/1)")?;
-    let actions = actions.as_array().ok_or("\"actions\" must be an array of 0/1")?;
+    let s = state
+        .iter()
+        .enumerate()
+        .map(|(i, v)| v.as_f64().ok_or(format!("\"state\"[{i}] is {v}, expected a number")))
+        .collect::<Result<Vec<_>, _>>()?;
+    let last = spec.num_actions - 1;
+    let choices = (0..last).map(|a| a.to_string()).collect::<Vec<_>>().join(", ") + &format!(" or {last}");
+    let actions = obj.get("actions").ok_or(format!("missing field \"actions\" (array of {choices})"))?;
+    let actions = actions.as_array().ok_or(format!("\"actions\" must be an array of {choices}"))?;
     let actions = actions
         .iter()
         .enumerate()
         .map(|(i, a)| match a.as_u64() {
-            Some(x @ (0 | 1)) => Ok(x as u32),
-            _ => Err(format!("\"actions\"[{i}] is {a}, expected 0 or 1")),
+            Some(x) if x <= last as u64 => Ok(x as u32),
+            _ => Err(format!("\"actions\"[{i}] is {a}, expected {choices} ({} has {} actions)", spec.name, last + 1)),
         })
         .collect::<Result<Vec<_>, _>>()?;
     Ok((s, actions))
 }
 
-/// Replays `actions` from `state` (step counter at 0), stopping at termination or truncation.
-pub fn replay(state: [f64; 4], actions: &[u32]) -> Trajectory {
-    let mut env = CartPole::new();
-    env.set_state(state);
+/// Replays `actions` from `state` (step counter at 0) in `env`, stopping at
+/// termination or truncation.
+///
+/// # Panics
+/// If `state` does not have the env's `state_dim` entries ([`parse_env_line`] checks it).
+pub fn replay_env(env: EnvId, state: &[f64], actions: &[u32]) -> Trajectory {
+    let mut e = env.make();
+    e.set_state(state);
     let mut t = Trajectory { states: vec![], rewards: vec![], terminated: vec![], truncated: vec![] };
     for &a in actions {
         // Actions were validated, and the loop stops at the episode's end, so step cannot fail.
-        let Ok(step) = env.step(a) else { break };
-        t.states.push(env.state());
+        let Ok(step) = e.step(a) else { break };
+        t.states.push(e.state().to_vec());
         t.rewards.push(f64::from(step.reward));
         t.terminated.push(step.terminated);
         t.truncated.push(step.truncated);
@@ -65,4 +75,33 @@ pub fn replay(state: [f64; 4], actions: &[u32]) -> Trajectory {
         }
     }
     t
+}
+
+/// [`parse_env_line`] for CartPole-v1 (the `cartpole-replay` command).
+pub fn parse_line(line: &str) -> Result<([f64; 4], Vec<u32>), String> {
+    let (s, actions) = parse_env_line(EnvId::CartPole, line)?;
+    Ok((std::array::from_fn(|i| s[i]), actions))
+}
+
+/// [`replay_env`] for CartPole-v1.
+pub fn replay(state: [f64; 4], actions: &[u32]) -> Trajectory {
+    replay_env(EnvId::CartPole, &state, actions)
+}
+
+/// The conformance command: reads lines of `env` from `input`, writes one trajectory
+/// line per input line to `out`. A bad line stops it with a message naming the line.
+pub fn run(env: EnvId, input: impl std::io::BufRead, out: impl std::io::Write) -> Result<(), String> {
+    let mut out = std::io::BufWriter::new(out);
+    let write_err = |e: std::io::Error| format!("cannot write output: {e}");
+    for (n, line) in input.lines().enumerate() {
+        let line = line.map_err(|e| format!("line {}: cannot read input: {e}", n + 1))?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let (state, actions) = parse_env_line(env, &line).map_err(|e| format!("line {}: {e}", n + 1))?;
+        let traj = replay_env(env, &state, &actions);
+        serde_json::to_writer(&mut out, &traj).map_err(|e| format!("cannot write output: {e}"))?;
+        std::io::Write::write_all(&mut out, b"\n").map_err(write_err)?;
+    }
+    std::io::Write::flush(&mut out).map_err(write_err)
 }

@@ -3,7 +3,10 @@
 //! What every role uses: the maths and the environment, nothing about transport (that
 //! is the `link` crate's):
 //!
-//! - [`cartpole`]: [`cartpole::CartPole`], a faithful port of Gymnasium's CartPole-v1.
+//! - [`env`]: the [`env::Env`] interface every role steps through and the registry of
+//!   environments ([`env::EnvId`]): [`cartpole::CartPole`], [`acrobot::Acrobot`] and
+//!   [`mountain_car::MountainCar`], faithful ports of Gymnasium's CartPole-v1, Acrobot-v1
+//!   and MountainCar-v0.
 //! - [`frames`]: [`frames::FrameStack`], the last `k` states as one observation.
 //! - [`memory`]: what a configuration needs in memory, checked before allocating.
 //! - [`mlp`]: [`mlp::Mlp`], a ReLU MLP on nalgebra whose parameters are one flat `f32`
@@ -16,19 +19,22 @@
 //! - [`config`]: [`config::TrainConfig`], the typed run configuration, one struct per
 //!   concern (network, exploration, dqn, run), each in its own file.
 //! - [`files`]: whole-file writes a crash cannot leave half done.
-//! - [`conformance`]: the reader and replayer of CartPole conformance fixtures.
+//! - [`conformance`]: the reader and replayer of conformance fixtures, for every env.
 //!
-//! Data flow: an actor steps a `CartPole`, stacks frames, picks actions with its copy
+//! Data flow: an actor steps an `Env`, stacks frames, picks actions with its copy
 //! of the `Mlp` and emits `Transition`s; the learner rebuilds the stacks, trains its
 //! `Mlp` with an `Optimizer`, and hands the flat parameter buffer back to actors.
 #![deny(missing_docs)]
 
+pub mod acrobot;
 pub mod cartpole;
 pub mod config;
 pub mod conformance;
+pub mod env;
 pub mod files;
 pub mod frames;
 pub mod memory;
+pub mod mountain_car;
 pub mod mlp;
 pub mod optim;
 pub mod schedule;

@@ -3,7 +3,8 @@
 //! (NaN and infinities included) without panicking.
 
 use proptest::prelude::*;
-use shared::conformance::{parse_line, replay};
+use shared::conformance::{parse_env_line, parse_line, replay, replay_env};
+use shared::env::EnvId;
 
 /// JSON-ish lines: fragments of the real format glued at random, so the parser sees
 /// near misses (wrong lengths, wrong types, numbers out of range) and not only noise.
@@ -57,5 +58,35 @@ proptest! {
         prop_assert_eq!(t.states.len(), t.rewards.len());
         let ends = t.terminated.iter().zip(&t.truncated).filter(|(a, b)| **a || **b).count();
         prop_assert!(ends <= 1);
+    }
+
+    /// Acrobot and MountainCar take any state too: non-finite or huge angles neither
+    /// panic nor hang the angle wrap (Gymnasium's loop would never end on them).
+    #[test]
+    fn any_state_of_any_env_replays_without_panicking(
+        env in prop_oneof![Just(EnvId::Acrobot), Just(EnvId::MountainCar)],
+        state in prop::array::uniform4(prop_oneof![any::<f64>(), Just(f64::NAN), Just(f64::INFINITY), -30.0..30.0f64]),
+        actions in prop::collection::vec(0u32..3, 0..600),
+    ) {
+        let state = &state[..env.spec().state_dim];
+        let t = replay_env(env, state, &actions);
+        prop_assert!(t.states.len() <= actions.len().min(env.spec().time_limit as usize));
+        prop_assert!(t.states.iter().all(|s| s.len() == state.len()));
+        let ends = t.terminated.iter().zip(&t.truncated).filter(|(a, b)| **a || **b).count();
+        prop_assert!(ends <= 1);
+    }
+
+    #[test]
+    fn near_miss_json_of_any_env_is_parsed_or_refused(line in jsonish()) {
+        for env in EnvId::ALL {
+            match parse_env_line(env, &line) {
+                Ok((state, actions)) => {
+                    prop_assert_eq!(state.len(), env.spec().state_dim);
+                    prop_assert!(actions.iter().all(|&a| (a as usize) < env.spec().num_actions));
+                    replay_env(env, &state, &actions);
+                }
+                Err(e) => prop_assert!(!e.is_empty()),
+            }
+        }
     }
 }

@@ -1,4 +1,4 @@
-//! Conformance driver: replays action sequences from given states.
+//! Conformance driver for CartPole-v1: `env-replay --env cartpole` under its first name.
 //!
 //! ```text
 //! cargo run --release -p shared --bin cartpole-replay < in.jsonl > out.jsonl
@@ -11,29 +11,12 @@
 //! "terminated":[...],"truncated":[...]}`, one entry per step taken, states in full
 //! `f64` precision. A bad line stops the run with a message naming the line, exit 2.
 
-use std::io::{BufRead, BufWriter, Write};
 use std::process::ExitCode;
 
-use shared::conformance::{parse_line, replay};
-
-fn run() -> Result<(), String> {
-    let stdin = std::io::stdin();
-    let mut out = BufWriter::new(std::io::stdout().lock());
-    for (n, line) in stdin.lock().lines().enumerate() {
-        let line = line.map_err(|e| format!("line {}: cannot read input: {e}", n + 1))?;
-        if line.trim().is_empty() {
-            continue;
-        }
-        let (state, actions) = parse_line(&line).map_err(|e| format!("line {}: {e}", n + 1))?;
-        let traj = replay(state, &actions);
-        serde_json::to_writer(&mut out, &traj).map_err(|e| format!("cannot write output: {e}"))?;
-        out.write_all(b"\n").map_err(|e| format!("cannot write output: {e}"))?;
-    }
-    out.flush().map_err(|e| format!("cannot write output: {e}"))
-}
+use shared::env::EnvId;
 
 fn main() -> ExitCode {
-    match run() {
+    match shared::conformance::run(EnvId::CartPole, std::io::stdin().lock(), std::io::stdout().lock()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("cartpole-replay: {e}");

@@ -1,0 +1,148 @@
+//! MountainCar-v0, a line-by-line port of Gymnasium's `MountainCarEnv` (1.4.0) plus
+//! its `TimeLimit(200)` wrapper.
+//!
+//! A car in a valley, too weak to drive up the right hill directly: the actions
+//! accelerate left (0), not at all (1) or right (2). The episode terminates when the
+//! car reaches position 0.5 with a velocity ≥ 0.
+//!
+//! What is kept exactly: the constants; the velocity update summed as Gymnasium sums
+//! it, `v + ((a − 1)·force + cos(3p)·(−gravity))`; the clip of the velocity to ±0.07
+//! and of the position to `[−1.2, 0.6]`; the left-wall rule (at −1.2 a negative
+//! velocity becomes 0); the goal test; reward −1 on every step. The reset position is
+//! uniform in `(−0.6, −0.4)` with velocity 0.
+
+use rand::{Rng, RngCore};
+
+use crate::env::{padded, Env, EnvId, EnvSpec, Obs, Step, StepError, TimeLimit};
+
+/// Leftmost position.
+pub const MIN_POSITION: f64 = -1.2;
+/// Rightmost position.
+pub const MAX_POSITION: f64 = 0.6;
+/// Bound of the velocity.
+pub const MAX_SPEED: f64 = 0.07;
+/// Position of the goal.
+pub const GOAL_POSITION: f64 = 0.5;
+/// Least velocity at the goal.
+pub const GOAL_VELOCITY: f64 = 0.0;
+/// Acceleration of the engine.
+pub const FORCE: f64 = 0.001;
+/// Gravity's coefficient.
+pub const GRAVITY: f64 = 0.0025;
+/// MountainCar-v0's `max_episode_steps`.
+pub const MAX_EPISODE_STEPS: u32 = 200;
+
+/// MountainCar-v0 in Gymnasium's registry.
+pub const SPEC: EnvSpec = EnvSpec {
+    id: EnvId::MountainCar,
+    name: "MountainCar-v0",
+    obs_dim: 2,
+    state_dim: 2,
+    state_names: &["position", "velocity"],
+    num_actions: 3,
+    time_limit: MAX_EPISODE_STEPS,
+    solved_return: -110.0,
+    return_range: (-200.0, 0.0),
+};
+
+/// One MountainCar-v0 environment with its time limit.
+#[derive(Debug, Clone, Default)]
+pub struct MountainCar {
+    /// Position, velocity.
+    state: [f64; 2],
+    limit: TimeLimit,
+}
+
+impl MountainCar {
+    /// An environment in the all-zero state; call [`Env::reset`] before use.
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+impl Env for MountainCar {
+    fn spec(&self) -> &'static EnvSpec {
+        &SPEC
+    }
+
+    /// Position uniform in `(−0.6, −0.4)`, velocity 0.
+    fn reset(&mut self, rng: &mut dyn RngCore) -> Obs {
+        self.set_state(&[rng.random_range(-0.6..-0.4), 0.0]);
+        self.obs()
+    }
+
+    fn set_state(&mut self, state: &[f64]) {
+        self.state.copy_from_slice(state);
+        self.limit.restart();
+    }
+
+    fn state(&self) -> &[f64] {
+        &self.state
+    }
+
+    fn obs(&self) -> Obs {
+        padded(&self.state.map(|v| v as f32))
+    }
+
+    fn elapsed_steps(&self) -> u32 {
+        self.limit.elapsed()
+    }
+
+    /// Accelerates left (0), not at all (1) or right (2) for one step.
+    fn step(&mut self, action: u32) -> Result<Step, StepError> {
+        self.limit.check(&SPEC, action)?;
+        let [mut position, mut velocity] = self.state;
+        velocity += (f64::from(action) - 1.0) * FORCE + (3.0 * position).cos() * -GRAVITY;
+        velocity = velocity.clamp(-MAX_SPEED, MAX_SPEED);
+        position += velocity;
+        position = position.clamp(MIN_POSITION, MAX_POSITION);
+        if position == MIN_POSITION && velocity < 0.0 {
+            velocity = 0.0;
+        }
+        let terminated = position >= GOAL_POSITION && velocity >= GOAL_VELOCITY;
+        self.state = [position, velocity];
+        let truncated = self.limit.count(&SPEC, terminated);
+        Ok(Step { obs: self.obs(), reward: -1.0, terminated, truncated })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reset_is_in_the_valley_at_rest() {
+        let mut env = MountainCar::new();
+        let obs = env.reset_with_seed(9);
+        assert!((-0.6..-0.4).contains(&env.state()[0]) && env.state()[1] == 0.0);
+        assert_eq!(obs[..2], [env.state()[0] as f32, 0.0]);
+    }
+
+    #[test]
+    fn the_left_wall_stops_the_car() {
+        let mut env = MountainCar::new();
+        env.set_state(&[MIN_POSITION + 0.01, -0.05]);
+        let s = env.step(0).unwrap();
+        assert_eq!(env.state(), [MIN_POSITION, 0.0]);
+        assert_eq!((s.reward, s.terminated), (-1.0, false));
+    }
+
+    #[test]
+    fn the_goal_needs_a_velocity_of_at_least_zero() {
+        let mut env = MountainCar::new();
+        env.set_state(&[0.49, 0.02]);
+        assert!(env.step(2).unwrap().terminated);
+        env.set_state(&[0.5, -0.0001]);
+        assert!(!env.step(0).unwrap().terminated);
+    }
+
+    #[test]
+    fn truncates_at_200() {
+        let mut env = MountainCar::new();
+        env.set_state(&[-0.5, 0.0]);
+        let steps: Vec<_> = (0..MAX_EPISODE_STEPS).map(|_| env.step(1).unwrap()).collect();
+        assert!(steps[..199].iter().all(|s| !s.truncated && !s.terminated));
+        assert!(steps[199].truncated);
+        assert_eq!(env.step(1), Err(StepError::EpisodeOver));
+    }
+}
