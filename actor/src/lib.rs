@@ -1,6 +1,6 @@
 //! # actor
 //!
-//! The acting half of DQN: [`Actor`] owns one CartPole environment, its frame
+//! The acting half of DQN: [`Actor`] owns its environments (any [`Env`]), their frame
 //! stack, the policy's weights and an ε schedule, and turns each call to
 //! [`Actor::step`] into one [`Transition`]. It knows nothing of transport: whoever
 //! drives it (the learner's inline loop, or the actor process) decides where
@@ -22,7 +22,7 @@ pub mod remote;
 
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
-use shared::cartpole::{CartPole, StepError};
+use shared::env::{Env, EnvId, Obs, Step, StepError};
 use shared::frames::FrameStack;
 use shared::mlp::{Layout, Mlp, MlpError, MlpView, Workspace};
 use shared::schedule::EpsilonSchedule;
@@ -144,7 +144,7 @@ pub const MAX_ENVS: usize = 256;
 /// stream, ε schedule and counters.
 #[derive(Debug)]
 struct EnvStream {
-    env: CartPole,
+    env: Box<dyn Env>,
     frames: FrameStack,
     rng: StdRng,
     /// Seed of this stream's RNG.
@@ -154,15 +154,15 @@ struct EnvStream {
     episode: u64,
     step_in_episode: u32,
     ret: f32,
-    state: [f32; 4],
+    state: Obs,
 }
 
 impl EnvStream {
-    fn new(stream_seed: u64, frames: usize, schedule: EpsilonSchedule) -> Self {
+    fn new(env: EnvId, stream_seed: u64, frames: usize, schedule: EpsilonSchedule) -> Self {
         let mut rng = StdRng::seed_from_u64(stream_seed);
-        let mut env = CartPole::new();
+        let mut env = env.make();
         let state = env.reset(&mut rng);
-        let mut stack = FrameStack::new(frames);
+        let mut stack = FrameStack::new(frames, env.spec().obs_dim);
         stack.reset(&state);
         Self {
             env,
@@ -190,7 +190,7 @@ impl EnvStream {
     }
 }
 
-/// An ε-greedy CartPole actor: one policy over `M` environments stepped in lockstep
+/// An ε-greedy actor: one policy over `M` environments stepped in lockstep
 /// (`--envs M`), their observations forwarded as one batch. Each environment is a
 /// stream of its own on the wire (`Transition::env`), with its own RNG stream
 /// ([`Stream::ActorEnv`](shared::seeds::Stream::ActorEnv)) and ε schedule; with one
@@ -212,7 +212,7 @@ pub struct Actor {
     actions: Vec<u32>,
     q_sa: Vec<f32>,
     bootstrap: Vec<f32>,
-    outs: Vec<shared::cartpole::Step>,
+    outs: Vec<Step>,
     lockstep: Vec<(Transition, Option<EpisodeEnd>)>,
 }
 
@@ -224,23 +224,41 @@ struct Pick {
 }
 
 impl Actor {
-    /// An actor with one environment and its own RNG stream (`seed`, `index`), acting
-    /// with `policy` (version 0) until new weights arrive. Starts its first episode at once.
-    pub fn new(index: u32, seed: u64, frames: usize, policy: Mlp, schedule: EpsilonSchedule) -> Self {
-        Self::with_envs(index, seed, frames, policy, vec![schedule])
+    /// An actor with one environment of `env` and its own RNG stream (`seed`,
+    /// `index`), acting with `policy` (version 0) until new weights arrive. Starts its
+    /// first episode at once.
+    pub fn new(index: u32, seed: u64, env: EnvId, frames: usize, policy: Mlp, schedule: EpsilonSchedule) -> Self {
+        Self::with_envs(index, seed, env, frames, policy, vec![schedule])
     }
 
     /// An actor with one environment per schedule in `schedules` (1 to [`MAX_ENVS`];
     /// env `e` follows `schedules[e]`), stepped in lockstep.
     ///
     /// # Panics
-    /// If `schedules` is empty or longer than [`MAX_ENVS`].
-    pub fn with_envs(index: u32, seed: u64, frames: usize, policy: Mlp, schedules: Vec<EpsilonSchedule>) -> Self {
+    /// If `schedules` is empty or longer than [`MAX_ENVS`], or if `policy` does not
+    /// fit `env` (input `obs_dim · frames`, one output per action).
+    pub fn with_envs(
+        index: u32,
+        seed: u64,
+        env: EnvId,
+        frames: usize,
+        policy: Mlp,
+        schedules: Vec<EpsilonSchedule>,
+    ) -> Self {
         assert!((1..=MAX_ENVS).contains(&schedules.len()), "an actor steps 1 to {MAX_ENVS} environments");
+        let spec = env.spec();
+        assert!(
+            policy.layout().input() == spec.obs_dim * frames && policy.layout().output() == spec.num_actions,
+            "policy {} does not fit {} with {frames} frames",
+            policy.layout(),
+            spec.name
+        );
         let streams = schedules
             .into_iter()
             .enumerate()
-            .map(|(e, schedule)| EnvStream::new(seed_for(seed, Stream::ActorEnv(index, e as u8)), frames, schedule))
+            .map(|(e, schedule)| {
+                EnvStream::new(env, seed_for(seed, Stream::ActorEnv(index, e as u8)), frames, schedule)
+            })
             .collect();
         let (layout, params) = policy.into_parts();
         Self {
@@ -408,7 +426,7 @@ impl Actor {
         for s in &mut self.streams {
             let epsilon = s.schedule.value(s.steps);
             let explore = s.rng.random::<f64>() < epsilon;
-            let random = explore.then(|| s.rng.random_range(0..2u32));
+            let random = explore.then(|| s.rng.random_range(0..na as u32));
             self.picks.push(Pick { epsilon, random });
         }
         self.actions.clear();
@@ -445,9 +463,10 @@ impl Actor {
         let (d, na) = (self.layout.input(), self.layout.output());
         self.next_obs.clear();
         for (s, o) in self.streams.iter().zip(&self.outs).filter(|(_, o)| !o.terminated) {
-            // The next stack: this one shifted by a frame, the new state last.
-            self.next_obs.extend_from_slice(&s.frames.as_slice()[4..]);
-            self.next_obs.extend_from_slice(&o.obs);
+            // The next stack: this one shifted by a frame, the new observation last.
+            let obs_dim = s.env.spec().obs_dim;
+            self.next_obs.extend_from_slice(&s.frames.as_slice()[obs_dim..]);
+            self.next_obs.extend_from_slice(&o.obs[..obs_dim]);
         }
         let k = self.next_obs.len() / d.max(1);
         if k == 0 {
@@ -537,17 +556,17 @@ impl Evaluation {
     }
 }
 
-/// Runs `episodes` greedy (ε = 0) episodes with `policy`, from resets drawn with `seed`.
-pub fn evaluate(policy: &Mlp, frames: usize, episodes: u32, seed: u64) -> Evaluation {
-    evaluate_view(policy.view(), frames, episodes, seed)
+/// Runs `episodes` greedy (ε = 0) episodes of `env` with `policy`, from resets drawn with `seed`.
+pub fn evaluate(policy: &Mlp, env: EnvId, frames: usize, episodes: u32, seed: u64) -> Evaluation {
+    evaluate_view(policy.view(), env, frames, episodes, seed)
 }
 
 /// [`evaluate`] on weights held elsewhere.
-pub fn evaluate_view(policy: MlpView<'_>, frames: usize, episodes: u32, seed: u64) -> Evaluation {
+pub fn evaluate_view(policy: MlpView<'_>, env: EnvId, frames: usize, episodes: u32, seed: u64) -> Evaluation {
     let mut rng = StdRng::seed_from_u64(seed);
     let mut ws = Workspace::default();
-    let mut env = CartPole::new();
-    let mut stack = FrameStack::new(frames);
+    let mut env = env.make();
+    let mut stack = FrameStack::new(frames, env.spec().obs_dim);
     let mut returns = Vec::with_capacity(episodes as usize);
     for _ in 0..episodes {
         stack.reset(&env.reset(&mut rng));
@@ -575,7 +594,7 @@ mod tests {
     fn actor(frames: usize, eps: f64) -> Actor {
         let layout = Layout::new(4 * frames, &[8], 2).unwrap();
         let net = Mlp::new(layout, &mut StdRng::seed_from_u64(0));
-        Actor::new(0, 7, frames, net, EpsilonSchedule::Constant { epsilon: eps })
+        Actor::new(0, 7, EnvId::CartPole, frames, net, EpsilonSchedule::Constant { epsilon: eps })
     }
 
     #[test]
@@ -616,8 +635,8 @@ mod tests {
     #[test]
     fn evaluation_is_greedy_and_seeded() {
         let a = actor(1, 0.0);
-        let e1 = evaluate_view(a.policy(), 1, 5, 3);
-        let e2 = evaluate_view(a.policy(), 1, 5, 3);
+        let e1 = evaluate_view(a.policy(), EnvId::CartPole, 1, 5, 3);
+        let e2 = evaluate_view(a.policy(), EnvId::CartPole, 1, 5, 3);
         assert_eq!(e1, e2);
         assert!(e1.returns.iter().all(|&r| (1.0..=500.0).contains(&r)));
     }
@@ -671,8 +690,8 @@ mod tests {
     fn envs_in_lockstep_are_streams_of_their_own() {
         let net = || Mlp::new(Layout::new(8, &[8], 2).unwrap(), &mut StdRng::seed_from_u64(0));
         let schedule = EpsilonSchedule::Constant { epsilon: 0.3 };
-        let mut one = Actor::new(2, 7, 2, net(), schedule);
-        let mut four = Actor::with_envs(2, 7, 2, net(), vec![schedule; 4]);
+        let mut one = Actor::new(2, 7, EnvId::CartPole, 2, net(), schedule);
+        let mut four = Actor::with_envs(2, 7, EnvId::CartPole, 2, net(), vec![schedule; 4]);
         assert_eq!(four.envs(), 4);
         let mut out = Vec::new();
         let mut prev: [Option<Transition>; 4] = [None; 4];
@@ -708,7 +727,7 @@ mod tests {
     fn td_error_by_hand(net: &Mlp, obs: &[f32], t: &Transition, gamma: f32) -> f32 {
         let q = |x: &[f32]| net.forward(x, 1, &mut Workspace::default()).to_vec();
         let mut next = obs[4..].to_vec();
-        next.extend_from_slice(&t.next_state);
+        next.extend_from_slice(&t.next_state[..4]);
         let bootstrap =
             if t.terminated == 1 { 0.0 } else { gamma * q(&next).into_iter().fold(f32::NEG_INFINITY, f32::max) };
         (t.reward + bootstrap - q(obs)[usize::from(t.action)]).abs()
@@ -721,8 +740,8 @@ mod tests {
     fn priorities_of_lockstep_envs_are_their_own_td_errors() {
         let net = Mlp::new(Layout::new(8, &[8], 2).unwrap().with_dueling(true).unwrap(), &mut StdRng::seed_from_u64(3));
         let schedule = EpsilonSchedule::Constant { epsilon: 0.5 };
-        let mut with = Actor::with_envs(0, 1, 2, net.clone(), vec![schedule; 3]);
-        let mut without = Actor::with_envs(0, 1, 2, net.clone(), vec![schedule; 3]);
+        let mut with = Actor::with_envs(0, 1, EnvId::CartPole, 2, net.clone(), vec![schedule; 3]);
+        let mut without = Actor::with_envs(0, 1, EnvId::CartPole, 2, net.clone(), vec![schedule; 3]);
         with.set_priorities(Some(0.9));
         let (mut a, mut b) = (Vec::new(), Vec::new());
         let mut terminal = 0;
@@ -761,5 +780,46 @@ mod tests {
             assert!((t.priority - expected).abs() < 1e-5, "{} vs {expected}", t.priority);
         }
         assert!(terminal > 0, "the check covered terminations");
+    }
+
+    /// Acrobot and MountainCar through the same actor: transitions chain, observations
+    /// are the env's size padded with zeros, explored actions cover all three, rewards
+    /// and episode lengths are the env's.
+    #[test]
+    fn other_envs_act_through_the_same_actor() {
+        for env in [EnvId::Acrobot, EnvId::MountainCar] {
+            let spec = env.spec();
+            let net = Mlp::new(Layout::new(2 * spec.obs_dim, &[8], 3).unwrap(), &mut StdRng::seed_from_u64(1));
+            let mut a = Actor::new(0, 7, env, 2, net, EpsilonSchedule::Constant { epsilon: 1.0 });
+            assert_eq!(a.observation().len(), 2 * spec.obs_dim);
+            let mut prev: Option<Transition> = None;
+            let (mut seen, mut ends) = ([false; 3], 0);
+            for _ in 0..3 * spec.time_limit {
+                let (t, end) = a.step().unwrap();
+                seen[usize::from(t.action)] = true;
+                assert!(t.state[spec.obs_dim..].iter().chain(&t.next_state[spec.obs_dim..]).all(|&v| v == 0.0));
+                assert!(t.reward == -1.0 || (env == EnvId::Acrobot && t.terminated == 1 && t.reward == 0.0));
+                if let Some(p) = prev.filter(|p| !p.is_last()) {
+                    assert_eq!(t.state, p.next_state);
+                }
+                if let Some(e) = end {
+                    assert!(e.length <= spec.time_limit);
+                    assert_eq!(e.length == spec.time_limit, t.truncated == 1);
+                    ends += 1;
+                }
+                prev = Some(t);
+            }
+            assert_eq!(seen, [true; 3], "{env}");
+            assert!(ends >= 1, "{env}");
+            let ev = evaluate_view(a.policy(), env, 2, 2, 3);
+            assert!(ev.returns.iter().all(|&r| r <= 0.0 && r >= -(spec.time_limit as f32)), "{env}: {:?}", ev.returns);
+        }
+    }
+
+    #[test]
+    #[should_panic(expected = "does not fit Acrobot-v1")]
+    fn a_policy_of_another_env_is_refused() {
+        let net = Mlp::new(Layout::new(4, &[8], 2).unwrap(), &mut StdRng::seed_from_u64(1));
+        Actor::new(0, 7, EnvId::Acrobot, 1, net, EpsilonSchedule::Constant { epsilon: 0.1 });
     }
 }

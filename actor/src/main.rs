@@ -1,4 +1,4 @@
-//! `actor`: one ε-greedy CartPole actor process.
+//! `actor`: one ε-greedy actor process.
 //!
 //! ```text
 //! actor --run-id ID --index I        # act for the learner of run ID (config comes from it)
@@ -18,10 +18,11 @@ use link::TransportError;
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use shared::config::{positive_seconds, ConfigError, ExplorationConfig, NetworkConfig};
+use shared::env::EnvId;
 use shared::mlp::{Layout, Mlp};
 use shared::sys::process_cpu_seconds;
 
-/// One ε-greedy CartPole actor.
+/// One ε-greedy actor: steps its environments for a learner (or alone, to measure).
 #[derive(Debug, Parser)]
 #[command(version, about)]
 struct Cli {
@@ -41,6 +42,10 @@ struct Cli {
     /// run to return (e.g. `learner train --resume DIR`) and go on with it, instead of exiting.
     #[arg(long, value_name = "S")]
     wait_for_learner: Option<f64>,
+    /// Expected environment; the actor refuses a learner that runs another. Local
+    /// mode: the environment to step [default: cartpole].
+    #[arg(long, value_enum, value_name = "ENV")]
+    env: Option<EnvId>,
     /// Expected stacked frames; the actor refuses a learner that runs another value.
     #[arg(long, value_name = "K")]
     frames: Option<usize>,
@@ -103,13 +108,11 @@ fn run() -> Result<ExitCode> {
     if cli.frames == Some(0) {
         return usage_error("invalid value 0 for --frames: K >= 1 stacked states");
     }
-    let expected_layout = match &cli.hidden {
-        Some(h) => match Layout::new(4 * cli.frames.unwrap_or(1), h, 2) {
-            Ok(l) => Some(l),
-            Err(_) => return usage_error("invalid value for --hidden: a comma-separated list of positive widths"),
-        },
-        None => None,
-    };
+    if let Some(h) = &cli.hidden {
+        if Layout::new(1, h, 1).is_err() {
+            return usage_error("invalid value for --hidden: a comma-separated list of positive widths");
+        }
+    }
     if cli.local {
         return local(&cli);
     }
@@ -119,8 +122,7 @@ fn run() -> Result<ExitCode> {
     };
     let run_id = cli.run_id.clone().unwrap_or_default();
     // A layout is only checked when both --frames and --hidden were given (the input width needs frames).
-    let expect =
-        Expect { frames: cli.frames, layout: expected_layout.filter(|_| cli.frames.is_some()), envs: cli.envs };
+    let expect = Expect { env: cli.env, frames: cli.frames, hidden: cli.hidden.clone(), envs: cli.envs };
     match run_remote(&run_id, cli.index, &expect, &opts) {
         Ok(report) => {
             println!("{}", serde_json::to_string(&report).context("report")?);
@@ -148,7 +150,8 @@ fn local(cli: &Cli) -> Result<ExitCode> {
         frames: cli.frames.unwrap_or(1),
         dueling: true,
     };
-    let (layout, schedule) = match network.layout().and_then(|l| cli.exploration.schedule().map(|s| (l, s))) {
+    let env = cli.env.unwrap_or_default();
+    let (layout, schedule) = match network.layout(env.spec()).and_then(|l| cli.exploration.schedule().map(|s| (l, s))) {
         Ok(v) => v,
         Err(e) => return usage_error(e),
     };
@@ -169,7 +172,7 @@ fn local(cli: &Cli) -> Result<ExitCode> {
     };
     let policy = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(cli.seed));
     let envs = cli.envs.unwrap_or(1);
-    let mut actor = Actor::with_envs(cli.index, cli.seed, network.frames, policy, vec![schedule; envs]);
+    let mut actor = Actor::with_envs(cli.index, cli.seed, env, network.frames, policy, vec![schedule; envs]);
     let start = Instant::now();
     let (mut steps, mut episodes) = (0u64, 0u64);
     let mut out = Vec::with_capacity(envs);
@@ -194,6 +197,7 @@ fn local(cli: &Cli) -> Result<ExitCode> {
     let secs = start.elapsed().as_secs_f64();
     let report = serde_json::json!({
         "mode": "local",
+        "env": env.spec().name,
         "index": cli.index,
         "layout": layout.to_string(),
         "envs": envs,

@@ -15,6 +15,7 @@ use link::wire::{WireConfig, BATCH_FINAL, MAX_SEND_BATCH};
 use link::{ActorLink, ActorPorts, BatchHeader, Names, TransportError, WeightPorts};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
+use shared::env::EnvId;
 use shared::frames::StackRecord;
 use shared::mlp::{Layout, Mlp};
 use shared::sys::{monotonic_ns, process_cpu_seconds, run_queue_wait_seconds, Latencies, LatencySummary};
@@ -49,7 +50,7 @@ pub enum ActorError {
     LearnerReplaced,
     /// The environment refused a step (a bug if it happens).
     #[error("environment: {0}")]
-    Env(#[from] shared::cartpole::StepError),
+    Env(#[from] shared::env::StepError),
     /// The stack record could not be written.
     #[error("cannot write the stack record {path}: {source}", path = .0.display(), source = .1)]
     Record(std::path::PathBuf, std::io::Error),
@@ -58,10 +59,13 @@ pub enum ActorError {
 /// What the actor may be told on its command line, checked against the learner.
 #[derive(Debug, Clone, Default)]
 pub struct Expect {
+    /// The environment this actor expects (`--env`).
+    pub env: Option<EnvId>,
     /// Frames this actor expects.
     pub frames: Option<usize>,
-    /// Layout this actor expects.
-    pub layout: Option<Layout>,
+    /// Hidden widths this actor expects: with `frames`, the layout it expects on the
+    /// learner's env.
+    pub hidden: Option<Vec<usize>>,
     /// Environments per actor this actor expects (`--envs`).
     pub envs: Option<usize>,
 }
@@ -125,10 +129,18 @@ pub struct ActorReport {
     pub weight_latency: LatencySummary,
 }
 
-fn check(cfg: &WireConfig, expect: &Expect) -> Result<Layout, ActorError> {
+fn check(cfg: &WireConfig, expect: &Expect) -> Result<(Layout, EnvId), ActorError> {
     let layout = cfg.layout().ok_or_else(|| ActorError::Malformed(format!("layout sizes {:?}", cfg.sizes)))?;
     if layout.fingerprint() != cfg.fingerprint {
         return Err(ActorError::Malformed("layout fingerprint does not match its sizes".into()));
+    }
+    let env = cfg.env().ok_or_else(|| ActorError::Malformed(format!("env code {}, expected 0 to 2", cfg.env)))?;
+    if let Some(ours) = expect.env.filter(|&e| e != env) {
+        return Err(ActorError::Mismatch { what: "env", ours: ours.to_string(), theirs: env.to_string() });
+    }
+    let spec = env.spec();
+    if layout.input() != spec.obs_dim * cfg.frames as usize || layout.output() != spec.num_actions {
+        return Err(ActorError::Malformed(format!("layout {layout} does not fit {env} with {} frames", cfg.frames)));
     }
     if cfg.send_batch == 0 || cfg.send_batch as usize > MAX_SEND_BATCH {
         return Err(ActorError::Malformed(format!("send batch {}", cfg.send_batch)));
@@ -148,13 +160,15 @@ fn check(cfg: &WireConfig, expect: &Expect) -> Result<Layout, ActorError> {
     if let Some(m) = expect.envs.filter(|&m| m != envs) {
         return Err(ActorError::Mismatch { what: "envs per actor", ours: m.to_string(), theirs: envs.to_string() });
     }
-    if let Some(l) = &expect.layout {
+    if let (Some(hidden), Some(frames)) = (&expect.hidden, expect.frames) {
+        let l = Layout::new(spec.obs_dim * frames, hidden, spec.num_actions)
+            .map_err(|e| ActorError::Malformed(format!("expected layout: {e}")))?;
         // The sizes: an actor's flags do not say which head the learner chose.
         if l.sizes() != layout.sizes() {
             return Err(ActorError::Mismatch { what: "layout", ours: l.to_string(), theirs: layout.to_string() });
         }
     }
-    Ok(layout)
+    Ok((layout, env))
 }
 
 /// The shared-memory [`TransitionSink`]: writes transitions straight into the loaned
@@ -331,7 +345,7 @@ fn session(
     let run_id = names.run_id();
     let (ports, cfg) = ActorPorts::open(names, index, connect_timeout)?;
     let ActorPorts { mut link, weights: mut weight_ports } = ports;
-    let layout = check(&cfg, expect)?;
+    let (layout, env) = check(&cfg, expect)?;
     if let Some(old) = state.actor.as_ref().map(Actor::layout) {
         if *old != layout {
             let (ours, theirs) = (old.to_string(), layout.to_string());
@@ -341,7 +355,7 @@ fn session(
     let schedules = env_schedules(&cfg, index, opts, state.actor.as_ref())?;
     let actor = state.actor.get_or_insert_with(|| {
         let policy = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(0));
-        Actor::with_envs(index, cfg.seed, cfg.frames as usize, policy, schedules)
+        Actor::with_envs(index, cfg.seed, env, cfg.frames as usize, policy, schedules)
     });
     actor.set_priorities((cfg.actor_priorities == 1).then_some(cfg.gamma as f32));
     let fingerprint = layout.fingerprint();

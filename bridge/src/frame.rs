@@ -349,6 +349,8 @@ mod tests {
             gamma: 0.99,
             envs: 3,
             link_window: 0,
+            env: 0,
+            _reserved: 0,
         };
         round_trip(Message::Welcome(Welcome { first_index: 2, run_id: "run-1".into(), config }));
         let mut b =
@@ -363,7 +365,10 @@ mod tests {
     #[test]
     fn a_batch_crosses_as_its_used_bytes_only() {
         let b = TransitionBatch { count: 1, incarnation: 1, ..Default::default() };
-        assert_eq!(encode(1, &Message::Batch(Box::new(b))).len(), HEADER_BYTES + 40 + 72);
+        assert_eq!(
+            encode(1, &Message::Batch(Box::new(b))).len(),
+            HEADER_BYTES + 40 + std::mem::size_of::<Transition>()
+        );
     }
 
     #[test]

@@ -480,7 +480,9 @@ impl Server {
             }
         };
         // The learner's checks, with its envs per actor.
-        let rules = Rules::CARTPOLE.with_envs(self.view.config().envs.max(1) as usize);
+        let config = self.view.config();
+        let env = config.env().unwrap_or_default().spec();
+        let rules = Rules::of(env).with_envs(config.envs.max(1) as usize);
         let fault = check(&b, rules);
         let forwarded = forward(slot, r, &b, fault.as_ref())?;
         if let Some((_, why)) = fault {

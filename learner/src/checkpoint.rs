@@ -14,6 +14,7 @@ use shared::mlp::{Layout, Mlp};
 use crate::dqn::LearnerState;
 use crate::output::atomic_write;
 pub use crate::run::summary::RunProgress;
+use shared::env::EnvId;
 
 const MAGIC: &[u8; 8] = b"ZCDQNCKP";
 /// Format version written by this build (3: the network's head, and a replay buffer
@@ -42,6 +43,23 @@ pub struct Checkpoint {
     pub progress: RunProgress,
     /// The run's config.json, verbatim.
     pub config_json: String,
+    /// The env the policy acts in: the config's `train.env` (CartPole for the runs
+    /// from before there were other envs). Not stored twice: filled in from
+    /// `config_json` when the checkpoint is made or read.
+    #[serde(skip)]
+    pub env: EnvId,
+}
+
+/// The env of a run's config.json (`train.env`; none: CartPole, the only env of the
+/// runs from before there were others).
+pub fn env_of_config(config_json: &str) -> Result<EnvId, String> {
+    let config: serde_json::Value =
+        serde_json::from_str(config_json).map_err(|e| format!("config is not JSON ({e})"))?;
+    match &config["train"]["env"] {
+        serde_json::Value::Null => Ok(EnvId::CartPole),
+        v => serde_json::from_value(v.clone())
+            .map_err(|_| format!("config names env {v}, expected one of cartpole, acrobot, mountaincar")),
+    }
 }
 
 /// What a checkpoint records besides the learner.
@@ -97,6 +115,7 @@ impl Checkpoint {
     pub fn of(learner: &crate::dqn::DqnLearner, policy: &[f32], frames: usize, replay: bool, meta: Meta) -> Self {
         let layout = learner.online().layout();
         Self {
+            env: env_of_config(&meta.config_json).unwrap_or_default(),
             sizes: layout.sizes().to_vec(),
             fingerprint: layout.fingerprint(),
             dueling: layout.is_dueling(),
@@ -151,7 +170,7 @@ impl Checkpoint {
         }
         // The payload's own length bounds every allocation, so a damaged length prefix
         // inside it is an error, not an attempt to allocate terabytes.
-        let ck: Checkpoint = bincode::DefaultOptions::new()
+        let mut ck: Checkpoint = bincode::DefaultOptions::new()
             .with_fixint_encoding()
             .allow_trailing_bytes()
             .with_limit(payload.len() as u64)
@@ -172,8 +191,26 @@ impl Checkpoint {
         if let Some(r) = &l.replay {
             r.check(layout.input()).map_err(corrupt)?;
         }
-        if ck.frames == 0 || ck.frames * 4 != layout.input() {
-            return Err(corrupt(format!("{} frames do not match the input width of {layout}", ck.frames)));
+        // The config.json of a test's hand-made checkpoint may be `{}`: CartPole.
+        ck.env = if ck.config_json.trim() == "{}" {
+            EnvId::CartPole
+        } else {
+            env_of_config(&ck.config_json).map_err(corrupt)?
+        };
+        let spec = ck.env.spec();
+        if ck.frames == 0 || ck.frames * spec.obs_dim != layout.input() {
+            return Err(corrupt(format!(
+                "{} frames of {}'s {} observations do not match the input width of {layout}",
+                ck.frames, spec.name, spec.obs_dim
+            )));
+        }
+        if layout.output() != spec.num_actions {
+            return Err(corrupt(format!(
+                "{layout} has {} outputs, {} has {} actions",
+                layout.output(),
+                spec.name,
+                spec.num_actions
+            )));
         }
         if ck.progress.actor_steps.len() > link::wire::MAX_ACTORS {
             return Err(corrupt(format!(
@@ -193,6 +230,25 @@ impl Checkpoint {
     /// The delivered policy network.
     pub fn policy_net(&self) -> Result<Mlp, shared::mlp::MlpError> {
         Mlp::from_params(self.layout()?, self.policy.clone())
+    }
+
+    /// The checkpoint's env, checked against the one a command was asked for (`--env`):
+    /// a policy of one env cannot act in another.
+    pub fn env_for(&self, asked: Option<EnvId>, path: &Path) -> Result<EnvId, String> {
+        match asked {
+            Some(e) if e != self.env => Err(format!(
+                "invalid value '{}' for --env: checkpoint {} holds a policy for {} ({} observations, {} actions), \
+                 not for {} (expected --env {} or no --env)",
+                e.flag(),
+                path.display(),
+                self.env,
+                self.env.spec().obs_dim,
+                self.env.spec().num_actions,
+                e,
+                self.env.flag()
+            )),
+            _ => Ok(self.env),
+        }
     }
 }
 

@@ -229,7 +229,7 @@ impl DqnLearner {
             target: online.clone(),
             opt: Optimizer::new(cfg.optimizer_spec(), n),
             replay,
-            ingest: Ingest::new(frames),
+            ingest: Ingest::new(frames, obs_dim / frames.max(1)),
             nstep: Streams::new(cfg.n_step, cfg.gamma),
             beta_budget: 100_000,
             rng: ChaCha12Rng::seed_from_u64(seed),
@@ -267,7 +267,7 @@ impl DqnLearner {
     /// Takes transitions of actors that step `envs` environments each: frame stacks
     /// and n-step windows are kept per (actor, env) stream.
     pub fn with_envs_per_actor(mut self, envs: usize) -> Self {
-        self.ingest = std::mem::replace(&mut self.ingest, Ingest::new(1)).with_envs(envs);
+        self.ingest = std::mem::replace(&mut self.ingest, Ingest::new(1, 1)).with_envs(envs);
         self
     }
 
@@ -688,8 +688,8 @@ mod tests {
         let x = step as f32 * 0.01;
         Transition {
             step,
-            state: [x, 0.0, 0.0, 0.0],
-            next_state: [x + 0.01, 0.0, 0.0, 0.0],
+            state: shared::env::padded(&[x, 0.0, 0.0, 0.0]),
+            next_state: shared::env::padded(&[x + 0.01, 0.0, 0.0, 0.0]),
             reward: 1.0,
             action: (step % 2) as u8,
             terminated: u8::from(last),

@@ -23,6 +23,8 @@ struct ActorStack {
 #[derive(Debug)]
 pub struct Ingest {
     frames: usize,
+    /// Floats of one observation.
+    obs_dim: usize,
     /// Environments per actor.
     envs: usize,
     /// Indexed by stream (`Transition::stream`).
@@ -31,9 +33,9 @@ pub struct Ingest {
 }
 
 impl Ingest {
-    /// Stacks of `frames` states.
-    pub fn new(frames: usize) -> Self {
-        Self { frames, envs: 1, actors: Vec::new(), skipped: 0 }
+    /// Stacks of `frames` observations of `obs_dim` floats.
+    pub fn new(frames: usize, obs_dim: usize) -> Self {
+        Self { frames, obs_dim, envs: 1, actors: Vec::new(), skipped: 0 }
     }
 
     /// Stacks per stream of a run whose actors step `envs` environments each (a
@@ -52,12 +54,12 @@ impl Ingest {
         self.skipped
     }
 
-    /// Writes the stacked `obs` and `next_obs` of `t` (each `4·frames` floats);
+    /// Writes the stacked `obs` and `next_obs` of `t` (each `obs_dim·frames` floats);
     /// returns false if `t` cannot be stacked (gap) and was skipped.
     /// An actor index of [`MAX_ACTORS`] or more, or an env beyond the run's, is never given a stack (callers check
     /// indices against the run's slots first; this keeps a bad one from allocating).
     pub fn stack(&mut self, t: &Transition, obs: &mut [f32], next_obs: &mut [f32]) -> bool {
-        let frames = self.frames;
+        let (frames, obs_dim) = (self.frames, self.obs_dim);
         let i = t.stream(self.envs);
         if t.actor as usize >= MAX_ACTORS || usize::from(t.env) >= self.envs {
             self.skipped += 1;
@@ -65,7 +67,7 @@ impl Ingest {
         }
         if i >= self.actors.len() {
             self.actors.resize_with(i + 1, || ActorStack {
-                stack: FrameStack::new(frames),
+                stack: FrameStack::new(frames, obs_dim),
                 next_step: 0,
                 episode: 0,
                 valid: false,
@@ -96,12 +98,19 @@ mod tests {
     use super::*;
 
     fn t(actor: u32, episode: u64, step: u32, x: f32) -> Transition {
-        Transition { actor, episode, step, state: [x; 4], next_state: [x + 1.0; 4], ..Default::default() }
+        Transition {
+            actor,
+            episode,
+            step,
+            state: shared::env::padded(&[x; 4]),
+            next_state: shared::env::padded(&[x + 1.0; 4]),
+            ..Default::default()
+        }
     }
 
     #[test]
     fn rebuilds_stacks_per_actor() {
-        let mut ing = Ingest::new(2);
+        let mut ing = Ingest::new(2, 4);
         let (mut o, mut n) = ([0.0; 8], [0.0; 8]);
         assert!(ing.stack(&t(0, 0, 0, 1.0), &mut o, &mut n));
         assert_eq!((o, n), ([1.0; 8], [1., 1., 1., 1., 2., 2., 2., 2.]));
@@ -116,7 +125,7 @@ mod tests {
     /// skipped, never stacked.
     #[test]
     fn rebuilds_stacks_per_env_stream() {
-        let mut ing = Ingest::new(2).with_envs(2);
+        let mut ing = Ingest::new(2, 4).with_envs(2);
         let (mut o, mut n) = ([0.0; 8], [0.0; 8]);
         let env = |e: u8, mut x: Transition| {
             x.env = e;
@@ -134,7 +143,7 @@ mod tests {
 
     #[test]
     fn gap_skips_until_next_episode() {
-        let mut ing = Ingest::new(3);
+        let mut ing = Ingest::new(3, 4);
         let (mut o, mut n) = ([0.0; 12], [0.0; 12]);
         assert!(ing.stack(&t(0, 0, 0, 1.0), &mut o, &mut n));
         assert!(!ing.stack(&t(0, 0, 2, 3.0), &mut o, &mut n));
@@ -146,7 +155,7 @@ mod tests {
 
     #[test]
     fn single_frame_never_skips() {
-        let mut ing = Ingest::new(1);
+        let mut ing = Ingest::new(1, 4);
         let (mut o, mut n) = ([0.0; 4], [0.0; 4]);
         assert!(ing.stack(&t(0, 0, 5, 3.0), &mut o, &mut n));
         assert_eq!((o, n), ([3.0; 4], [4.0; 4]));

@@ -23,6 +23,7 @@ use learner::checkpoint::Checkpoint;
 use learner::run::{default_out_dir, run_id, run_inline, run_learner};
 use link::DistributedConfig;
 use shared::config::{Threads, TrainConfig};
+use shared::env::EnvId;
 
 /// DQN and Double DQN on CartPole-v1: the learner process.
 #[derive(Debug, Parser)]
@@ -68,6 +69,9 @@ struct ExportArgs {
     /// A checkpoint.bin written by `learner train`.
     #[arg(long, value_name = "FILE")]
     checkpoint: PathBuf,
+    /// The env the policy must be for (refused if the checkpoint's is another) [default: the checkpoint's].
+    #[arg(long, value_enum)]
+    env: Option<EnvId>,
     /// The file to write (atomically).
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
@@ -81,6 +85,9 @@ struct RecordArgs {
     /// A checkpoint.bin written by `learner train`.
     #[arg(long, value_name = "FILE")]
     checkpoint: PathBuf,
+    /// The env to play in (refused if the checkpoint's is another) [default: the checkpoint's].
+    #[arg(long, value_enum)]
+    env: Option<EnvId>,
     /// The GIF to write.
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
@@ -97,6 +104,9 @@ struct EvalArgs {
     /// A checkpoint.bin written by `learner train`.
     #[arg(long, value_name = "FILE")]
     checkpoint: PathBuf,
+    /// The env to evaluate in (refused if the checkpoint's is another) [default: the checkpoint's].
+    #[arg(long, value_enum)]
+    env: Option<EnvId>,
     /// Greedy episodes.
     #[arg(long, default_value_t = 20)]
     episodes: u32,
@@ -165,11 +175,11 @@ fn train(mut args: Box<TrainArgs>, sub: &clap::ArgMatches) -> Result<ExitCode> {
     if let Err(e) = args.distributed.validate() {
         return usage_error(e);
     }
+    let params = args.config.layout().map_or(0, |l| l.num_params());
     let threads = &mut args.config.dqn.learner_threads;
     if threads.count().is_none() {
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         let actors = if args.inline { 0 } else { args.distributed.actors as usize };
-        let params = args.config.network.layout().map_or(0, |l| l.num_params());
         let n = threads.resolve(cores, actors, args.config.dqn.batch.saturating_mul(params));
         eprintln!(
             "learner: --learner-threads auto: {n} (of {cores} cores, {actors} actor(s) here, {params} parameters)"
@@ -227,11 +237,16 @@ fn eval(args: &EvalArgs) -> Result<ExitCode> {
         return usage_error("invalid value 0 for --episodes: N >= 1");
     }
     let ck = Checkpoint::load(&args.checkpoint)?;
+    let env = match ck.env_for(args.env, &args.checkpoint) {
+        Ok(env) => env,
+        Err(e) => return usage_error(e),
+    };
     let net = ck.policy_net().with_context(|| format!("checkpoint {}", args.checkpoint.display()))?;
-    let ev = actor::evaluate(&net, ck.frames, args.episodes, args.seed);
+    let ev = actor::evaluate(&net, env, ck.frames, args.episodes, args.seed);
     println!(
-        "{{\"checkpoint\":{:?},\"episodes\":{},\"mean_return\":{:.2},\"updates\":{}}}",
+        "{{\"checkpoint\":{:?},\"env\":\"{}\",\"episodes\":{},\"mean_return\":{:.2},\"updates\":{}}}",
         args.checkpoint.display().to_string(),
+        env.spec().name,
         args.episodes,
         ev.mean(),
         ck.learner.updates
@@ -246,8 +261,12 @@ fn record(args: &RecordArgs) -> Result<ExitCode> {
         return usage_error("invalid value 0 for --every: N >= 1");
     }
     let ck = Checkpoint::load(&args.checkpoint)?;
+    let env = match ck.env_for(args.env, &args.checkpoint) {
+        Ok(env) => env,
+        Err(e) => return usage_error(e),
+    };
     let net = ck.policy_net().with_context(|| format!("checkpoint {}", args.checkpoint.display()))?;
-    let rec = report::record::play(&net, ck.frames, args.seed);
+    let rec = report::record::play(&net, env, ck.frames, args.seed);
     report::record::write_gif(&rec, &args.out, args.every)?;
     println!(
         "{{\"out\":{:?},\"steps\":{},\"return\":{}}}",
@@ -293,6 +312,9 @@ fn top(args: &TopArgs) -> Result<ExitCode> {
 fn export(args: &ExportArgs) -> Result<ExitCode> {
     use learner::export::{export, format_of, Format};
     let ck = Checkpoint::load(&args.checkpoint)?;
+    if let Err(e) = ck.env_for(args.env, &args.checkpoint) {
+        return usage_error(e);
+    }
     let format = args.format.unwrap_or_else(|| format_of(&args.out));
     let bytes = export(&ck, format, &args.out).with_context(|| format!("checkpoint {}", args.checkpoint.display()))?;
     let name = match format {

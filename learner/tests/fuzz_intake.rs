@@ -20,6 +20,7 @@ use link::wire::{Plain, TransitionBatch, BATCH_FINAL, MAX_SEND_BATCH};
 use proptest::prelude::*;
 use rand::{rngs::StdRng, SeedableRng};
 use shared::config::DqnConfig;
+use shared::env::padded;
 use shared::mlp::{Layout, Mlp};
 use shared::transition::Transition;
 
@@ -113,8 +114,8 @@ fn honest(
             actor,
             episode: e,
             step: s,
-            state: [x; 4],
-            next_state: [x + 0.001; 4],
+            state: padded(&[x; 4]),
+            next_state: padded(&[x + 0.001; 4]),
             reward: 1.0,
             epsilon: 0.1,
             action: (s % 2) as u8,

@@ -37,6 +37,8 @@ fn learner_thread(names: Names, stop: Arc<AtomicBool>, ready: mpsc::Sender<()>) 
             gamma: 0.99,
             envs: 1,
             link_window: 0,
+            env: 0,
+            _reserved: 0,
         };
         learner.publish_config(&cfg).expect("config");
         learner.publish_control(&Control::default()).expect("control");

@@ -24,6 +24,8 @@ use shared::transition::Transition;
 /// What the environment allows, which the checks hold transitions to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Rules {
+    /// Floats of an observation: the rest of [`shared::env::Obs`] must be 0.
+    pub obs_dim: usize,
     /// Discrete actions: valid actions are `0..actions`.
     pub actions: usize,
     /// Steps after which an episode is truncated.
@@ -33,9 +35,13 @@ pub struct Rules {
 }
 
 impl Rules {
-    /// CartPole-v1's: 2 actions, 500 steps.
-    pub const CARTPOLE: Rules =
-        Rules { actions: shared::cartpole::NUM_ACTIONS, time_limit: shared::cartpole::MAX_EPISODE_STEPS, envs: 1 };
+    /// CartPole-v1's: 4 observations, 2 actions, 500 steps.
+    pub const CARTPOLE: Rules = Rules::of(&shared::cartpole::SPEC);
+
+    /// `env`'s, for actors of one environment each.
+    pub const fn of(env: &shared::env::EnvSpec) -> Self {
+        Rules { obs_dim: env.obs_dim, actions: env.num_actions, time_limit: env.time_limit, envs: 1 }
+    }
 
     /// These rules for actors of `envs` environments each.
     pub const fn with_envs(self, envs: usize) -> Self {
@@ -125,6 +131,16 @@ pub enum Malformed {
     NonFinite {
         /// `state`, `next_state`, `reward`, `priority` or `epsilon`.
         field: &'static str,
+    },
+    /// An observation with values past the env's observation size (another env's, or garbage).
+    #[error("{field}[{index}] is not 0, expected an observation of {obs_dim} floats padded with zeros")]
+    Padding {
+        /// `state` or `next_state`.
+        field: &'static str,
+        /// The first nonzero entry past the observation.
+        index: usize,
+        /// The env's observation size.
+        obs_dim: usize,
     },
     /// A negative replay priority.
     #[error("priority {0}, expected a finite number >= 0")]
@@ -229,6 +245,11 @@ pub fn check_transition(t: &Transition, actor: u32, rules: Rules) -> Result<(), 
     if !t.next_state.iter().all(|v| v.is_finite()) {
         return Err(Malformed::NonFinite { field: "next_state" });
     }
+    for (field, obs) in [("state", &t.state), ("next_state", &t.next_state)] {
+        if let Some(i) = obs.iter().skip(rules.obs_dim).position(|&v| v != 0.0) {
+            return Err(Malformed::Padding { field, index: rules.obs_dim + i, obs_dim: rules.obs_dim });
+        }
+    }
     if !t.reward.is_finite() {
         return Err(Malformed::NonFinite { field: "reward" });
     }
@@ -264,7 +285,7 @@ struct Last {
     episode: u64,
     step: u32,
     ended: bool,
-    next_state: [f32; shared::cartpole::STATE_DIM],
+    next_state: shared::env::Obs,
 }
 
 /// One actor process's transition stream: whether each transition follows the last
@@ -337,6 +358,7 @@ impl Stream {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use shared::env::padded;
 
     fn t(episode: u64, step: u32, last: bool) -> Transition {
         let x = step as f32 * 0.01;
@@ -344,8 +366,8 @@ mod tests {
             episode,
             step,
             actor: 3,
-            state: [x; 4],
-            next_state: [x + 0.01; 4],
+            state: padded(&[x; 4]),
+            next_state: padded(&[x + 0.01; 4]),
             reward: 1.0,
             epsilon: 0.1,
             action: 1,
@@ -391,6 +413,23 @@ mod tests {
         assert!(matches!(check_batch(&batch(1), 3, 3), Err(Malformed::Slot { .. })));
     }
 
+    /// Acrobot's rules: six observation floats and three actions pass, a seventh float
+    /// and a fourth action do not; CartPole's refuse a six-float observation.
+    #[test]
+    fn rules_follow_the_env() {
+        let acro = Rules::of(&shared::acrobot::SPEC);
+        assert_eq!((acro.obs_dim, acro.actions, acro.time_limit), (6, 3, 500));
+        let six = Transition { state: padded(&[0.5; 6]), next_state: padded(&[0.5; 6]), action: 2, ..t(0, 5, false) };
+        assert_eq!(check_transition(&six, 3, acro), Ok(()));
+        let cartpole = check_transition(&Transition { action: 1, ..six }, 3, Rules::CARTPOLE);
+        assert!(matches!(cartpole, Err(Malformed::Padding { index: 4, .. })), "{cartpole:?}");
+        let seven = Transition { state: padded(&[0.5; 7]), ..six };
+        assert!(matches!(check_transition(&seven, 3, acro), Err(Malformed::Padding { index: 6, .. })));
+        assert!(matches!(check_transition(&Transition { action: 3, ..six }, 3, acro), Err(Malformed::Action { .. })));
+        let car = Rules::of(&shared::mountain_car::SPEC);
+        assert_eq!((car.obs_dim, car.actions, car.time_limit), (2, 3, 200));
+    }
+
     #[test]
     fn transitions_are_checked_field_by_field() {
         let r = Rules::CARTPOLE;
@@ -398,9 +437,14 @@ mod tests {
         let cases: Vec<(Transition, &str)> = vec![
             (Transition { actor: 2, ..t(0, 5, false) }, "actor 2"),
             (Transition { action: 7, ..t(0, 5, false) }, "action 7, expected 0..2"),
-            (Transition { state: [0.0, f32::NAN, 0.0, 0.0], ..t(0, 5, false) }, "non-finite state"),
-            (Transition { next_state: [f32::INFINITY; 4], ..t(0, 5, false) }, "non-finite next_state"),
+            (Transition { state: padded(&[0.0, f32::NAN, 0.0, 0.0]), ..t(0, 5, false) }, "non-finite state"),
+            (Transition { next_state: padded(&[f32::INFINITY; 4]), ..t(0, 5, false) }, "non-finite next_state"),
             (Transition { reward: f32::NEG_INFINITY, ..t(0, 5, false) }, "non-finite reward"),
+            (
+                Transition { state: padded(&[0.0, 0.0, 0.0, 0.0, 0.5]), ..t(0, 5, false) },
+                "state[4] is not 0, expected an observation of 4 floats padded with zeros",
+            ),
+            (Transition { next_state: padded(&[1.0; 8]), ..t(0, 5, false) }, "next_state[4] is not 0"),
             (Transition { priority: -1.0, ..t(0, 5, false) }, "priority -1, expected a finite number >= 0"),
             (Transition { priority: f32::NAN, ..t(0, 5, false) }, "non-finite priority"),
             (Transition { epsilon: 1.5, ..t(0, 5, false) }, "epsilon 1.5"),
@@ -433,7 +477,7 @@ mod tests {
         assert!(other.admit(&t(1, 2, false)).is_err());
         // A state that is not where the last step ended.
         let mut jump = s;
-        let moved = Transition { state: [9.0; 4], ..t(0, 2, false) };
+        let moved = Transition { state: padded(&[9.0; 4]), ..t(0, 2, false) };
         assert_eq!(jump.admit(&moved), Err(Malformed::StateJump { episode: 0, step: 2 }));
         s.admit(&t(0, 2, true)).unwrap();
         // After an episode's last step: the next episode's step 0 only.
@@ -453,7 +497,7 @@ mod tests {
         assert!(s.admit(&t(4, 1, false)).is_err());
         assert!(s.admit(&t(3, 9, false)).is_err());
         // A later step of the same episode, with any state, is taken...
-        s.admit(&Transition { state: [5.0; 4], ..t(4, 7, false) }).unwrap();
+        s.admit(&Transition { state: padded(&[5.0; 4]), ..t(4, 7, false) }).unwrap();
         // ...and from there exact continuity is required again.
         assert!(s.admit(&t(4, 9, false)).is_err());
         s.admit(&t(5, 0, false)).unwrap();

@@ -22,7 +22,9 @@ use shared::transition::Transition;
 /// computes priorities, and γ.
 /// 4: transitions carry their env (`Transition::env`, a stream is (actor, env)); the
 /// config carries the envs per actor.
-pub const PROTOCOL_VERSION: u32 = 4;
+/// 5: observations are [`shared::env::Obs`] (8 floats, padded); the config names the
+/// run's environment (`WireConfig::env`).
+pub const PROTOCOL_VERSION: u32 = 5;
 /// Most transitions in one batch sample (`--send-batch` is at most this).
 pub const MAX_SEND_BATCH: usize = 64;
 /// Most layer sizes (input, hidden…, output) a config can describe.
@@ -150,9 +152,18 @@ pub struct WireConfig {
     /// when a bridge on its host re-grants credit (`--link-window`; 0: the actor-host
     /// bridge passes the learner's credit on unchanged).
     pub link_window: u32,
+    /// The run's environment: [`shared::env::EnvId::code`].
+    pub env: u32,
+    /// Always 0.
+    pub _reserved: u32,
 }
 
 impl WireConfig {
+    /// The run's environment, or `None` if the code is not one this build knows.
+    pub fn env(&self) -> Option<shared::env::EnvId> {
+        shared::env::EnvId::from_code(self.env)
+    }
+
     /// The layout, or `None` if the sizes are malformed.
     pub fn layout(&self) -> Option<Layout> {
         let n = self.num_sizes as usize;
@@ -233,9 +244,9 @@ impl Default for Control {
     }
 }
 
-const _: () = assert!(std::mem::size_of::<TransitionBatch>() == 40 + 72 * MAX_SEND_BATCH);
+const _: () = assert!(std::mem::size_of::<TransitionBatch>() == 40 + 104 * MAX_SEND_BATCH);
 const _: () = assert!(std::mem::size_of::<WeightsHeader>() == 40);
-const _: () = assert!(std::mem::size_of::<WireConfig>() == 160);
+const _: () = assert!(std::mem::size_of::<WireConfig>() == 168);
 const _: () = assert!(std::mem::size_of::<Control>() == 32 + 3 * 8 * MAX_ACTORS);
 
 /// A wire type whose bytes can be sent as they are to another process of the same
@@ -335,6 +346,8 @@ mod tests {
             window: 64,
             envs: 1,
             link_window: 0,
+            env: 0,
+            _reserved: 0,
         };
         assert_eq!(cfg.layout(), Some(layout.clone()));
         assert_eq!(cfg.schedule_for(0), Some(EpsilonSchedule::Constant { epsilon: 0.4 }));
@@ -362,7 +375,7 @@ mod tests {
         b.items[0] = t;
         b.items[1] = Transition { step: 4, ..t };
         let bytes = b.used_bytes().unwrap();
-        assert_eq!(bytes.len(), BATCH_HEADER_BYTES + 2 * 72);
+        assert_eq!(bytes.len(), BATCH_HEADER_BYTES + 2 * std::mem::size_of::<Transition>());
         let back = TransitionBatch::from_used_bytes(bytes).unwrap();
         assert_eq!(back.transitions(), b.transitions());
         assert_eq!((back.seq, back.sent_total, back.incarnation, back.actor), (5, 9, 11, 1));

@@ -2,6 +2,7 @@
 //! mean, and a running mean ± std band, as the original study's figures showed.
 //! Plotting reads only the files a run wrote; it never runs inside training.
 
+use shared::env::EnvId;
 use std::path::{Path, PathBuf};
 
 use plotters::prelude::*;
@@ -188,6 +189,8 @@ pub struct CurveExtras {
     /// The run's solve threshold and, if it solved, the episode count at the solving
     /// evaluation.
     pub solve: Option<(f64, Option<f64>)>,
+    /// The env's lowest and highest return (the y axis); `None`: CartPole's 0 to 500.
+    pub returns: Option<(f64, f64)>,
 }
 
 /// Draws `out` (PNG) from `metrics` with a running window of `window` episodes.
@@ -212,12 +215,15 @@ pub fn learning_curve_with(
     let root = BitMapBackend::new(out, (1000, 560)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| draw_err(e.to_string()))?;
     let n = returns.len().max(2);
+    let (lo, hi) = extras.returns.unwrap_or((0.0, 500.0));
+    // A margin of 4% above and below, so the limits themselves are not on the frame.
+    let (lo, hi) = (lo - 0.04 * (hi - lo), hi + 0.04 * (hi - lo));
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 22))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(56)
-        .build_cartesian_2d(1f64..n as f64, 0f64..520f64)
+        .build_cartesian_2d(1f64..n as f64, lo..hi)
         .map_err(|e| draw_err(e.to_string()))?;
     chart
         .configure_mesh()
@@ -231,8 +237,8 @@ pub fn learning_curve_with(
     let band: Vec<(f64, f64)> = stats
         .iter()
         .enumerate()
-        .map(|(i, (m, s))| ((i + 1) as f64, (m + s).min(520.0)))
-        .chain(stats.iter().enumerate().rev().map(|(i, (m, s))| ((i + 1) as f64, (m - s).max(0.0))))
+        .map(|(i, (m, s))| ((i + 1) as f64, (m + s).min(hi)))
+        .chain(stats.iter().enumerate().rev().map(|(i, (m, s))| ((i + 1) as f64, (m - s).max(lo))))
         .collect();
     chart
         .draw_series(std::iter::once(Polygon::new(band, BLUE.mix(0.18).filled())))
@@ -267,7 +273,7 @@ pub fn learning_curve_with(
         let bars = extras
             .evals
             .iter()
-            .map(|e| ErrorBar::new_vertical(e.episode, e.low.max(0.0), e.mean, e.high.min(520.0), orange.filled(), 8));
+            .map(|e| ErrorBar::new_vertical(e.episode, e.low.max(lo), e.mean, e.high.min(hi), orange.filled(), 8));
         chart.draw_series(bars).map_err(|e| draw_err(e.to_string()))?;
         chart
             .draw_series(extras.evals.iter().map(|e| Circle::new((e.episode, e.mean), 4, orange.filled())))
@@ -292,12 +298,17 @@ pub fn learning_curve_with(
 /// point of `dir/summary.json`; returns the image's path.
 pub fn plot_run(dir: &Path, window: usize) -> Result<PathBuf, ReportError> {
     let png = dir.join("learning_curve.png");
-    let title = format!("CartPole-v1: {}", dir.file_name().map(|n| n.to_string_lossy()).unwrap_or_default());
     let config = read_json(&dir.join("config.json")).unwrap_or_default();
-    let threshold = config["train"]["run"]["solve_return"].as_f64().unwrap_or(475.0);
+    let env: EnvId = serde_json::from_value(config["train"]["env"].clone()).unwrap_or_default();
+    let title = format!("{}: {}", env.spec().name, dir.file_name().map(|n| n.to_string_lossy()).unwrap_or_default());
+    let threshold = config["train"]["run"]["solve_return"].as_f64().unwrap_or(env.spec().solved_return);
     let summary = read_json(&dir.join("summary.json")).unwrap_or_default();
     let solved = summary["solved_at_episode"].as_f64();
-    let extras = CurveExtras { evals: eval_marks(dir)?, solve: Some((threshold, solved)) };
+    let extras = CurveExtras {
+        evals: eval_marks(dir)?,
+        solve: Some((threshold, solved)),
+        returns: Some(env.spec().return_range),
+    };
     learning_curve_with(&dir.join("metrics.csv"), &png, &title, window, &extras)?;
     Ok(png)
 }

@@ -9,20 +9,28 @@
 # solve, and the ratios of sb3 and original over ours; for the same algorithm the
 # seconds per update of PyTorch over ours.
 #
-#   scripts/peers/time_to_solve.sh [--eval-every N] [SEEDS] [PYTHON]   # PYTHON with torch, gymnasium, stable-baselines3
+#   scripts/peers/time_to_solve.sh [--env ENV] [--eval-every N] [SEEDS] [PYTHON]   # PYTHON with torch, gymnasium, stable-baselines3
 #   PEERS="ours sb3" scripts/peers/time_to_solve.sh --eval-every 1000 10 .venv/bin/python   # a subset
+#   scripts/peers/time_to_solve.sh --env acrobot 5 .venv/bin/python   # ours vs SB3 on Acrobot-v1
 #
+# --env cartpole (default), acrobot or mountaincar: ours runs `scripts/train.sh --env ENV`
+# with its defaults, SB3 rl-zoo's hyperparameters for that env; the original study's
+# peers (original, ours-original) exist for CartPole only and are left out otherwise.
 # Every peer uses the same criterion: a greedy evaluation of 20 episodes every N env
-# steps (default 1000), solved at the first with mean >= 475; at most 150000 env
-# steps. Every peer is credited its training time only: ours evaluates beside
+# steps (default 1000), solved at the first whose mean reaches the env's threshold in
+# Gymnasium's registry (CartPole 475, Acrobot -100, MountainCar -110); at most 150000
+# env steps. Every peer is credited its training time only: ours evaluates beside
 # training, and the Python peers time their evaluations and take them out.
 set -euo pipefail
 case "${1:-}" in -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;; esac
 cd "$(dirname "$0")/../.."
 every=1000
+env=cartpole
 pos=()
 while [[ $# -gt 0 ]]; do
   case "$1" in
+    --env) env=${2:?--env needs cartpole, acrobot or mountaincar}; shift 2 ;;
+    --env=*) env=${1#*=}; shift ;;
     --eval-every) every=${2:?--eval-every needs a number of env steps}; shift 2 ;;
     --eval-every=*) every=${1#*=}; shift ;;
     -*) echo "time_to_solve.sh: unknown flag '$1' (see --help)" >&2; exit 2 ;;
@@ -34,11 +42,17 @@ done
 seeds=${pos[0]:-5}
 py=${pos[1]:-python3}
 [[ "$seeds" =~ ^[0-9]+$ ]] && (( seeds >= 1 )) || { echo "time_to_solve.sh: invalid SEEDS '$seeds': a whole number >= 1" >&2; exit 2; }
-peers=${PEERS:-ours sb3 original ours-original}
+case "$env" in cartpole|acrobot|mountaincar) ;;
+  *) echo "time_to_solve.sh: invalid value '$env' for --env: cartpole, acrobot or mountaincar" >&2; exit 2 ;;
+esac
+if [[ "$env" == cartpole ]]; then peers=${PEERS:-ours sb3 original ours-original}; else peers=${PEERS:-ours sb3}; fi
 for peer in $peers; do
   case "$peer" in ours|sb3|original|ours-original) ;;
     *) echo "time_to_solve.sh: unknown peer '$peer' in PEERS (ours, sb3, original, ours-original)" >&2; exit 2 ;;
   esac
+  if [[ "$env" != cartpole && "$peer" == *original ]]; then
+    echo "time_to_solve.sh: peer '$peer' (the original study) runs CartPole only, not --env $env" >&2; exit 2
+  fi
 done
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
@@ -50,14 +64,15 @@ for s in $(seq "$seeds"); do
   for peer in $peers; do
     case "$peer" in
       ours)
-        ZCDQN_NO_BUILD=1 scripts/train.sh --until-solved --env-steps 150000 --eval-every "$every" --seed "$s" --quiet \
-          --out "$out/ours-$s" >/dev/null 2>&1
+        ZCDQN_NO_BUILD=1 scripts/train.sh --env "$env" --until-solved --env-steps 150000 --eval-every "$every" \
+          --seed "$s" --quiet --out "$out/ours-$s" >/dev/null 2>&1
         ours_line ours "$s" "$out/ours-$s" | tee -a "$out/all.jsonl" ;;
       ours-original)
         ZCDQN_NO_BUILD=1 scripts/train.sh --preset original --learner-threads 2 --episodes 200 --env-steps 150000 \
           --eval-every "$every" --seed "$s" --quiet --out "$out/ours-original-$s" >/dev/null 2>&1
         ours_line ours-original "$s" "$out/ours-original-$s" | tee -a "$out/all.jsonl" ;;
-      sb3) "$py" scripts/peers/sb3_dqn.py --seeds "$s" --max-steps 150000 --eval-every "$every" | tee -a "$out/all.jsonl" ;;
+      sb3) "$py" scripts/peers/sb3_dqn.py --env "$env" --seeds "$s" --max-steps 150000 --eval-every "$every" \
+        | tee -a "$out/all.jsonl" ;;
       original) "$py" scripts/peers/original_torch.py --seeds "$s" --episodes 200 --max-steps 150000 \
         --eval-every "$every" | tee -a "$out/all.jsonl" ;;
     esac

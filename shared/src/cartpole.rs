@@ -14,8 +14,8 @@
 
 use rand::{Rng, RngCore};
 
-pub use crate::env::{Step, StepError};
 use crate::env::{padded, Env, EnvId, EnvSpec, Obs, TimeLimit};
+pub use crate::env::{Step, StepError};
 
 /// Gravity, m/s².
 pub const GRAVITY: f64 = 9.8;

@@ -1,25 +1,25 @@
-//! Frame stacking: the observation is the last `k` CartPole states concatenated,
+//! Frame stacking: the observation is the last `k` observations of the env concatenated,
 //! oldest first, as Gym's `FrameStack` did for the original study. At reset the
 //! stack is filled with the initial state repeated `k` times.
 
-use crate::cartpole::STATE_DIM;
-
-/// A ring of the last `k` states, read out oldest first.
+/// A ring of the last `k` observations, read out oldest first.
 #[derive(Debug, Clone)]
 pub struct FrameStack {
     k: usize,
-    /// `k` states laid out oldest first; `push` shifts by one state.
+    /// Floats in one observation.
+    d: usize,
+    /// `k` observations laid out oldest first; `push` shifts by one.
     buf: Vec<f32>,
 }
 
 impl FrameStack {
-    /// A stack of `k ≥ 1` states, all zero until [`FrameStack::reset`].
+    /// A stack of `k ≥ 1` observations of `d` floats, all zero until [`FrameStack::reset`].
     ///
     /// # Panics
     /// If `k == 0` (configs are validated before this is reached).
-    pub fn new(k: usize) -> Self {
+    pub fn new(k: usize, d: usize) -> Self {
         assert!(k >= 1, "frame stack needs k >= 1");
-        Self { k, buf: vec![0.0; k * STATE_DIM] }
+        Self { k, d, buf: vec![0.0; k * d] }
     }
 
     /// Number of stacked states.
@@ -27,23 +27,25 @@ impl FrameStack {
         self.k
     }
 
-    /// Length of the stacked observation, `k · 4`.
+    /// Length of the stacked observation, `k · d`.
     pub fn dim(&self) -> usize {
         self.buf.len()
     }
 
-    /// Fills every slot with `state` (start of an episode).
-    pub fn reset(&mut self, state: &[f32; STATE_DIM]) {
-        for chunk in self.buf.chunks_exact_mut(STATE_DIM) {
-            chunk.copy_from_slice(state);
+    /// Fills every slot with the first `d` floats of `obs` (start of an episode).
+    pub fn reset(&mut self, obs: &[f32]) {
+        let obs = &obs[..self.d];
+        for chunk in self.buf.chunks_exact_mut(self.d) {
+            chunk.copy_from_slice(obs);
         }
     }
 
-    /// Drops the oldest state and appends `state` as the newest.
-    pub fn push(&mut self, state: &[f32; STATE_DIM]) {
-        self.buf.copy_within(STATE_DIM.., 0);
+    /// Drops the oldest observation and appends the first `d` floats of `obs` as the newest.
+    pub fn push(&mut self, obs: &[f32]) {
+        let d = self.d;
+        self.buf.copy_within(d.., 0);
         let n = self.buf.len();
-        self.buf[n - STATE_DIM..].copy_from_slice(state);
+        self.buf[n - d..].copy_from_slice(&obs[..d]);
     }
 
     /// The stacked observation, oldest state first.
@@ -86,7 +88,7 @@ mod tests {
 
     #[test]
     fn reset_repeats_and_push_shifts() {
-        let mut fs = FrameStack::new(3);
+        let mut fs = FrameStack::new(3, 4);
         fs.reset(&[1.0, 2.0, 3.0, 4.0]);
         assert_eq!(fs.as_slice(), &[1., 2., 3., 4., 1., 2., 3., 4., 1., 2., 3., 4.]);
         fs.push(&[5.0, 6.0, 7.0, 8.0]);
@@ -97,8 +99,16 @@ mod tests {
     }
 
     #[test]
+    fn only_the_first_d_floats_of_a_padded_observation_are_stacked() {
+        let mut fs = FrameStack::new(2, 2);
+        fs.reset(&crate::env::padded(&[1.0, 2.0]));
+        fs.push(&crate::env::padded(&[3.0, 4.0]));
+        assert_eq!(fs.as_slice(), &[1.0, 2.0, 3.0, 4.0]);
+    }
+
+    #[test]
     fn single_frame_is_the_state() {
-        let mut fs = FrameStack::new(1);
+        let mut fs = FrameStack::new(1, 4);
         fs.reset(&[1.0, 2.0, 3.0, 4.0]);
         fs.push(&[5.0, 6.0, 7.0, 8.0]);
         assert_eq!(fs.as_slice(), &[5.0, 6.0, 7.0, 8.0]);

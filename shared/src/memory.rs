@@ -10,7 +10,6 @@
 //! for a multi-process run the shared-memory segments the run's services preallocate.
 //! [`check_fits`] compares it with [`available_bytes`] and names the flag to change.
 
-use crate::cartpole::STATE_DIM;
 use crate::config::{ConfigError, OptimizerKind, TrainConfig};
 
 /// The shared-memory side of a multi-process learner, as [`Footprint::of`] needs it.
@@ -55,10 +54,11 @@ impl Footprint {
     /// Computed in saturating `u128` arithmetic from the flags, so no value overflows.
     pub fn of(cfg: &TrainConfig, actors: Option<Ports>) -> Self {
         let frames = cfg.network.frames as u128;
-        let obs_dim = mul(STATE_DIM as u128, frames);
+        let env = cfg.env.spec();
+        let obs_dim = mul(env.obs_dim as u128, frames);
         let mut sizes: Vec<u128> = vec![obs_dim];
         sizes.extend(cfg.network.hidden.iter().map(|&w| w as u128));
-        sizes.push(crate::cartpole::NUM_ACTIONS as u128);
+        sizes.push(env.num_actions as u128);
         let params = sum(sizes.windows(2).map(|w| mul(w[0].saturating_add(1), w[1])));
         let widths = sum(sizes.iter().copied());
         let d = &cfg.dqn;
@@ -67,7 +67,7 @@ impl Footprint {
         // An unresolved `auto` counts as its largest choice.
         let threads = d.learner_threads.count().unwrap_or(16).max(1) as u128;
         let ports = actors.map_or(1, |p| u128::from(p.actors) + 4);
-        let stacks = mul(mul(ports, 4), mul(frames, obs_dim));
+        let stacks = mul(mul(ports, 4), obs_dim);
         let replay = mul(capacity.saturating_add(batch), transition_bytes(obs_dim)).saturating_add(stacks);
         let moments = match d.optimizer {
             OptimizerKind::Adam => 2,

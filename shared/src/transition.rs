@@ -1,12 +1,14 @@
 //! The transition an actor emits for each environment step.
 //!
-//! It carries single CartPole states, not stacked observations: the learner rebuilds
+//! It carries single observations of the env, not stacked ones: the learner rebuilds
 //! the frame stack per stream (actor, env) from `step` (0 at an episode's first step) and the
 //! states, so stacking `k` frames never multiplies what crosses the process boundary
 //! by `k`. The layout is `#[repr(C)]` with fixed-size fields only, ready to be
-//! written in place into shared memory.
+//! written in place into shared memory: an observation is [`Obs`], padded with zeros
+//! to [`crate::env::MAX_OBS_DIM`] floats whatever the env (the run's config says how
+//! many are meaningful).
 
-use crate::cartpole::STATE_DIM;
+use crate::env::Obs;
 
 /// One environment step as the actor saw it.
 #[repr(C)]
@@ -20,15 +22,15 @@ pub struct Transition {
     pub actor: u32,
     /// Step within the episode, 0 for the first step after reset.
     pub step: u32,
-    /// State before the action.
-    pub state: [f32; STATE_DIM],
-    /// State after the action (the true final state on truncation).
-    pub next_state: [f32; STATE_DIM],
+    /// Observation before the action (padded).
+    pub state: Obs,
+    /// Observation after the action (the true final one on truncation; padded).
+    pub next_state: Obs,
     /// Reward received.
     pub reward: f32,
     /// ε the actor used for this step.
     pub epsilon: f32,
-    /// Action taken (0 or 1).
+    /// Action taken (`0..num_actions`).
     pub action: u8,
     /// 1 if the episode terminated (no bootstrap), else 0.
     pub terminated: u8,
@@ -44,7 +46,7 @@ pub struct Transition {
     pub priority: f32,
 }
 
-const _: () = assert!(std::mem::size_of::<Transition>() == 72);
+const _: () = assert!(std::mem::size_of::<Transition>() == 104);
 
 impl Transition {
     /// Whether this step ended the episode.

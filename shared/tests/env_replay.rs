@@ -164,7 +164,9 @@ fn observations_match_gymnasium() {
             }
         }
         assert!(resets >= 30 && steps > 10_000, "{env}: {resets} resets, {steps} steps");
-        eprintln!("{env}: {resets} reset observations, {off_by_one_ulp} entries one ulp off; {steps} step observations exact");
+        eprintln!(
+            "{env}: {resets} reset observations, {off_by_one_ulp} entries one ulp off; {steps} step observations exact"
+        );
     }
 }
 

@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 use integration_tests::{bin, read_json, stderr_of, unique_run_id, wait_exit, Proc, TempDir};
 use link::wire::{TransitionBatch, BATCH_FINAL};
 use link::{BridgeSlot, Names};
+use shared::env::padded;
 use shared::transition::Transition;
 
 /// Transition `step` of episode 0 of actor 2, whose states chain step to step.
@@ -17,8 +18,8 @@ fn step(k: u32) -> Transition {
     Transition {
         actor: 2,
         step: k,
-        state: [x, 0.0, x, 0.0],
-        next_state: [x + 1.0, 0.0, x + 1.0, 0.0],
+        state: padded(&[x, 0.0, x, 0.0]),
+        next_state: padded(&[x + 1.0, 0.0, x + 1.0, 0.0]),
         reward: 1.0,
         epsilon: 0.5,
         action: 1,
@@ -51,7 +52,7 @@ struct Crafted {
 
 fn crafted() -> Crafted {
     let seven = Transition { action: 7, ..step(1) };
-    let nan = Transition { state: [0.0, f32::NAN, 0.0, 0.0], ..step(3) };
+    let nan = Transition { state: padded(&[0.0, f32::NAN, 0.0, 0.0]), ..step(3) };
     let batches = vec![
         // Refused whole: an actor index of 4 000 000 000 on slot 2, another protocol,
         // a count beyond the payload.

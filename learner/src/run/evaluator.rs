@@ -10,6 +10,7 @@
 
 use actor::evaluate;
 use crossbeam::channel::{self, Receiver, Sender};
+use shared::env::EnvId;
 use shared::mlp::{Layout, Mlp};
 use shared::seeds::{seed_for, Stream};
 
@@ -28,6 +29,7 @@ pub struct EvalResult {
 #[derive(Debug)]
 struct Job {
     layout: Layout,
+    env: EnvId,
     frames: usize,
     episodes: u32,
     seed: u64,
@@ -36,7 +38,7 @@ struct Job {
 impl Job {
     fn run(&self, k: u64, env_steps: u64, params: Vec<f32>) -> Option<EvalResult> {
         let net = Mlp::from_params(self.layout.clone(), params).ok()?;
-        let ev = evaluate(&net, self.frames, self.episodes, seed_for(self.seed, Stream::Evaluation(k)));
+        let ev = evaluate(&net, self.env, self.frames, self.episodes, seed_for(self.seed, Stream::Evaluation(k)));
         Some(EvalResult { env_steps, params: net.params().to_vec(), returns: ev.returns })
     }
 }
@@ -64,16 +66,16 @@ pub struct Evaluator {
 }
 
 impl Evaluator {
-    /// Evaluations of `episodes` episodes of networks of `layout` over `frames`
-    /// frames, run at once on `submit`; `done` were made before (a resumed run).
-    pub fn inline(layout: Layout, frames: usize, episodes: u32, seed: u64, done: u64) -> Self {
-        let job = Job { layout, frames, episodes, seed };
+    /// Evaluations of `episodes` episodes of `env` by networks of `layout` over
+    /// `frames` frames, run at once on `submit`; `done` were made before (a resumed run).
+    pub fn inline(layout: Layout, env: EnvId, frames: usize, episodes: u32, seed: u64, done: u64) -> Self {
+        let job = Job { layout, env, frames, episodes, seed };
         Self { mode: Mode::Inline { job, ready: None }, busy: false, done }
     }
 
     /// The same, run on a thread of their own.
-    pub fn threaded(layout: Layout, frames: usize, episodes: u32, seed: u64, done: u64) -> Self {
-        let job = Job { layout, frames, episodes, seed };
+    pub fn threaded(layout: Layout, env: EnvId, frames: usize, episodes: u32, seed: u64, done: u64) -> Self {
+        let job = Job { layout, env, frames, episodes, seed };
         let (tx, job_rx) = channel::bounded::<(u64, Vec<f32>)>(1);
         let (res_tx, rx) = channel::bounded::<EvalResult>(1);
         let handle = std::thread::spawn(move || {
@@ -154,8 +156,8 @@ mod tests {
     fn inline_and_threaded_evaluations_agree() {
         let layout = Layout::new(8, &[16], 2).unwrap();
         let net = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(3));
-        let mut a = Evaluator::inline(layout.clone(), 2, 3, 11, 0);
-        let mut b = Evaluator::threaded(layout, 2, 3, 11, 0);
+        let mut a = Evaluator::inline(layout.clone(), EnvId::CartPole, 2, 3, 11, 0);
+        let mut b = Evaluator::threaded(layout, EnvId::CartPole, 2, 3, 11, 0);
         for step in [100, 200] {
             a.submit(step, net.params());
             b.submit(step, net.params());

@@ -133,13 +133,13 @@ pub fn default_out_dir(cfg: &TrainConfig) -> PathBuf {
         Algo::Dqn => "dqn",
         Algo::Ddqn => "ddqn",
     };
-    PathBuf::from("runs").join(format!("cartpole__{algo}__{}__{t}", cfg.run.seed))
+    PathBuf::from("runs").join(format!("{}__{algo}__{}__{t}", cfg.env.flag(), cfg.run.seed))
 }
 
 /// Runs inline training into `out` (created if missing) and returns the summary.
 pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<Summary, RunError> {
     cfg.validate()?;
-    let layout = cfg.network.layout()?;
+    let layout = cfg.layout()?;
     let schedule = cfg.exploration.schedule()?;
     let (frames, seed) = (cfg.network.frames, cfg.run.seed);
     std::fs::create_dir_all(out).map_err(io_err(out))?;
@@ -149,14 +149,14 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
     let metrics_path = out.join("metrics.csv");
     let metrics = CsvLog::create(&metrics_path, METRICS_HEADER).map_err(io_err(&metrics_path))?;
     let evals_path = out.join("evals.csv");
-    let evals = EvalLog::create(&evals_path, cfg.run.solve_return).map_err(io_err(&evals_path))?;
+    let evals = EvalLog::create(&evals_path, cfg.solve_return()).map_err(io_err(&evals_path))?;
 
     let online = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(seed_for(seed, Stream::LearnerInit)));
-    let mut actor = Actor::new(0, seed, frames, online.clone(), schedule);
+    let mut actor = Actor::new(0, seed, cfg.env, frames, online.clone(), schedule);
     actor.set_priorities(cfg.dqn.priority.actor_priorities().then_some(cfg.dqn.gamma));
     let learner = DqnLearner::new(&cfg.dqn, frames, online, seed_for(seed, Stream::ReplaySampling))
         .with_beta_budget(cfg.run.env_step_limit().unwrap_or(100_000));
-    let evaluator = Evaluator::inline(layout, frames, cfg.run.eval_episodes, seed, 0);
+    let evaluator = Evaluator::inline(layout, cfg.env, frames, cfg.run.eval_episodes, seed, 0);
     let start = Start { learner, evals, evaluator, prior: RunProgress::default() };
     let opts = Options { show_progress, collect_only: false };
     let events = EventWriter::create(out).map_err(io_err(out))?;

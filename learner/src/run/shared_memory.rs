@@ -97,6 +97,8 @@ pub fn wire_config(cfg: &TrainConfig, dist: &DistributedConfig, layout: &Layout)
         gamma: f64::from(cfg.dqn.gamma),
         envs: dist.envs_per_actor,
         link_window: dist.link_window,
+        env: cfg.env.code(),
+        _reserved: 0,
     })
 }
 
@@ -346,7 +348,7 @@ pub fn run_learner(
 ) -> Result<Summary, RunError> {
     cfg.validate()?;
     dist.validate()?;
-    let layout = cfg.network.layout()?;
+    let layout = cfg.layout()?;
     let (frames, seed) = (cfg.network.frames, cfg.run.seed);
     let wire = wire_config(cfg, dist, &layout)?;
     std::fs::create_dir_all(out).map_err(io_err(out))?;
@@ -375,12 +377,12 @@ pub fn run_learner(
         *d = *s;
     }
     ports.publish_control(&control)?;
-    let evaluator = Evaluator::threaded(layout.clone(), frames, cfg.run.eval_episodes, seed, prior.evals_done);
+    let evaluator = Evaluator::threaded(layout.clone(), cfg.env, frames, cfg.run.eval_episodes, seed, prior.evals_done);
     let mut intake = Intake::new(
         capacity.slots(),
         dist.books_window(),
         &prior.actor_steps,
-        Rules::CARTPOLE.with_envs(dist.envs_per_actor as usize),
+        Rules::of(cfg.env.spec()).with_envs(dist.envs_per_actor as usize),
         metrics,
     )
     .with_events(events);
@@ -443,7 +445,7 @@ fn open_logs(
     let Some(ck) = resume else {
         return Ok((
             CsvLog::create(&metrics_path, METRICS_HEADER).map_err(io_err(&metrics_path))?,
-            EvalLog::create(&evals_path, cfg.run.solve_return).map_err(io_err(&evals_path))?,
+            EvalLog::create(&evals_path, cfg.solve_return()).map_err(io_err(&evals_path))?,
             RunProgress::default(),
         ));
     };
@@ -465,7 +467,7 @@ fn open_logs(
             })
             .map_err(io_err(&metrics_path))?;
             let p = ck.progress;
-            let evals = EvalLog::resume(&evals_path, cfg.run.solve_return, env_steps, p.best_eval, p.solved)
+            let evals = EvalLog::resume(&evals_path, cfg.solve_return(), env_steps, p.best_eval, p.solved)
                 .map_err(io_err(&evals_path))?;
             let faults = Faults {
                 learner_resumes: p.faults.learner_resumes + 1,

@@ -66,6 +66,11 @@ pub fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
 pub struct Summary {
     /// `inline` or `multiprocess`.
     pub mode: &'static str,
+    /// The env's Gymnasium id (`CartPole-v1`, `Acrobot-v1`, `MountainCar-v0`).
+    pub env: &'static str,
+    /// The mean greedy return that counts as solved (`--solve-return`, or the env's
+    /// threshold).
+    pub solve_return: f64,
     /// `dqn` or `ddqn`.
     pub algo: Algo,
     /// Prioritized replay ran (`--per`).

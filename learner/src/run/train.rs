@@ -373,7 +373,13 @@ impl<E: Experience> Loop<'_, E> {
             None => online.clone(),
         };
         let (frames, seed) = (self.cfg.network.frames, self.cfg.run.seed);
-        let final_eval = evaluate(&policy, frames, self.cfg.run.eval_episodes, seed_for(seed, Stream::FinalEvaluation));
+        let final_eval = evaluate(
+            &policy,
+            self.cfg.env,
+            frames,
+            self.cfg.run.eval_episodes,
+            seed_for(seed, Stream::FinalEvaluation),
+        );
         self.publish_status(true)?;
         let mut summary = self.summary(&run, stop, wall_s, train_cpu, final_eval.mean());
         summary.checkpoint_written = self.checkpoints.write_final(&self.learner, policy.params(), frames, run);
@@ -393,6 +399,8 @@ impl<E: Experience> Loop<'_, E> {
         let per_s = |n: u64| n as f64 / wall_s.max(1e-9);
         Summary {
             mode: part.mode,
+            env: self.cfg.env.spec().name,
+            solve_return: self.cfg.solve_return(),
             algo: self.cfg.dqn.algo,
             per: self.cfg.dqn.priority.per,
             n_step: self.cfg.dqn.n_step,

@@ -24,6 +24,7 @@ pub use network::NetworkConfig;
 pub use priority::{PerInit, PriorityConfig};
 pub use run::RunConfig;
 
+use crate::env::EnvId;
 use clap::parser::ValueSource;
 use clap::{ArgMatches, Args, ValueEnum};
 use serde::{Deserialize, Serialize};
@@ -80,6 +81,10 @@ pub enum Preset {
 /// Everything a training run needs.
 #[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
 pub struct TrainConfig {
+    /// The environment (Gymnasium's CartPole-v1, Acrobot-v1 or MountainCar-v0).
+    #[arg(long, value_enum, default_value_t = EnvId::CartPole)]
+    #[serde(default)]
+    pub env: EnvId,
     /// Start from a named set of hyperparameters; flags given explicitly still win.
     #[arg(long, value_enum)]
     pub preset: Option<Preset>,
@@ -165,12 +170,23 @@ impl TrainConfig {
         }
     }
 
+    /// The network's layout on this run's env.
+    pub fn layout(&self) -> Result<crate::mlp::Layout, ConfigError> {
+        self.network.layout(self.env.spec())
+    }
+
+    /// The mean greedy return that counts as solved: `--solve-return`, or the env's
+    /// threshold in Gymnasium's registry.
+    pub fn solve_return(&self) -> f64 {
+        self.run.solve_return.unwrap_or(self.env.spec().solved_return)
+    }
+
     /// Checks every value before anything starts.
     pub fn validate(&self) -> Result<(), ConfigError> {
         if self.network.frames == 0 {
             return Err(invalid("--frames", 0, "K >= 1 stacked states"));
         }
-        self.network.layout()?;
+        self.layout()?;
         self.exploration.schedule()?;
         self.dqn.validate()?;
         self.run.validate()
@@ -219,7 +235,7 @@ mod tests {
     #[test]
     fn original_preset_sets_the_study_values() {
         let c = parse(&["--preset", "original"]).unwrap();
-        assert_eq!(c.network.layout().unwrap().to_string(), "16-200-200-200-200-200-2");
+        assert_eq!(c.layout().unwrap().to_string(), "16-200-200-200-200-200-2");
         assert_eq!(c.exploration.schedule().unwrap(), EpsilonSchedule::Constant { epsilon: 0.09 });
         assert_eq!((c.dqn.buffer, c.dqn.batch, c.dqn.learning_starts), (5000, 256, 256));
         assert_eq!(c.dqn.target_update(), TargetUpdate::Episodes(10));
@@ -232,7 +248,7 @@ mod tests {
         // Without the preset: the tuned defaults (docs/apex.md).
         let d = parse(&[]).unwrap();
         assert_eq!((d.dqn.n_step, d.network.dueling, d.dqn.target_update()), (5, true, TargetUpdate::Updates(250)));
-        assert!(d.network.layout().unwrap().is_dueling());
+        assert!(d.layout().unwrap().is_dueling());
         assert!(!parse(&["--dueling=false"]).unwrap().network.dueling);
         assert!(parse(&["--preset", "original", "--dueling"]).unwrap().network.dueling);
     }

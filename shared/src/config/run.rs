@@ -45,10 +45,11 @@ pub struct RunConfig {
     /// Episodes per greedy evaluation.
     #[arg(long, default_value_t = 20, value_name = "N")]
     pub eval_episodes: u32,
-    /// Mean greedy return that counts as solved.
-    #[arg(long, default_value_t = 475.0, value_name = "R")]
-    pub solve_return: f64,
-    /// Output directory [default: runs/cartpole__<algo>__<seed>__<unix time>].
+    /// Mean greedy return that counts as solved [default: the env's threshold in
+    /// Gymnasium's registry: CartPole 475, Acrobot −100, MountainCar −110].
+    #[arg(long, value_name = "R", allow_negative_numbers = true)]
+    pub solve_return: Option<f64>,
+    /// Output directory [default: runs/<env>__<algo>__<seed>__<unix time>].
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
 }
@@ -85,6 +86,9 @@ impl RunConfig {
         }
         if self.eval_episodes == 0 {
             return Err(invalid("--eval-episodes", 0, "N >= 1"));
+        }
+        if let Some(r) = self.solve_return.filter(|r| !r.is_finite()) {
+            return Err(invalid("--solve-return", r, "a finite mean return"));
         }
         seconds("--checkpoint-every", self.checkpoint_every, Some("only at the end"))?;
         Ok(())
