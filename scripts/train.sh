@@ -6,6 +6,7 @@
 #   scripts/train.sh --resume DIR [--actors N] [--max-seconds S] [...]
 #   scripts/train.sh --remote-actors R --listen tcp/0.0.0.0:PORT [--actors L] [...]
 #   scripts/train.sh --top [...]   (the same run, watched live in `learner top`)
+#   scripts/train.sh --env acrobot [...]   (or mountaincar; default cartpole: docs/envs.md)
 #   (--no-build, or ZCDQN_NO_BUILD=1 set: use the binaries in target/release as they are)
 #
 # Builds the release binaries, then runs `launch train` with these flags: it starts

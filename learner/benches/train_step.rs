@@ -53,7 +53,7 @@ fn filled_learner_with(frames: usize, hidden: &[usize], algo: Algo, threads: usi
     cfg.priority.per = per;
     let mut l = DqnLearner::new(&cfg, frames, net, 1);
     for k in 0..5000u32 {
-        let s: [f32; 4] = std::array::from_fn(|_| rng.random_range(-0.1..0.1));
+        let s = shared::env::padded(&std::array::from_fn::<f32, 4, _>(|_| rng.random_range(-0.1..0.1)));
         let t = Transition {
             step: k % 200,
             state: s,

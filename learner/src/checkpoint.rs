@@ -191,12 +191,7 @@ impl Checkpoint {
         if let Some(r) = &l.replay {
             r.check(layout.input()).map_err(corrupt)?;
         }
-        // The config.json of a test's hand-made checkpoint may be `{}`: CartPole.
-        ck.env = if ck.config_json.trim() == "{}" {
-            EnvId::CartPole
-        } else {
-            env_of_config(&ck.config_json).map_err(corrupt)?
-        };
+        ck.env = env_of_config(&ck.config_json).map_err(corrupt)?;
         let spec = ck.env.spec();
         if ck.frames == 0 || ck.frames * spec.obs_dim != layout.input() {
             return Err(corrupt(format!(
@@ -271,6 +266,47 @@ mod tests {
         let meta =
             Meta { progress: RunProgress { actor_steps: vec![5, 6], ..Default::default() }, config_json: "{}".into() };
         Checkpoint::of(&learner, net.params(), 1, true, meta)
+    }
+
+    /// A checkpoint's env comes from its config: an Acrobot run's loads as Acrobot and
+    /// is refused for another `--env`; one whose network does not fit the env its
+    /// config names, or whose config names no env this build knows, is refused.
+    #[test]
+    fn the_env_comes_from_the_config_and_must_fit_the_network() {
+        let dir = std::env::temp_dir().join(format!("zc-dqn-ck-env-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("checkpoint.bin");
+        let mut ck = sample();
+        assert_eq!(ck.env, EnvId::CartPole, "a config without train.env is CartPole's");
+        let acrobot = Layout::new(6, &[8], 3).unwrap();
+        let net = Mlp::new(acrobot, &mut StdRng::seed_from_u64(1));
+        #[derive(Parser)]
+        struct Cli {
+            #[command(flatten)]
+            dqn: shared::config::DqnConfig,
+        }
+        let cfg = Cli::parse_from(["x", "--batch", "4", "--buffer", "8"]).dqn;
+        let learner = crate::dqn::DqnLearner::new(&cfg, 1, net.clone(), 3);
+        let config_json = r#"{"train":{"env":"acrobot"}}"#.to_string();
+        let meta = Meta { progress: RunProgress::default(), config_json: config_json.clone() };
+        let a = Checkpoint::of(&learner, net.params(), 1, false, meta);
+        a.save(&p).unwrap();
+        let back = Checkpoint::load(&p).unwrap();
+        assert_eq!(back.env, EnvId::Acrobot);
+        assert_eq!(back.env_for(None, &p), Ok(EnvId::Acrobot));
+        assert_eq!(back.env_for(Some(EnvId::Acrobot), &p), Ok(EnvId::Acrobot));
+        let e = back.env_for(Some(EnvId::CartPole), &p).unwrap_err();
+        assert!(e.contains("--env") && e.contains("Acrobot-v1") && e.contains("not for CartPole-v1"), "{e}");
+        // A CartPole config on Acrobot's network, and an env this build does not know.
+        for (config, needle) in
+            [(r#"{"train":{"env":"cartpole"}}"#, "observations"), (r#"{"train":{"env":"pong"}}"#, "pong")]
+        {
+            ck = Checkpoint { config_json: config.into(), ..a.clone() };
+            ck.save(&p).unwrap();
+            let e = Checkpoint::load(&p).unwrap_err().to_string();
+            assert!(e.contains("corrupted") && e.contains(needle), "{e}");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

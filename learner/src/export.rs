@@ -18,7 +18,7 @@
 //! state repeated at the start of an episode as Gymnasium's `FrameStackObservation`
 //! with `padding_type="reset"`), `sizes` (comma-separated widths, input first, as the
 //! actions count outputs), `activation` (`relu`), `dueling`, `env_id`
-//! (`CartPole-v1`), `algorithm` (`dqn` or `ddqn`), `run_id`, `updates`.
+//! (the checkpoint's env: `CartPole-v1`, `Acrobot-v1`, `MountainCar-v0`), `algorithm` (`dqn` or `ddqn`), `run_id`, `updates`.
 //!
 //! The ONNX messages are declared here with `prost` (the fields of `onnx.proto` this
 //! graph uses, with their numbers) and encoded by it.

@@ -1,4 +1,4 @@
-//! `learner`: trains DQN / Double DQN on CartPole-v1.
+//! `learner`: trains DQN / Double DQN on CartPole-v1 (or Acrobot-v1, MountainCar-v0: `--env`).
 //!
 //! ```text
 //! learner train --inline [flags]   # one process: actor loop + learner
@@ -25,7 +25,7 @@ use link::DistributedConfig;
 use shared::config::{Threads, TrainConfig};
 use shared::env::EnvId;
 
-/// DQN and Double DQN on CartPole-v1: the learner process.
+/// DQN and Double DQN on CartPole-v1, Acrobot-v1 or MountainCar-v0: the learner process.
 #[derive(Debug, Parser)]
 #[command(version, about)]
 struct Cli {

@@ -6,6 +6,7 @@ use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use shared::cartpole::CartPole;
+use shared::env::Env;
 use shared::mlp::{Layout, Mlp, Workspace};
 
 fn networks() -> [(&'static str, Layout); 2] {
