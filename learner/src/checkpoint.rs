@@ -253,16 +253,21 @@ mod tests {
     use clap::Parser;
     use rand::{rngs::StdRng, SeedableRng};
 
-    fn sample() -> Checkpoint {
-        let layout = Layout::new(4, &[8], 2).unwrap();
-        let net = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(1));
+    /// A learner of `net` with a small replay (batch 4, buffer 8).
+    fn small_learner(net: &Mlp) -> crate::dqn::DqnLearner {
         #[derive(Parser)]
         struct Cli {
             #[command(flatten)]
             dqn: shared::config::DqnConfig,
         }
         let cfg = Cli::parse_from(["x", "--batch", "4", "--buffer", "8"]).dqn;
-        let learner = crate::dqn::DqnLearner::new(&cfg, 1, net.clone(), 3);
+        crate::dqn::DqnLearner::new(&cfg, 1, net.clone(), 3)
+    }
+
+    fn sample() -> Checkpoint {
+        let layout = Layout::new(4, &[8], 2).unwrap();
+        let net = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(1));
+        let learner = small_learner(&net);
         let meta =
             Meta { progress: RunProgress { actor_steps: vec![5, 6], ..Default::default() }, config_json: "{}".into() };
         Checkpoint::of(&learner, net.params(), 1, true, meta)
@@ -280,13 +285,7 @@ mod tests {
         assert_eq!(ck.env, EnvId::CartPole, "a config without train.env is CartPole's");
         let acrobot = Layout::new(6, &[8], 3).unwrap();
         let net = Mlp::new(acrobot, &mut StdRng::seed_from_u64(1));
-        #[derive(Parser)]
-        struct Cli {
-            #[command(flatten)]
-            dqn: shared::config::DqnConfig,
-        }
-        let cfg = Cli::parse_from(["x", "--batch", "4", "--buffer", "8"]).dqn;
-        let learner = crate::dqn::DqnLearner::new(&cfg, 1, net.clone(), 3);
+        let learner = small_learner(&net);
         let config_json = r#"{"train":{"env":"acrobot"}}"#.to_string();
         let meta = Meta { progress: RunProgress::default(), config_json: config_json.clone() };
         let a = Checkpoint::of(&learner, net.params(), 1, false, meta);

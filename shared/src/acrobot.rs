@@ -149,9 +149,7 @@ fn bound(x: f64, m: f64, big: f64) -> f64 {
 }
 
 impl Env for Acrobot {
-    fn spec(&self) -> &'static EnvSpec {
-        &SPEC
-    }
+    crate::env::state_methods!(SPEC);
 
     /// Four doubles uniform in `(−0.1, 0.1)`, rounded to `f32`.
     fn reset(&mut self, rng: &mut dyn RngCore) -> Obs {
@@ -160,23 +158,10 @@ impl Env for Acrobot {
         self.obs()
     }
 
-    fn set_state(&mut self, state: &[f64]) {
-        self.state.copy_from_slice(state);
-        self.limit.restart();
-    }
-
-    fn state(&self) -> &[f64] {
-        &self.state
-    }
-
     /// `[cos θ1, sin θ1, cos θ2, sin θ2, θ̇1, θ̇2]` as `f32`.
     fn obs(&self) -> Obs {
         let [t1, t2, d1, d2] = self.state;
         padded(&[t1.cos() as f32, t1.sin() as f32, t2.cos() as f32, t2.sin() as f32, d1 as f32, d2 as f32])
-    }
-
-    fn elapsed_steps(&self) -> u32 {
-        self.limit.elapsed()
     }
 
     /// Applies torque −1 (action 0), 0 (1) or +1 (2) for 0.2 s.

@@ -72,9 +72,7 @@ impl CartPole {
 }
 
 impl Env for CartPole {
-    fn spec(&self) -> &'static EnvSpec {
-        &SPEC
-    }
+    crate::env::state_methods!(SPEC);
 
     /// Starts an episode from a state drawn uniformly in `(-0.05, 0.05)`.
     fn reset(&mut self, rng: &mut dyn RngCore) -> Obs {
@@ -83,22 +81,9 @@ impl Env for CartPole {
         self.obs()
     }
 
-    fn set_state(&mut self, state: &[f64]) {
-        self.state.copy_from_slice(state);
-        self.limit.restart();
-    }
-
-    fn state(&self) -> &[f64] {
-        &self.state
-    }
-
     /// The state cast to `f32`.
     fn obs(&self) -> Obs {
         padded(&self.state.map(|v| v as f32))
-    }
-
-    fn elapsed_steps(&self) -> u32 {
-        self.limit.elapsed()
     }
 
     /// Applies `action` (0 = left, 1 = right) for one 20 ms tick.

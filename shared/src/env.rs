@@ -190,6 +190,30 @@ impl std::fmt::Display for EnvId {
     }
 }
 
+/// The methods of [`Env`] that only read or place `self.state` (a `[f64; N]`) and
+/// `self.limit` (a [`TimeLimit`]), the same for every env here; `$spec` is its spec.
+macro_rules! state_methods {
+    ($spec:expr) => {
+        fn spec(&self) -> &'static EnvSpec {
+            &$spec
+        }
+
+        fn set_state(&mut self, state: &[f64]) {
+            self.state.copy_from_slice(state);
+            self.limit.restart();
+        }
+
+        fn state(&self) -> &[f64] {
+            &self.state
+        }
+
+        fn elapsed_steps(&self) -> u32 {
+            self.limit.elapsed()
+        }
+    };
+}
+pub(crate) use state_methods;
+
 /// The step counter and end-of-episode flag of Gymnasium's `TimeLimit` wrapper, shared
 /// by the environments here.
 #[derive(Debug, Clone, Default)]

@@ -61,9 +61,7 @@ impl MountainCar {
 }
 
 impl Env for MountainCar {
-    fn spec(&self) -> &'static EnvSpec {
-        &SPEC
-    }
+    crate::env::state_methods!(SPEC);
 
     /// Position uniform in `(−0.6, −0.4)`, velocity 0.
     fn reset(&mut self, rng: &mut dyn RngCore) -> Obs {
@@ -71,21 +69,8 @@ impl Env for MountainCar {
         self.obs()
     }
 
-    fn set_state(&mut self, state: &[f64]) {
-        self.state.copy_from_slice(state);
-        self.limit.restart();
-    }
-
-    fn state(&self) -> &[f64] {
-        &self.state
-    }
-
     fn obs(&self) -> Obs {
         padded(&self.state.map(|v| v as f32))
-    }
-
-    fn elapsed_steps(&self) -> u32 {
-        self.limit.elapsed()
     }
 
     /// Accelerates left (0), not at all (1) or right (2) for one step.

@@ -2,28 +2,15 @@
 //! (`tests/fixtures/cartpole_gymnasium.jsonl`, made by `scripts/make_cartpole_fixture.py`
 //! with Gymnasium 1.4.0), compared bit for bit.
 
-use std::io::Write;
-use std::process::{Command, Output, Stdio};
+mod common;
+
+use std::process::Output;
 
 use serde_json::Value;
 use shared::cartpole::{THETA_THRESHOLD_RADIANS, X_THRESHOLD};
 
 fn replay(input: &str) -> Output {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_cartpole-replay"))
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn cartpole-replay");
-    // Feed stdin from a thread: the fixture is larger than a pipe buffer, and the
-    // child writes its output while we are still writing its input.
-    let mut stdin = child.stdin.take().unwrap();
-    let input = input.to_owned();
-    let writer = std::thread::spawn(move || stdin.write_all(input.as_bytes()));
-    let out = child.wait_with_output().unwrap();
-    // The child may stop reading early (a bad line): a broken pipe is fine then.
-    let _ = writer.join().unwrap();
-    out
+    common::run_with_input(env!("CARGO_BIN_EXE_cartpole-replay"), &[], input)
 }
 
 fn fixture() -> String {

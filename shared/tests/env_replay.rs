@@ -3,28 +3,15 @@
 //! `scripts/make_env_fixture.py` with Gymnasium 1.4.0), compared bit for bit, and the
 //! observations the envs hand the policy against Gymnasium's.
 
-use std::io::Write;
-use std::process::{Command, Output, Stdio};
+mod common;
+
+use std::process::Output;
 
 use serde_json::Value;
 use shared::env::{EnvId, MAX_OBS_DIM};
 
 fn replay(args: &[&str], input: &str) -> Output {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_env-replay"))
-        .args(args)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn env-replay");
-    // Feed stdin from a thread: a fixture is larger than a pipe buffer.
-    let mut stdin = child.stdin.take().unwrap();
-    let input = input.to_owned();
-    let writer = std::thread::spawn(move || stdin.write_all(input.as_bytes()));
-    let out = child.wait_with_output().unwrap();
-    // The child may stop reading early (a bad line): a broken pipe is fine then.
-    let _ = writer.join().unwrap();
-    out
+    common::run_with_input(env!("CARGO_BIN_EXE_env-replay"), args, input)
 }
 
 fn fixture(env: EnvId) -> String {

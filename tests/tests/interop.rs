@@ -69,7 +69,13 @@ fn trained() -> &'static Trained {
                 "--out",
                 &out,
                 "--quiet",
+                // Solved only at a perfect mean over 50 episodes: a policy that passes 20
+                // episodes at 475 can still drop episodes on Gymnasium's 20 (one did: 413).
                 "--until-solved",
+                "--solve-return",
+                "500",
+                "--eval-episodes",
+                "50",
                 "--env-steps",
                 "150000",
                 "--eval-every",
@@ -100,8 +106,13 @@ fn trained() -> &'static Trained {
 
 /// Exports the run's policy to `name` with `learner export`.
 fn export(t: &Trained, name: &str) -> PathBuf {
-    let path = t.work.join(name);
-    let ck = Path::new(&t.out).join("checkpoint.bin");
+    export_from(&t.out, &t.work, name)
+}
+
+/// Exports the policy of the run in `out` to `work/name` with `learner export`.
+fn export_from(out: &str, work: &Path, name: &str) -> PathBuf {
+    let path = work.join(name);
+    let ck = Path::new(out).join("checkpoint.bin");
     let out = Command::new(bin("learner"))
         .args(["export", "--checkpoint", ck.to_str().unwrap(), "--out", path.to_str().unwrap()])
         .output()
@@ -114,7 +125,7 @@ fn export(t: &Trained, name: &str) -> PathBuf {
 
 /// Plays 20 greedy episodes of `policy` in Gymnasium, recording 1 000 observations;
 /// checks the mean return and that the tool's Q-values of those observations are ours.
-fn plays_in_gymnasium(python: &Path, t: &Trained, policy: &Path) -> f64 {
+fn plays_in_gymnasium(python: &Path, out: &str, policy: &Path, env_id: &str) -> f64 {
     let record = policy.with_extension("record.json");
     let script = repo().join("scripts/play_gymnasium.py");
     let said = py(
@@ -133,7 +144,7 @@ fn plays_in_gymnasium(python: &Path, t: &Trained, policy: &Path) -> f64 {
     let said: serde_json::Value = serde_json::from_str(said.trim()).expect("play_gymnasium.py prints JSON");
     eprintln!("{}: {said}", policy.display());
     assert_eq!(said["episodes"], 20);
-    assert_eq!(said["env_id"], "CartPole-v1");
+    assert_eq!(said["env_id"], env_id);
     let mean = said["mean_return"].as_f64().unwrap();
     let rec: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&record).unwrap()).unwrap();
     let rows = |k: &str| -> Vec<Vec<f32>> {
@@ -146,7 +157,7 @@ fn plays_in_gymnasium(python: &Path, t: &Trained, policy: &Path) -> f64 {
     };
     let (obs, theirs) = (rows("obs"), rows("q"));
     assert_eq!(obs.len(), 1000);
-    let ck = Checkpoint::load(&Path::new(&t.out).join("checkpoint.bin")).unwrap();
+    let ck = Checkpoint::load(&Path::new(out).join("checkpoint.bin")).unwrap();
     let net = ck.policy_net().unwrap();
     assert_eq!(obs[0].len(), net.layout().input());
     let flat: Vec<f32> = obs.concat();
@@ -195,7 +206,7 @@ fn an_exported_policy_solves_gymnasium_cartpole_in_numpy_and_onnx_runtime() {
     assert_eq!(meta["dueling"], layout.is_dueling().to_string());
     let config = read_json(&Path::new(&t.out).join("config.json"));
     assert_eq!(meta["run_id"], config["run_id"].as_str().unwrap());
-    let mean_st = plays_in_gymnasium(&python, t, &st);
+    let mean_st = plays_in_gymnasium(&python, &t.out, &st, "CartPole-v1");
     // ONNX: a model the onnx checker accepts, run by ONNX Runtime.
     let onnx = export(t, "policy.onnx");
     py(
@@ -206,9 +217,32 @@ fn an_exported_policy_solves_gymnasium_cartpole_in_numpy_and_onnx_runtime() {
             onnx.to_str().unwrap(),
         ],
     );
-    let mean_onnx = plays_in_gymnasium(&python, t, &onnx);
+    let mean_onnx = plays_in_gymnasium(&python, &t.out, &onnx, "CartPole-v1");
     eprintln!("Gymnasium CartPole-v1, 20 greedy episodes: safetensors {mean_st}, onnx {mean_onnx}");
     assert!(mean_st >= 475.0 && mean_onnx >= 475.0, "safetensors {mean_st}, onnx {mean_onnx}");
+}
+
+/// Another env through the same export: an Acrobot policy (2 stacked frames of its 6
+/// observations, 3 actions) trained inline until solved plays Gymnasium's own
+/// Acrobot-v1 from ONNX Runtime and from the safetensors file, with the Q-values of
+/// 1 000 of Gymnasium's observations ours, and a solved policy's returns (a random
+/// one scores about −500).
+#[test]
+fn an_exported_acrobot_policy_plays_gymnasium_acrobot() {
+    let Some(python) = python() else { return };
+    let dir = TempDir::new("interop-acrobot");
+    let out = dir.join("run");
+    let args = ["train", "--inline", "--quiet", "--env", "acrobot", "--frames", "2", "--until-solved", "--out", &out];
+    let o = integration_tests::run("learner", &args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(read_json(&Path::new(&out).join("summary.json"))["stop_reason"], "solved");
+    let work = dir.path().join("work");
+    std::fs::create_dir_all(&work).unwrap();
+    for name in ["policy.onnx", "policy.safetensors"] {
+        let policy = export_from(&out, &work, name);
+        let mean = plays_in_gymnasium(&python, &out, &policy, "Acrobot-v1");
+        assert!(mean >= -150.0, "{name}: mean return {mean} in Gymnasium's Acrobot-v1");
+    }
 }
 
 /// Reads a run directory with TensorBoard's EventAccumulator: every scalar tag's
