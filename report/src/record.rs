@@ -181,7 +181,8 @@ fn draw_mountain_car(root: &Area<'_>, (w, h): (u32, u32), state: &[f64]) -> Draw
     use shared::mountain_car::{GOAL_POSITION, MAX_POSITION, MIN_POSITION};
     let scale = f64::from(w) / (MAX_POSITION - MIN_POSITION);
     let height = |x: f64| (3.0 * x).sin() * 0.45 + 0.55;
-    let base = f64::from(h) - 20.0;
+    // The hill top (height 1) 48 px below the frame leaves room for the flag.
+    let base = f64::from(h) - 6.0;
     let at = |x: f64, y: f64| (px((x - MIN_POSITION) * scale), px(base - y * scale));
     let black = RGBColor(0, 0, 0);
     let hill: Vec<_> = (0..=100).map(|i| MIN_POSITION + (MAX_POSITION - MIN_POSITION) * f64::from(i) / 100.0).collect();
