@@ -18,6 +18,7 @@ use shared::transition::Transition;
 fn config(algo: Algo) -> DqnConfig {
     DqnConfig {
         algo,
+        selector_refresh_episodes: 20,
         gamma: 0.99,
         buffer: 5000,
         batch: 256,

@@ -104,6 +104,9 @@ pub struct DqnLearner {
     target_rule: TargetUpdate,
     online: Mlp,
     target: Mlp,
+    /// `--algo ddqn-original`: the copy of the online network that chooses the next
+    /// action, refreshed every `--selector-refresh-episodes` episodes.
+    selector: Option<Mlp>,
     opt: Optimizer,
     replay: ReplayBuffer,
     ingest: Ingest,
@@ -156,6 +159,8 @@ struct Shard {
 #[derive(Clone, Copy)]
 struct UpdateCtx<'a> {
     online: &'a Mlp,
+    /// The network that chooses the next action for Double DQN.
+    chooser: &'a Mlp,
     boot: &'a Mlp,
     algo: Algo,
     loss: shared::config::LossKind,
@@ -174,7 +179,7 @@ impl Shard {
         let next_obs = &b.next_obs[lo * d..hi * d];
         let q_next = cx.boot.forward(next_obs, n, &mut self.ws_next_target);
         let q_next_online = match cx.algo {
-            Algo::Ddqn => Some(cx.online.forward(next_obs, n, &mut self.ws_next_online)),
+            Algo::Ddqn | Algo::DdqnOriginal => Some(cx.chooser.forward(next_obs, n, &mut self.ws_next_online)),
             Algo::Dqn => None,
         };
         let q = cx.online.forward(&b.obs[lo * d..hi * d], n, &mut self.ws_q);
@@ -227,6 +232,7 @@ impl DqnLearner {
             target_rule: cfg.target_update(),
             cfg: cfg.clone(),
             target: online.clone(),
+            selector: (cfg.algo == Algo::DdqnOriginal).then(|| online.clone()),
             opt: Optimizer::new(cfg.optimizer_spec(), n),
             replay,
             ingest: Ingest::new(frames, obs_dim / frames.max(1)),
@@ -318,6 +324,11 @@ impl DqnLearner {
             }
         }
         self.online.load(&state.online).map_err(|e| fail(&e.to_string()))?;
+        // The selector is not saved (the checkpoint format stays as it is): a resumed
+        // `ddqn-original` run starts with a fresh copy, as at a refresh.
+        if let Some(s) = &mut self.selector {
+            s.params_mut().copy_from_slice(self.online.params());
+        }
         self.target.load(&state.target).map_err(|e| fail(&e.to_string()))?;
         self.opt = state.optimizer;
         self.rng = state.rng;
@@ -463,6 +474,11 @@ impl DqnLearner {
                         self.sync_target();
                     }
                 }
+                if self.episodes.is_multiple_of(self.cfg.selector_refresh_episodes) {
+                    if let Some(s) = &mut self.selector {
+                        s.params_mut().copy_from_slice(self.online.params());
+                    }
+                }
             }
         }
         self.store_all(&mut emitted);
@@ -593,7 +609,15 @@ impl DqnLearner {
     fn gradient(&mut self) -> (f32, f32) {
         let n = self.batch.len();
         let boot = if self.target_rule == TargetUpdate::None { &self.online } else { &self.target };
-        let cx = UpdateCtx { online: &self.online, boot, algo: self.cfg.algo, loss: self.cfg.loss, batch: &self.batch };
+        let chooser = self.selector.as_ref().unwrap_or(&self.online);
+        let cx = UpdateCtx {
+            online: &self.online,
+            chooser,
+            boot,
+            algo: self.cfg.algo,
+            loss: self.cfg.loss,
+            batch: &self.batch,
+        };
         // Split the batch into one contiguous slice per thread; shard 0 runs here.
         // The gradients are summed in shard order, so a run is reproducible for a
         // given thread count.
@@ -993,6 +1017,36 @@ mod tests {
         l.observe(t);
         l.replay.sample_into(1, &mut StdRng::seed_from_u64(0), 1.0, &mut l.batch);
         l.gradient().0
+    }
+
+    /// `--algo ddqn-original` chooses the next action with its selector, not the online
+    /// network: with a selector whose argmax is action 0 the bootstrap is the target's
+    /// Q(s′, 0) = 5 where standard DDQN's is Q(s′, 1) = 2; the selector becomes a copy of
+    /// the online network at every `--selector-refresh-episodes`-th episode end, and
+    /// then bootstraps as DDQN does.
+    #[test]
+    fn the_original_ddqn_chooses_with_a_selector_refreshed_every_n_episodes() {
+        let args =
+            ["--loss", "sum-squares", "--gamma", "0.9", "--algo", "ddqn-original", "--selector-refresh-episodes", "2"];
+        let end = |episode: u64| Transition { episode, terminated: 1, reward: 1.0, ..Default::default() };
+        let sq = |y: f32| (1.0 - y) * (1.0 - y);
+        let mut l = constant_q([1.0, 3.0], [5.0, 2.0], &args);
+        let picks_0 = constant_q([4.0, 1.0], [0.0, 0.0], &args).online;
+        l.selector = Some(picks_0.clone());
+        let step = Transition { reward: 1.0, action: 0, ..Default::default() };
+        assert_eq!(loss_of(&mut l, &step), sq(1.0 + 0.9 * 5.0));
+        // One episode end: not yet refreshed; the second: a copy of the online network.
+        l.observe(&end(0));
+        assert_eq!(l.selector.as_ref().unwrap().params(), picks_0.params());
+        l.observe(&end(1));
+        assert_eq!(l.selector.as_ref().unwrap().params(), l.online.params());
+        let mut fresh = constant_q([1.0, 3.0], [5.0, 2.0], &args);
+        fresh.selector = Some(fresh.online.clone());
+        assert_eq!(loss_of(&mut fresh, &step), sq(1.0 + 0.9 * 2.0));
+        // Standard DDQN and DQN keep no selector.
+        for algo in ["ddqn", "dqn"] {
+            assert!(constant_q([1.0, 3.0], [5.0, 2.0], &["--algo", algo]).selector.is_none());
+        }
     }
 
     /// The update's wiring on cases worked by hand. Online Q = [1, 3], target Q = [5, 2]

@@ -17,7 +17,7 @@ use actor::memory::Latest;
 use actor::{Actor, EpisodeEnd};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
-use shared::config::{Algo, TrainConfig};
+use shared::config::TrainConfig;
 use shared::mlp::Mlp;
 use shared::seeds::{seed_for, Stream};
 use shared::transition::Transition;
@@ -129,10 +129,7 @@ impl Experience for InProcess {
 /// The default run directory name: `runs/cartpole__<algo>__<seed>__<unix time>`.
 pub fn default_out_dir(cfg: &TrainConfig) -> PathBuf {
     let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
-    let algo = match cfg.dqn.algo {
-        Algo::Dqn => "dqn",
-        Algo::Ddqn => "ddqn",
-    };
+    let algo = cfg.dqn.algo.name();
     PathBuf::from("runs").join(format!("{}__{algo}__{}__{t}", cfg.env.flag(), cfg.run.seed))
 }
 

@@ -111,6 +111,23 @@ pub enum Algo {
     Dqn,
     /// Choose a' with the online network, value it with the target network (van Hasselt et al. 2016).
     Ddqn,
+    /// The original study's Double DQN: choose a' with a separate copy of the online
+    /// network, refreshed every --selector-refresh-episodes episodes (20), and value it
+    /// with the target network.
+    #[value(name = "ddqn-original")]
+    #[serde(rename = "ddqn-original")]
+    DdqnOriginal,
+}
+
+impl Algo {
+    /// Its `--algo` name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Algo::Dqn => "dqn",
+            Algo::Ddqn => "ddqn",
+            Algo::DdqnOriginal => "ddqn-original",
+        }
+    }
 }
 
 /// The TD loss.
@@ -135,12 +152,21 @@ pub enum OptimizerKind {
     Rmsprop,
 }
 
+fn default_selector_refresh() -> u64 {
+    20
+}
+
 /// The DQN learner's hyperparameters.
 #[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
 pub struct DqnConfig {
     /// Algorithm.
     #[arg(long, value_enum, default_value_t = Algo::Ddqn)]
     pub algo: Algo,
+    /// `--algo ddqn-original`: copy the online network into the action selector every
+    /// N episodes (all actors' episodes together; the original: 20).
+    #[arg(long, default_value_t = 20, value_name = "N")]
+    #[serde(default = "default_selector_refresh")]
+    pub selector_refresh_episodes: u64,
     /// Discount factor γ.
     #[arg(long, default_value_t = 0.99)]
     pub gamma: f32,
@@ -245,6 +271,9 @@ impl DqnConfig {
 
     /// Checks every value, naming the first bad one.
     pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.selector_refresh_episodes == 0 {
+            return Err(invalid("--selector-refresh-episodes", 0, "N >= 1 episodes"));
+        }
         if !(0.0..=1.0).contains(&self.gamma) {
             return Err(invalid("--gamma", self.gamma, "a discount in [0, 1]"));
         }

@@ -299,5 +299,22 @@ mod tests {
         assert_eq!(parse(&["--epsilon", "1.5"]).unwrap_err().flag, "--epsilon");
         assert_eq!(parse(&["--hidden", "64,0"]).unwrap_err().flag, "--hidden");
         assert_eq!(parse(&["--target-update-steps", "0"]).unwrap_err().flag, "--target-update-steps");
+        assert_eq!(parse(&["--selector-refresh-episodes", "0"]).unwrap_err().flag, "--selector-refresh-episodes");
+    }
+
+    /// The original study's Double DQN is `--algo ddqn-original`, by that name in
+    /// config.json too, with its selector refreshed every 20 episodes unless told.
+    #[test]
+    fn the_original_ddqn_is_named_and_refreshes_every_20_episodes() {
+        let c = parse(&["--algo", "ddqn-original"]).unwrap();
+        assert_eq!((c.dqn.algo, c.dqn.selector_refresh_episodes), (Algo::DdqnOriginal, 20));
+        assert_eq!(serde_json::to_value(c.dqn.algo).unwrap(), "ddqn-original");
+        assert_eq!(c.dqn.algo.name(), "ddqn-original");
+        assert_eq!(parse(&["--selector-refresh-episodes", "5"]).unwrap().dqn.selector_refresh_episodes, 5);
+        // A config.json written before the flag existed reads with the original's 20.
+        let mut v = serde_json::to_value(&c.dqn).unwrap();
+        v.as_object_mut().unwrap().remove("selector_refresh_episodes");
+        let back: DqnConfig = serde_json::from_value(v).unwrap();
+        assert_eq!(back.selector_refresh_episodes, 20);
     }
 }
