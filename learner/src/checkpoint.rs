@@ -55,11 +55,7 @@ pub struct Checkpoint {
 pub fn env_of_config(config_json: &str) -> Result<EnvId, String> {
     let config: serde_json::Value =
         serde_json::from_str(config_json).map_err(|e| format!("config is not JSON ({e})"))?;
-    match &config["train"]["env"] {
-        serde_json::Value::Null => Ok(EnvId::CartPole),
-        v => serde_json::from_value(v.clone())
-            .map_err(|_| format!("config names env {v}, expected one of cartpole, acrobot, mountaincar")),
-    }
+    EnvId::of_config(&config)
 }
 
 /// What a checkpoint records besides the learner.

@@ -326,9 +326,7 @@ impl DqnLearner {
         self.online.load(&state.online).map_err(|e| fail(&e.to_string()))?;
         // The selector is not saved (the checkpoint format stays as it is): a resumed
         // `ddqn-original` run starts with a fresh copy, as at a refresh.
-        if let Some(s) = &mut self.selector {
-            s.params_mut().copy_from_slice(self.online.params());
-        }
+        self.refresh_selector();
         self.target.load(&state.target).map_err(|e| fail(&e.to_string()))?;
         self.opt = state.optimizer;
         self.rng = state.rng;
@@ -475,9 +473,7 @@ impl DqnLearner {
                     }
                 }
                 if self.episodes.is_multiple_of(self.cfg.selector_refresh_episodes) {
-                    if let Some(s) = &mut self.selector {
-                        s.params_mut().copy_from_slice(self.online.params());
-                    }
+                    self.refresh_selector();
                 }
             }
         }
@@ -568,6 +564,13 @@ impl DqnLearner {
     fn sync_target(&mut self) {
         // Both have the same layout by construction.
         self.target.params_mut().copy_from_slice(self.online.params());
+    }
+
+    /// `--algo ddqn-original`: the selector becomes a copy of the online network.
+    fn refresh_selector(&mut self) {
+        if let Some(s) = &mut self.selector {
+            s.params_mut().copy_from_slice(self.online.params());
+        }
     }
 
     /// One gradient step on a sampled batch (or, without replay, on the newest

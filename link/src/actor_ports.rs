@@ -386,9 +386,8 @@ mod tests {
         let (done_tx, done) = std::sync::mpsc::channel();
         let (go_tx, go) = std::sync::mpsc::channel::<()>();
         let actors = std::thread::spawn(move || {
-            let ports: Vec<ActorPorts> =
+            let mut ports: Vec<ActorPorts> =
                 (0..3).map(|i| ActorPorts::open(&names, i, Duration::from_secs(5)).unwrap().0).collect();
-            let mut ports = ports;
             let mut send = move |i: u32, seq: u64| {
                 let header = BatchHeader { actor: i, incarnation: 1, seq, sent_total: 0, flags: 0 };
                 assert!(ports[i as usize].link.send(header).unwrap());

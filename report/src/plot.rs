@@ -299,7 +299,7 @@ pub fn learning_curve_with(
 pub fn plot_run(dir: &Path, window: usize) -> Result<PathBuf, ReportError> {
     let png = dir.join("learning_curve.png");
     let config = read_json(&dir.join("config.json")).unwrap_or_default();
-    let env: EnvId = serde_json::from_value(config["train"]["env"].clone()).unwrap_or_default();
+    let env = EnvId::of_config(&config).unwrap_or_default();
     let title = format!("{}: {}", env.spec().name, dir.file_name().map(|n| n.to_string_lossy()).unwrap_or_default());
     let threshold = config["train"]["run"]["solve_return"].as_f64().unwrap_or(env.spec().solved_return);
     let summary = read_json(&dir.join("summary.json")).unwrap_or_default();

@@ -178,6 +178,18 @@ impl EnvId {
         Self::ALL.into_iter().find(|e| e.code() == code)
     }
 
+    /// The env of a run's `config.json` (its `train.env`; none: CartPole, the only
+    /// env of the runs from before there were others).
+    pub fn of_config(config: &serde_json::Value) -> Result<Self, String> {
+        match &config["train"]["env"] {
+            serde_json::Value::Null => Ok(EnvId::CartPole),
+            v => serde_json::from_value(v.clone()).map_err(|_| {
+                let names: Vec<_> = Self::ALL.iter().map(|e| e.flag()).collect();
+                format!("config names env {v}, expected one of {}", names.join(", "))
+            }),
+        }
+    }
+
     /// The env with `--env` name or Gymnasium id `name`, if any.
     pub fn from_name(name: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|e| e.flag() == name || e.spec().name == name)
@@ -271,6 +283,15 @@ mod tests {
         assert_eq!(EnvId::from_code(3), None);
         assert_eq!(EnvId::from_name("Pendulum-v1"), None);
         assert_eq!(EnvId::Acrobot.to_string(), "Acrobot-v1");
+    }
+
+    #[test]
+    fn a_config_names_its_env_or_is_cartpoles() {
+        let of = |text: &str| EnvId::of_config(&serde_json::from_str(text).unwrap());
+        assert_eq!(of(r#"{"train":{"seed":1}}"#), Ok(EnvId::CartPole));
+        assert_eq!(of(r#"{"train":{"env":"mountaincar"}}"#), Ok(EnvId::MountainCar));
+        let e = of(r#"{"train":{"env":"pong"}}"#).unwrap_err();
+        assert!(e.contains("\"pong\"") && e.contains("cartpole, acrobot, mountaincar"), "{e}");
     }
 
     #[test]
