@@ -2,37 +2,47 @@
 # The original study's experiments, with seeds and statistics.
 #
 #   scripts/experiments.sh --out DIR [--seeds N] [--only NAME[,NAME]] [--episodes N] [--jobs J]
-#                          [--env-steps E] [--actors A]
+#                          [--env-steps E] [--actors A] [--long-episodes L]
 #
 # Every run uses the original study's settings (`--preset original`: 4 frames, 5×200,
 # RMSprop 0.01, sum-of-squares, clamp 1, batch 256, γ 0.99, buffer 5000, ε 0.09, target
 # every 10 episodes, DQN, truncation as terminal) except what its condition changes:
 #   epsilon    eps-0.05 eps-0.09 eps-0.2 eps-0.3 decay (0.9 → 0.05, 1000 steps)
 #   buffer     buf-300 buf-1300 buf-2300 buf-3300 buf-10000
-#   frames     k-1 k-2 k-3 k-4 k-5
-#   algo       dqn ddqn
+#   frames     k-1 k-2 k-3 k-4 k-5 k-20
+#   algo       dqn ddqn ddqn-original (next action from a copy refreshed every 20 episodes)
 #   target     target no-target
-#   replay     replay no-replay
+#   replay     replay no-replay (each transition trained on once, one update per 256)
+#              no-replay-matched (no replay, one update per env step on the newest 256)
 #   faithful   faithful (truncation terminal) fixed (truncation bootstraps)
+#   aa         a b: the reference setting twice, b with seeds 1001.. (the noise floor)
 #   inline     dqn ddqn, in one process (`learner train --inline`), to compare with `algo`
+#   long       dqn ddqn ddqn-original no-target decay, L episodes each (default 1000),
+#              no env-step budget; only with --only long (its rows go to long.csv)
 # Each run trains N episodes (default 200) and at least E env steps (default 5000), so
 # both an episode budget and an env-step budget can be compared; all but `inline` run
-# through the actor–learner system with A actor processes (default 2).
+# through the actor–learner system with A actor processes (default 2). With several
+# actors an ε decay counts all actors' env steps together, and "target every 10
+# episodes" counts all actors' finished episodes together (the learner's count).
 #
-# J runs go in parallel (default: cores / 2). A run whose summary.json exists is skipped,
-# so an interrupted study resumes. Writes DIR/<experiment>/<condition>/seed-<n>/ (run
-# directories), then DIR/study.csv, DIR/study.md and DIR/<experiment>.png (learner study).
+# N seeds per condition (default 10). J runs go in parallel (default: one per core),
+# the cores shared among their learners. A run whose summary.json exists is skipped, so
+# an interrupted study resumes. Writes DIR/<experiment>/<condition>/seed-<n>/ (run
+# directories), then DIR/study.csv (DIR/long.csv for long), DIR/curves.csv, DIR/study.md
+# and DIR/<experiment>.png (learner study).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 out=""
-seeds=5
+seeds=10
 only=""
 episodes=200
 env_steps=5000
-jobs=$(( $(nproc) / 2 ))
-(( jobs >= 1 )) || jobs=1
+# One run per core, each learner on one thread: on 2 cores 2 runs at a time (1 thread
+# each) did 4 runs in 40 s, one at a time (2 threads) in 67 s.
+jobs=$(nproc)
 actors=2
+long_episodes=1000
 die() { echo "experiments.sh: $*" >&2; exit 2; }
 while [[ $# -gt 0 ]]; do
   case "$1" in
@@ -43,34 +53,38 @@ while [[ $# -gt 0 ]]; do
     --env-steps) env_steps=${2:?--env-steps needs a number}; shift 2 ;;
     --jobs) jobs=${2:?--jobs needs a number}; shift 2 ;;
     --actors) actors=${2:?--actors needs a number}; shift 2 ;;
+    --long-episodes) long_episodes=${2:?--long-episodes needs a number}; shift 2 ;;
     -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;;
     *) die "unknown flag '$1' (see --help)" ;;
   esac
 done
 [[ -n "$out" ]] || die "--out DIR is required"
-for v in seeds episodes jobs actors; do
+for v in seeds episodes jobs actors long_episodes; do
   [[ "${!v}" =~ ^[0-9]+$ ]] && (( ${!v} >= 1 )) || die "invalid value '${!v}' for --$v: a whole number >= 1"
 done
 [[ "$env_steps" =~ ^[0-9]+$ ]] || die "invalid value '$env_steps' for --env-steps: a whole number >= 0"
 
-# condition:flags; an empty flag list is the original study's setting, which six
-# experiments share: it is run once per seed (as epsilon/eps-0.09) and linked.
+# condition:flags, flags joined by '+'; an empty flag list is the original study's
+# setting, which seven experiments share: it is run once per seed (as epsilon/eps-0.09)
+# and linked. `--seed-offset=N` (for the script, not the learner) runs seed s as seed N + s.
 declare -A conditions=(
   [epsilon]="eps-0.05:--epsilon=0.05 eps-0.09: eps-0.2:--epsilon=0.2 eps-0.3:--epsilon=0.3 decay:--epsilon-decay=0.9,0.05,1000"
   [buffer]="buf-300:--buffer=300 buf-1300:--buffer=1300 buf-2300:--buffer=2300 buf-3300:--buffer=3300 buf-10000:--buffer=10000"
-  [frames]="k-1:--frames=1 k-2:--frames=2 k-3:--frames=3 k-4: k-5:--frames=5"
-  [algo]="dqn: ddqn:--algo=ddqn"
+  [frames]="k-1:--frames=1 k-2:--frames=2 k-3:--frames=3 k-4: k-5:--frames=5 k-20:--frames=20"
+  [algo]="dqn: ddqn:--algo=ddqn ddqn-original:--algo=ddqn-original"
   [target]="target: no-target:--no-target"
-  [replay]="replay: no-replay:--no-replay"
+  [replay]="replay: no-replay:--no-replay no-replay-matched:--no-replay+--no-replay-matched"
   [faithful]="faithful: fixed:--truncation-as-terminal=false"
+  [aa]="a: b:--seed-offset=1000"
   [inline]="dqn: ddqn:--algo=ddqn"
+  [long]="dqn: ddqn:--algo=ddqn ddqn-original:--algo=ddqn-original no-target:--no-target decay:--epsilon-decay=0.9,0.05,1000"
 )
-order="epsilon buffer frames algo target replay faithful inline"
+order="epsilon buffer frames algo target replay faithful aa inline"
 selected=$order
 if [[ -n "$only" ]]; then
   selected=${only//,/ }
   for e in $selected; do
-    [[ -n "${conditions[$e]:-}" ]] || die "unknown experiment '$e' in --only: one of ${order// /, }"
+    [[ -n "${conditions[$e]:-}" ]] || die "unknown experiment '$e' in --only: one of ${order// /, }, long"
   done
 fi
 mkdir -p "$out" 2>/dev/null && [[ -w "$out" ]] || die "cannot write to --out directory '$out'"
@@ -90,32 +104,41 @@ total=0
 for e in $selected; do
   mode=multi
   [[ $e == inline ]] && mode=inline
+  n_episodes=$episodes
+  [[ $e == long ]] && n_episodes=$long_episodes
   for c in ${conditions[$e]}; do
     name=${c%%:*}
     flags=${c#*:}
+    flags=${flags//+/ }
     for ((s = 1; s <= seeds; s++)); do
       total=$((total + 1))
-      key="$mode|$flags|$s"
+      key="$mode|$n_episodes|$flags|$s"
       if [[ -n "${first[$key]:-}" ]]; then
         echo "${first[$key]} $e/$name/seed-$s" >>"$links"
         continue
       fi
       first[$key]="$e/$name/seed-$s"
       [[ -f "$out/$e/$name/seed-$s/summary.json" ]] && continue
-      echo "$e $name $s $flags" >>"$plan"
+      echo "$e $name $s $n_episodes $flags" >>"$plan"
     done
   done
 done
 todo=$(wc -l <"$plan")
 echo "experiments.sh: $total runs ($(wc -l <"$links") shared with another experiment), $todo to run, $jobs at a time" >&2
 
-run_one() { # experiment condition seed [flags]
-  local e=$1 c=$2 s=$3; shift 3
+run_one() { # experiment condition seed episodes [flags]
+  local e=$1 c=$2 s=$3 n=$4; shift 4
   local dir="$out/$e/$c/seed-$s"
+  local seed=$s min_steps=$env_steps eval_every=2500 flags=()
+  # Long runs: no env-step budget, and fewer evaluations over their many steps.
+  [[ $e == long ]] && min_steps=0 eval_every=10000
+  for f in "$@"; do
+    if [[ $f == --seed-offset=* ]]; then seed=$((${f#--seed-offset=} + s)); else flags+=("$f"); fi
+  done
   rm -rf "$dir.partial"
   mkdir -p "$(dirname "$dir")"
-  local common=(--preset original --learner-threads "$threads" --seed "$s" --episodes "$episodes"
-    --min-env-steps "$env_steps" --eval-every 2500 --quiet --out "$dir.partial" "$@")
+  local common=(--preset original --learner-threads "$threads" --seed "$seed" --episodes "$n"
+    --min-env-steps "$min_steps" --eval-every "$eval_every" --quiet --out "$dir.partial" ${flags[@]+"${flags[@]}"})
   local status=0
   if [[ $e == inline ]]; then
     target/release/learner train --inline "${common[@]}" >"$dir.log" 2>&1 || status=$?
@@ -133,7 +156,7 @@ run_one() { # experiment condition seed [flags]
   fi
 }
 export -f run_one
-export out episodes env_steps threads actors
+export out env_steps threads actors
 
 killtree() { # pid: TERM to it and all its descendants, children first
   local c

@@ -28,6 +28,7 @@ fn config(algo: Algo) -> DqnConfig {
         target_update_episodes: Some(10),
         no_target: false,
         no_replay: false,
+        no_replay_matched: false,
         truncation_as_terminal: false,
         loss: LossKind::SumSquares,
         grad_clamp: 1.0,

@@ -405,7 +405,7 @@ impl DqnLearner {
 
     /// Whether enough data is held to train.
     pub fn ready(&self) -> bool {
-        if self.cfg.no_replay {
+        if self.uses_each_once() {
             self.replay.len() == self.cfg.batch
         } else {
             self.replay.len() >= self.cfg.learning_starts.max(self.cfg.batch)
@@ -460,7 +460,7 @@ impl DqnLearner {
             } else {
                 self.nstep.gap(t.stream(self.ingest.envs()));
             }
-            if self.cfg.no_replay {
+            if self.uses_each_once() {
                 // Each stored transition may train (and on the target the episode
                 // rule refreshes below): store in order.
                 self.store_all(&mut emitted);
@@ -486,7 +486,7 @@ impl DqnLearner {
     /// n-step windows) and earns their credit: one batch insert into the replay, or
     /// without replay one at a time (each may train first).
     fn store_all(&mut self, emitted: &mut Vec<NStepTransition>) {
-        if self.cfg.no_replay {
+        if self.uses_each_once() {
             for e in emitted.drain(..) {
                 self.store_without_replay(&e);
                 self.nstep.recycle(e);
@@ -540,7 +540,7 @@ impl DqnLearner {
 
     /// Updates earned but not yet run.
     pub fn pending_updates(&self) -> u64 {
-        if self.cfg.no_replay {
+        if self.uses_each_once() {
             u64::from(self.ready())
         } else {
             self.credit.floor() as u64
@@ -553,12 +553,19 @@ impl DqnLearner {
         let mut last = None;
         while self.pending_updates() > 0 {
             last = Some(self.update());
-            if !self.cfg.no_replay {
+            if !self.uses_each_once() {
                 self.credit -= 1.0;
             }
             n += 1;
         }
         (n, last)
+    }
+
+    /// `--no-replay` without `--no-replay-matched`: each transition is trained on once,
+    /// in consecutive batches, and the updates follow the batches filled (no credit).
+    /// The matched control keeps the newest batch and earns credit as a replay run.
+    fn uses_each_once(&self) -> bool {
+        self.cfg.no_replay && !self.cfg.no_replay_matched
     }
 
     fn sync_target(&mut self) {
@@ -574,14 +581,17 @@ impl DqnLearner {
     }
 
     /// One gradient step on a sampled batch (or, without replay, on the newest
-    /// `batch` transitions, each used once).
+    /// `batch` transitions: each used once, or with `--no-replay-matched` all of the
+    /// newest batch at every update).
     ///
     /// # Panics
     /// If called before [`DqnLearner::ready`].
     pub fn update(&mut self) -> UpdateStats {
         assert!(self.ready(), "update before the replay buffer holds enough transitions");
-        if self.cfg.no_replay {
+        if self.uses_each_once() {
             self.replay.drain_into(&mut self.batch);
+        } else if self.cfg.no_replay_matched {
+            self.replay.all_into(&mut self.batch);
         } else {
             let beta = self.beta();
             self.replay.sample_into(self.cfg.batch, &mut self.rng, beta, &mut self.batch);
@@ -884,6 +894,48 @@ mod tests {
         assert_eq!(l.updates(), 3);
         assert_eq!(trained_rewards, (0..60).map(|s| s as f32).collect::<Vec<_>>());
         assert_eq!(l.replay.len(), 4);
+    }
+
+    /// The matched control makes as many updates as a replay run fed the same
+    /// transitions, each on the newest `batch` transitions in order, kept between
+    /// updates.
+    #[test]
+    fn no_replay_matched_updates_as_often_as_replay_on_the_newest_batch() {
+        let run = |args: &[&str]| {
+            let mut l = DqnLearner::new(&cfg(args), 1, net(), 0);
+            let mut last = Vec::new();
+            for s in 0..40u32 {
+                let mut t = transition(s, s % 9 == 8);
+                t.reward = s as f32;
+                l.observe(&t);
+                if l.train_pending().0 > 0 {
+                    last = l.batch.rewards.clone();
+                }
+            }
+            (l.updates(), last, l.replay.len())
+        };
+        let (replay, _, _) = run(&["--batch", "5", "--buffer", "50", "--learning-starts", "5"]);
+        let (matched, last, held) =
+            run(&["--batch", "5", "--learning-starts", "5", "--no-replay", "--no-replay-matched"]);
+        let (once, _, _) = run(&["--batch", "5", "--no-replay"]);
+        assert_eq!(replay, 36, "one update per transition from the 5th on");
+        assert_eq!(matched, replay);
+        assert_eq!(once, 8, "40 transitions make 8 batches, each trained on once");
+        assert_eq!(last, vec![35.0, 36.0, 37.0, 38.0, 39.0], "the newest batch, oldest first");
+        assert_eq!(held, 5);
+    }
+
+    #[test]
+    fn no_replay_matched_needs_no_replay_and_holds_what_learning_starts_waits_for() {
+        #[derive(Parser, Debug)]
+        struct Cli {
+            #[command(flatten)]
+            dqn: DqnConfig,
+        }
+        assert!(Cli::try_parse_from(["x", "--no-replay-matched"]).is_err(), "requires --no-replay");
+        let e = cfg(&["--batch", "8", "--no-replay", "--no-replay-matched"]).validate().unwrap_err().to_string();
+        assert!(e.contains("--learning-starts") && e.contains("at most --batch (8)"), "{e}");
+        cfg(&["--batch", "8", "--learning-starts", "8", "--no-replay", "--no-replay-matched"]).validate().unwrap();
     }
 
     /// A one-state, terminal-only problem: Q(s, a) must converge to the reward.

@@ -274,15 +274,22 @@ impl ReplayBuffer {
         p.tree.set_many(&updates);
     }
 
-    /// Fills `out` with every transition held, oldest first (the no-replay ablation).
+    /// Fills `out` with every transition held, oldest first, and empties the buffer
+    /// (the no-replay ablation: each transition trained on once).
     pub fn drain_into(&mut self, out: &mut Batch) {
+        self.all_into(out);
+        self.clear();
+    }
+
+    /// Fills `out` with every transition held, oldest first, keeping them (the
+    /// matched-updates no-replay control: the newest batch at every update).
+    pub fn all_into(&self, out: &mut Batch) {
         out.clear();
         for age in (0..self.len).rev() {
             let i = (self.head + self.capacity - 1 - age) % self.capacity;
             out.slots.push(i);
             self.append(i, out);
         }
-        self.clear();
     }
 
     fn append(&self, i: usize, out: &mut Batch) {

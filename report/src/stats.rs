@@ -1,8 +1,9 @@
 //! Statistics for comparing training runs across seeds, after Agarwal et al. (2021),
 //! "Deep RL at the Edge of the Statistical Precipice": the interquartile mean (IQM),
 //! percentile bootstrap confidence intervals (stratified over tasks; here one task,
-//! CartPole, so runs are resampled within each condition), and the probability that
-//! one condition's run beats another's.
+//! CartPole, so runs are resampled within each condition), the probability that
+//! one condition's run beats another's, and beside the bootstrap an exact
+//! Mann–Whitney permutation p-value with Holm's correction over a family of tests.
 //!
 //! Every function is deterministic for a given seed.
 
@@ -140,6 +141,71 @@ pub fn prob_improvement_ci(a: &[f64], b: &[f64], reps: usize, seed: u64) -> Esti
     Estimate { value, lo: quantile(&stats, 0.025), hi: quantile(&stats, 0.975) }
 }
 
+/// Two-sided exact permutation p-value of the Mann–Whitney (Wilcoxon rank-sum) test
+/// of `a` against `b`: the share of all C(n, |a|) ways to split the pooled runs into
+/// groups of these sizes whose rank sum for the first group lies at least as far
+/// from its mean as the observed one. Ties get mid-ranks and the distribution is that
+/// of these tied ranks (exact, conditional on the ties), counted by dynamic
+/// programming rather than by listing the splits. NaN when a group is empty or holds
+/// NaN.
+pub fn mann_whitney_p(a: &[f64], b: &[f64]) -> f64 {
+    if a.is_empty() || b.is_empty() || a.iter().chain(b).any(|v| v.is_nan()) {
+        return f64::NAN;
+    }
+    let mut pooled: Vec<(f64, bool)> = a.iter().map(|&v| (v, true)).chain(b.iter().map(|&v| (v, false))).collect();
+    pooled.sort_by(|x, y| x.0.total_cmp(&y.0));
+    // Doubled mid-ranks are whole numbers: a tie group over ranks i+1..=j has 2·mid = i + j + 1.
+    let n = pooled.len();
+    let mut ranks = vec![0usize; n];
+    let mut i = 0;
+    while i < n {
+        let mut j = i + 1;
+        while j < n && pooled[j].0 == pooled[i].0 {
+            j += 1;
+        }
+        ranks[i..j].iter_mut().for_each(|r| *r = i + j + 1);
+        i = j;
+    }
+    let k = a.len();
+    let observed: usize = ranks.iter().zip(&pooled).filter(|(_, p)| p.1).map(|(r, _)| r).sum();
+    let max_sum: usize = ranks.iter().sum();
+    // ways[c][s]: subsets of c of the ranks seen so far with doubled rank sum s.
+    let mut ways = vec![vec![0f64; max_sum + 1]; k + 1];
+    ways[0][0] = 1.0;
+    for &r in &ranks {
+        for c in (1..=k).rev() {
+            let (lower, upper) = ways.split_at_mut(c);
+            for s in (r..=max_sum).rev() {
+                upper[0][s] += lower[c - 1][s - r];
+            }
+        }
+    }
+    // The mean doubled rank sum is k·(n+1): distances in doubled units are whole numbers.
+    let centre = (k * (n + 1)) as i64;
+    let dist = |s: usize| (s as i64 - centre).abs();
+    let d_obs = dist(observed);
+    let total: f64 = ways[k].iter().sum();
+    let extreme: f64 = ways[k].iter().enumerate().filter(|(s, _)| dist(*s) >= d_obs).map(|(_, w)| w).sum();
+    (extreme / total).min(1.0)
+}
+
+/// Holm's step-down adjustment of `p` (a family of tests): the i-th smallest becomes
+/// max over j ≤ i of (m − j + 1)·p_(j), capped at 1, so rejecting where the adjusted
+/// p is below α keeps the chance of any false rejection in the family below α. NaNs
+/// stay NaN and do not count in m.
+pub fn holm(p: &[f64]) -> Vec<f64> {
+    let mut order: Vec<usize> = (0..p.len()).filter(|&i| !p[i].is_nan()).collect();
+    order.sort_by(|&i, &j| p[i].total_cmp(&p[j]));
+    let m = order.len();
+    let mut out = vec![f64::NAN; p.len()];
+    let mut running = 0.0f64;
+    for (rank, &i) in order.iter().enumerate() {
+        running = running.max(((m - rank) as f64 * p[i]).min(1.0));
+        out[i] = running;
+    }
+    out
+}
+
 /// Per-index mean across runs with a 95% bootstrap band (runs resampled), over the
 /// indices every run has: the learning-curve band.
 pub fn curve_band(runs: &[Vec<f64>], reps: usize, seed: u64) -> Vec<Estimate> {
@@ -205,6 +271,68 @@ mod tests {
         assert_eq!(prob_improvement(&[1.0, 3.0], &[2.0]), 0.5);
         let e = prob_improvement_ci(&[5.0, 6.0, 7.0], &[1.0, 2.0, 6.0], 1000, 3);
         assert!(e.lo <= e.value && e.value <= e.hi && e.value > 0.5);
+    }
+
+    /// Splits listed one by one: the p-value the dynamic programme counts.
+    fn brute_force_p(a: &[f64], b: &[f64]) -> f64 {
+        let pooled: Vec<f64> = a.iter().chain(b).copied().collect();
+        let n = pooled.len();
+        let u = |x: &[f64], y: &[f64]| prob_improvement(x, y) * (x.len() * y.len()) as f64;
+        let centre = (a.len() * b.len()) as f64 / 2.0;
+        let d_obs = (u(a, b) - centre).abs();
+        let (mut hit, mut all) = (0u64, 0u64);
+        for mask in 0u32..(1 << n) {
+            if mask.count_ones() as usize != a.len() {
+                continue;
+            }
+            let pick = |inside: bool| -> Vec<f64> {
+                (0..n).filter(|i| (mask >> i & 1 == 1) == inside).map(|i| pooled[i]).collect()
+            };
+            let (x, y) = (pick(true), pick(false));
+            all += 1;
+            if (u(&x, &y) - centre).abs() >= d_obs - 1e-9 {
+                hit += 1;
+            }
+        }
+        hit as f64 / all as f64
+    }
+
+    #[test]
+    fn mann_whitney_is_exact() {
+        // Complete separation of 5 and 5: the two most extreme of C(10, 5) = 252 splits.
+        let a = [6.0, 7.0, 8.0, 9.0, 10.0];
+        let b = [1.0, 2.0, 3.0, 4.0, 5.0];
+        assert!((mann_whitney_p(&a, &b) - 2.0 / 252.0).abs() < 1e-12);
+        assert_eq!(mann_whitney_p(&a, &b), mann_whitney_p(&b, &a), "two-sided");
+        // Identical groups: every split is at least as extreme.
+        assert_eq!(mann_whitney_p(&[3.0, 3.0], &[3.0, 3.0]), 1.0);
+        // 10 vs 10, complete separation: 2 / C(20, 10).
+        let hi: Vec<f64> = (10..20).map(f64::from).collect();
+        let lo: Vec<f64> = (0..10).map(f64::from).collect();
+        assert!((mann_whitney_p(&hi, &lo) - 2.0 / 184_756.0).abs() < 1e-15);
+        // Against listing every split, with ties, unequal sizes and overlap.
+        for (a, b) in [
+            (vec![9.4, 9.6, 10.0, 31.0, 12.5], vec![9.4, 22.0, 50.0, 10.0, 9.4, 80.0]),
+            (vec![1.0, 2.0, 2.0, 3.0], vec![2.0, 3.0, 3.0, 4.0, 5.0, 5.0, 6.0]),
+            (vec![5.0, 1.0, 4.0], vec![2.0, 3.0]),
+        ] {
+            let (dp, brute) = (mann_whitney_p(&a, &b), brute_force_p(&a, &b));
+            assert!((dp - brute).abs() < 1e-12, "{a:?} {b:?}: {dp} vs {brute}");
+        }
+        assert!(mann_whitney_p(&[], &[1.0]).is_nan());
+        assert!(mann_whitney_p(&[f64::NAN], &[1.0]).is_nan());
+    }
+
+    #[test]
+    fn holm_steps_down_and_keeps_order() {
+        let adj = holm(&[0.01, 0.04, 0.03, f64::NAN, 0.5]);
+        // m = 4: 0.01·4, then max(0.04, 0.03·3 = 0.09), then max(0.09, 0.04·2), 0.5·1.
+        let want = [0.04, 0.09, 0.09, f64::NAN, 0.5];
+        for (x, w) in adj.iter().zip(want) {
+            assert!(x.is_nan() && w.is_nan() || (x - w).abs() < 1e-12, "{adj:?}");
+        }
+        assert_eq!(holm(&[0.3, 0.02]), vec![0.3, 0.04]);
+        assert_eq!(holm(&[0.6, 0.7]), vec![1.0, 1.0], "capped at 1, and never below a smaller p's");
     }
 
     #[test]

@@ -10,7 +10,13 @@
 //!
 //! Statistics follow [`crate::stats`]: IQM over runs with a 95% bootstrap CI, mean
 //! curves across seeds with a 95% bootstrap band, and the probability of improvement
-//! of each condition over the experiment's reference condition.
+//! of each condition over the experiment's reference condition, with an exact
+//! Mann–Whitney p-value Holm-corrected over every comparison of the study. Running
+//! means (forgetting, "reached", the curves) use full 20-episode windows only, so no
+//! mean of a few early episodes can be a run's peak.
+//!
+//! The experiment `long` (1000-episode runs) is reported like the others but its rows
+//! go to `long.csv` (the columns of `study.csv`).
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -20,8 +26,8 @@ use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
 use serde_json::Value;
 
-use crate::plot::{draw_legend, read_json, running_stats, ReportError};
-use crate::stats::{bootstrap, curve_band, iqm, mean, prob_improvement_ci, std, Estimate};
+use crate::plot::{draw_legend, read_json, ReportError};
+use crate::stats::{bootstrap, curve_band, holm, iqm, mann_whitney_p, mean, prob_improvement_ci, std, Estimate};
 
 /// Bootstrap resamples for every interval.
 pub const BOOTSTRAP_REPS: usize = 5000;
@@ -36,6 +42,19 @@ pub const STUDY_HEADER: &str = "experiment,condition,seed,episodes,env_steps,mea
 /// Header of `curves.csv`: every episode the figures use, so they can be redrawn
 /// without the run directories.
 pub const CURVES_HEADER: &str = "experiment,condition,seed,return,length";
+/// The experiment whose rows go to `long.csv` rather than `study.csv`.
+pub const LONG: &str = "long";
+/// Significance level of every test, after Holm's correction over the study.
+pub const ALPHA: f64 = 0.05;
+/// A condition is shown no worse than its reference when the lower end of the 95% CI
+/// of P(condition > reference) is at least 0.5 − this margin.
+pub const NON_INFERIORITY_MARGIN: f64 = 0.2;
+
+/// Means of the full [`WINDOW`]-episode windows of `returns`: entry i is the mean of
+/// episodes i+1 ..= i+WINDOW (none for fewer than WINDOW episodes).
+pub fn full_window_means(returns: &[f64]) -> Vec<f64> {
+    returns.windows(WINDOW).map(mean).collect()
+}
 
 /// One finished run.
 #[derive(Debug, Clone)]
@@ -78,19 +97,24 @@ impl Run {
         std(&self.returns[n.saturating_sub(OSCILLATION_EPISODES)..n])
     }
 
-    /// Forgetting: the best [`WINDOW`]-episode running mean within the episode budget
-    /// minus the final one (0 for a run that ends at its best).
+    /// Forgetting: the best full [`WINDOW`]-episode running mean within the episode
+    /// budget minus the final one (0 for a run that ends at its best; NaN for a run of
+    /// fewer than WINDOW episodes).
     pub fn forgetting(&self) -> f64 {
-        let n = self.returns.len().min(self.episode_budget);
-        let means: Vec<f64> = running_stats(&self.returns[..n], WINDOW).into_iter().map(|(m, _)| m).collect();
+        let means = self.window_means();
         let peak = means.iter().copied().fold(f64::NAN, f64::max);
         means.last().map_or(f64::NAN, |last| peak - last)
     }
 
-    /// First episode (1-based) whose [`WINDOW`]-episode running mean reaches `level`.
+    /// First episode (1-based) at which a full [`WINDOW`]-episode running mean
+    /// reaches `level` (so never before episode WINDOW).
     pub fn episodes_to(&self, level: f64) -> Option<usize> {
-        let n = self.returns.len().min(self.episode_budget);
-        running_stats(&self.returns[..n], WINDOW).iter().position(|(m, _)| *m >= level).map(|i| i + 1)
+        self.window_means().iter().position(|m| *m >= level).map(|i| i + WINDOW)
+    }
+
+    /// [`full_window_means`] of the episode budget's returns.
+    pub fn window_means(&self) -> Vec<f64> {
+        full_window_means(&self.returns[..self.returns.len().min(self.episode_budget)])
     }
 
     /// Mean return of the last [`WINDOW`] episodes finished within `step_budget` env
@@ -207,10 +231,11 @@ fn natural(s: &str) -> (String, u64) {
     (prefix, v)
 }
 
-/// `study.csv`.
-pub fn study_csv(runs: &[Run]) -> String {
+/// `study.csv` (the runs of every experiment but [`LONG`]) or with `long`, `long.csv`
+/// (the runs of [`LONG`]).
+pub fn study_csv(runs: &[Run], long: bool) -> String {
     let mut s = format!("{STUDY_HEADER}\n");
-    for r in runs {
+    for r in runs.iter().filter(|r| (r.experiment == LONG) == long) {
         let _ = writeln!(
             s,
             "{},{},{},{},{},{:.2},{:.2},{},{},{:.2},{}",
@@ -259,34 +284,39 @@ pub fn read_report_csvs(dir: &Path) -> Result<Vec<Run>, ReportError> {
         let path = dir.join(name);
         std::fs::read_to_string(&path).map_err(ReportError::io(&path)).map(|t| (path, t))
     };
-    let (sp, study) = read("study.csv")?;
+    let mut tables = vec![read("study.csv")?];
+    if dir.join("long.csv").exists() {
+        tables.push(read("long.csv")?);
+    }
     let (cp, curves) = read("curves.csv")?;
     let bad = |path: &Path, line: usize, text: &str| ReportError::Format {
         path: path.to_owned(),
         problem: format!("line {line}: {text:?}"),
     };
     let mut runs = Vec::new();
-    for (i, l) in study.lines().enumerate().skip(1).filter(|(_, l)| !l.is_empty()) {
-        let f: Vec<&str> = l.split(',').collect();
-        let num = |k: usize| f.get(k).and_then(|v| v.parse::<u64>().ok());
-        let (Some(seed), Some(episodes), Some(env_steps), Some(step_budget), Some(episode_budget)) =
-            (num(2), num(3), num(4), num(8), num(10))
-        else {
-            return Err(bad(&sp, i + 1, l));
-        };
-        runs.push(Run {
-            experiment: f[0].into(),
-            condition: f[1].into(),
-            seed,
-            episodes,
-            env_steps,
-            returns: Vec::new(),
-            lengths: Vec::new(),
-            eval_mean_return: f.get(6).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN),
-            solved_at_env_steps: num(7),
-            episode_budget: episode_budget as usize,
-            step_budget,
-        });
+    for (sp, study) in &tables {
+        for (i, l) in study.lines().enumerate().skip(1).filter(|(_, l)| !l.is_empty()) {
+            let f: Vec<&str> = l.split(',').collect();
+            let num = |k: usize| f.get(k).and_then(|v| v.parse::<u64>().ok());
+            let (Some(seed), Some(episodes), Some(env_steps), Some(step_budget), Some(episode_budget)) =
+                (num(2), num(3), num(4), num(8), num(10))
+            else {
+                return Err(bad(sp, i + 1, l));
+            };
+            runs.push(Run {
+                experiment: f[0].into(),
+                condition: f[1].into(),
+                seed,
+                episodes,
+                env_steps,
+                returns: Vec::new(),
+                lengths: Vec::new(),
+                eval_mean_return: f.get(6).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN),
+                solved_at_env_steps: num(7),
+                episode_budget: episode_budget as usize,
+                step_budget,
+            });
+        }
     }
     for (i, l) in curves.lines().enumerate().skip(1).filter(|(_, l)| !l.is_empty()) {
         let f: Vec<&str> = l.split(',').collect();
@@ -336,7 +366,8 @@ pub fn reference(experiment: &str) -> &'static str {
         "epsilon" => "eps-0.09",
         "buffer" => "buf-10000",
         "frames" => "k-4",
-        "algo" | "inline" => "dqn",
+        "algo" | "inline" | "long" => "dqn",
+        "aa" => "a",
         "target" => "target",
         "replay" => "replay",
         "faithful" => "faithful",
@@ -344,41 +375,171 @@ pub fn reference(experiment: &str) -> &'static str {
     }
 }
 
-/// `study.md`: per experiment, IQM with CIs under both budgets and P(improvement).
+/// The budget a score is taken at.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Budget {
+    /// The first `episodes` episodes ([`Run::score_episodes`]).
+    Episodes,
+    /// The episodes within the first `env_steps` env steps ([`Run::score_steps`]).
+    EnvSteps,
+}
+
+impl Budget {
+    fn score(self, r: &Run) -> f64 {
+        match self {
+            Budget::Episodes => r.score_episodes(),
+            Budget::EnvSteps => r.score_steps(),
+        }
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            Budget::Episodes => "episodes",
+            Budget::EnvSteps => "env steps",
+        }
+    }
+}
+
+/// One condition against its experiment's reference condition at one budget.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Comparison {
+    /// Experiment.
+    pub experiment: String,
+    /// The condition compared.
+    pub condition: String,
+    /// The budget the scores are taken at.
+    pub budget: Budget,
+    /// Runs of the condition and of the reference.
+    pub runs: (usize, usize),
+    /// P(a run of the condition scores above a run of the reference), 95% bootstrap CI.
+    pub p_improvement: Estimate,
+    /// Exact two-sided Mann–Whitney p-value of the two sets of scores.
+    pub p_value: f64,
+    /// `p_value` after Holm's correction over every comparison of the study.
+    pub p_holm: f64,
+}
+
+impl Comparison {
+    /// The difference rule: "higher" or "lower" when the Holm-corrected p-value is
+    /// below [`ALPHA`] (the direction from P(>ref)), otherwise "not shown".
+    pub fn difference(&self) -> &'static str {
+        if self.p_holm < ALPHA {
+            if self.p_improvement.value > 0.5 {
+                "higher"
+            } else {
+                "lower"
+            }
+        } else {
+            "not shown"
+        }
+    }
+
+    /// The non-inferiority rule: "no worse" is shown only when the lower end of the CI
+    /// of P(>ref) is at least 0.5 − [`NON_INFERIORITY_MARGIN`].
+    pub fn no_worse(&self) -> bool {
+        self.p_improvement.lo >= 0.5 - NON_INFERIORITY_MARGIN
+    }
+}
+
+/// Every comparison of a condition with its experiment's reference, at each budget
+/// the runs have, with P(>ref), the exact p-value and the Holm-corrected p-value over
+/// all of them (the family is the whole study: every row of the comparisons table).
+pub fn comparisons(runs: &[Run]) -> Vec<Comparison> {
+    let mut out = Vec::new();
+    for (k, e) in experiments(runs).iter().enumerate() {
+        let groups = by_condition(runs, e);
+        let refc = reference(e);
+        let Some((_, refs)) = groups.iter().find(|(c, _)| c == refc) else { continue };
+        for (i, (c, rs)) in groups.iter().enumerate().filter(|(_, (c, _))| c != refc) {
+            for budget in [Budget::Episodes, Budget::EnvSteps] {
+                let mine: Vec<f64> = rs.iter().map(|r| budget.score(r)).collect();
+                let theirs: Vec<f64> = refs.iter().map(|r| budget.score(r)).collect();
+                if mine.iter().chain(&theirs).any(|v| v.is_nan()) {
+                    continue;
+                }
+                let seed = 1000 * k as u64 + i as u64 + if budget == Budget::Episodes { 7 } else { 8 };
+                out.push(Comparison {
+                    experiment: e.to_string(),
+                    condition: c.clone(),
+                    budget,
+                    runs: (rs.len(), refs.len()),
+                    p_improvement: prob_improvement_ci(&mine, &theirs, BOOTSTRAP_REPS, seed),
+                    p_value: mann_whitney_p(&mine, &theirs),
+                    p_holm: f64::NAN,
+                });
+            }
+        }
+    }
+    let adjusted = holm(&out.iter().map(|c| c.p_value).collect::<Vec<_>>());
+    for (c, p) in out.iter_mut().zip(adjusted) {
+        c.p_holm = p;
+    }
+    out
+}
+
+/// The experiments of `runs` in order, each once.
+fn experiments(runs: &[Run]) -> Vec<&str> {
+    let mut v: Vec<&str> = Vec::new();
+    for r in runs {
+        if !v.contains(&r.experiment.as_str()) {
+            v.push(&r.experiment);
+        }
+    }
+    v
+}
+
+fn fmt_p(p: f64) -> String {
+    if p.is_nan() {
+        "–".into()
+    } else if p < 0.001 {
+        format!("{p:.1e}")
+    } else {
+        format!("{p:.3}")
+    }
+}
+
+/// `study.md`: per experiment, IQM with CIs under both budgets, P(>ref) with its exact
+/// and Holm-corrected p-values, the run-shape metrics; then the A/A noise floor and
+/// every comparison with the verdict its rules give.
 pub fn study_md(runs: &[Run]) -> String {
-    let mut experiments: Vec<&str> = runs.iter().map(|r| r.experiment.as_str()).collect();
-    experiments.dedup();
-    let mut s = String::from(
-        "Scores are the mean return of a run's last 20 episodes within the budget; IQM over runs with a 95% \
-         bootstrap CI (runs resampled within each condition); P(>ref) is the probability that a run of the \
-         condition scores higher than a run of the reference condition, with a 95% bootstrap CI. Oscillation: \
-         std of the return over the last 50 episodes of the episode budget; forgetting: best 20-episode running \
-         mean minus the final one; both IQM over runs. Reached: runs whose 20-episode running mean reached the \
-         level within the episode budget.\n",
+    let all = comparisons(runs);
+    let mut s = format!(
+        "Scores are the mean return of a run's last {WINDOW} episodes within the budget; IQM over runs with a 95% \
+         bootstrap CI (runs resampled within each condition). P(>ref) is the probability that a run of the \
+         condition scores higher than a run of the reference condition, with a 95% bootstrap CI; beside it the \
+         exact two-sided Mann–Whitney p-value, and in brackets that p-value after Holm's correction over all {} \
+         comparisons of this report. Oscillation: std of the return over the last {OSCILLATION_EPISODES} \
+         episodes of the episode budget; forgetting: best full {WINDOW}-episode running mean minus the final \
+         one; both IQM over runs. Reached: runs whose full {WINDOW}-episode running mean reached the level within \
+         the episode budget.\n",
+        all.len()
     );
-    for (k, e) in experiments.iter().enumerate() {
+    let cell =
+        |e: &str, c: &str, b: Budget| match all.iter().find(|x| x.experiment == e && x.condition == c && x.budget == b)
+        {
+            Some(x) => (fmt_pi(x.p_improvement), format!("{} ({})", fmt_p(x.p_value), fmt_p(x.p_holm))),
+            None => ("–".into(), "–".into()),
+        };
+    for (k, e) in experiments(runs).iter().enumerate() {
         let groups = by_condition(runs, e);
         let ep_budget = groups.first().and_then(|g| g.1.first()).map_or(0, |r| r.episode_budget);
         let st_budget = groups.first().and_then(|g| g.1.first()).map_or(0, |r| r.step_budget);
+        let st_head =
+            if st_budget == 0 { "no env-step budget".to_string() } else { format!("IQM, {st_budget} env steps") };
         let refc = reference(e);
-        let ref_scores: Option<(Vec<f64>, Vec<f64>)> = groups.iter().find(|(c, _)| c == refc).map(|(_, rs)| {
-            (rs.iter().map(|r| r.score_episodes()).collect(), rs.iter().map(|r| r.score_steps()).collect())
-        });
         let _ = write!(
             s,
-            "\n### {e}\n\n| condition | runs | IQM, {ep_budget} episodes | P(>{refc}) | IQM, {st_budget} env steps | \
-             P(>{refc}) | oscillation (IQM) | forgetting (IQM) | reached {LEVEL:.0} | mean env steps in \
+            "\n### {e}\n\n| condition | runs | IQM, {ep_budget} episodes | P(>{refc}) | p (Holm) | {st_head} | \
+             P(>{refc}) | p (Holm) | oscillation (IQM) | forgetting (IQM) | reached {LEVEL:.0} | mean env steps in \
              {ep_budget} episodes | final greedy eval (mean ± std) | solved |\n\
-             |---|---|---|---|---|---|---|---|---|---|---|---|\n"
+             |---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
         );
         for (i, (c, rs)) in groups.iter().enumerate() {
             let seed = 1000 * k as u64 + i as u64;
             let ep: Vec<f64> = rs.iter().map(|r| r.score_episodes()).collect();
             let st: Vec<f64> = rs.iter().map(|r| r.score_steps()).collect();
-            let pi = |mine: &[f64], theirs: Option<&Vec<f64>>| match theirs {
-                Some(t) if c != refc => fmt_pi(prob_improvement_ci(mine, t, BOOTSTRAP_REPS, seed + 7)),
-                _ => "–".into(),
-            };
+            let (ep_pi, ep_p) = cell(e, c, Budget::Episodes);
+            let (st_pi, st_p) = cell(e, c, Budget::EnvSteps);
             let steps_in_budget: Vec<f64> =
                 rs.iter().map(|r| r.lengths.iter().take(r.episode_budget).sum::<u64>() as f64).collect();
             let evals: Vec<f64> = rs.iter().map(|r| r.eval_mean_return).collect();
@@ -394,12 +555,11 @@ pub fn study_md(runs: &[Run]) -> String {
             };
             let _ = writeln!(
                 s,
-                "| {c} | {} | {} | {} | {} | {} | {:.1} | {:.1} | {reached} | {:.0} | {:.1} ± {:.1} | {}/{} |",
+                "| {c} | {} | {} | {ep_pi} | {ep_p} | {} | {st_pi} | {st_p} | {:.1} | {:.1} | {reached} | {:.0} | \
+                 {:.1} ± {:.1} | {}/{} |",
                 rs.len(),
                 fmt_est(bootstrap(&ep, iqm, BOOTSTRAP_REPS, seed)),
-                pi(&ep, ref_scores.as_ref().map(|r| &r.0)),
                 fmt_est(bootstrap(&st, iqm, BOOTSTRAP_REPS, seed + 1)),
-                pi(&st, ref_scores.as_ref().map(|r| &r.1)),
                 iqm(&osc),
                 iqm(&forget),
                 mean(&steps_in_budget),
@@ -409,6 +569,55 @@ pub fn study_md(runs: &[Run]) -> String {
                 rs.len()
             );
         }
+    }
+    if let Some(aa) = all.iter().find(|c| c.experiment == "aa" && c.budget == Budget::Episodes) {
+        let d = (aa.p_improvement.value - 0.5).abs();
+        let _ = write!(
+            s,
+            "\n### Noise floor (A/A)\n\nThe reference setting run twice with different seeds ({} and {} runs): \
+             P(b > a) = {}, p = {} (Holm {}). Two identical conditions differ here by |P − 0.5| = {d:.2} and by an \
+             IQM gap of {:.1}; an effect no larger than that is within this study's noise.\n",
+            aa.runs.0,
+            aa.runs.1,
+            fmt_pi(aa.p_improvement),
+            fmt_p(aa.p_value),
+            fmt_p(aa.p_holm),
+            {
+                let g = by_condition(runs, "aa");
+                let score = |c: &str| {
+                    g.iter()
+                        .find(|x| x.0 == c)
+                        .map_or(f64::NAN, |x| iqm(&x.1.iter().map(|r| r.score_episodes()).collect::<Vec<_>>()))
+                };
+                (score("b") - score("a")).abs()
+            }
+        );
+    }
+    let _ = write!(
+        s,
+        "\n### Comparisons and the verdicts of the rules\n\nDifference: \"higher\" or \"lower\" when the \
+         Holm-corrected p is below {ALPHA}, else \"not shown\". No worse: shown when the lower end of P(>ref)'s 95% \
+         CI is at least {:.2} (a margin of {NON_INFERIORITY_MARGIN} below an even chance), else \"not shown\".\n\n\
+         | experiment | condition | vs | budget | runs | P(>ref) | p | p (Holm) | difference | no worse |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n",
+        0.5 - NON_INFERIORITY_MARGIN
+    );
+    for c in &all {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} vs {} | {} | {} | {} | {} | {} |",
+            c.experiment,
+            c.condition,
+            reference(&c.experiment),
+            c.budget.name(),
+            c.runs.0,
+            c.runs.1,
+            fmt_pi(c.p_improvement),
+            fmt_p(c.p_value),
+            fmt_p(c.p_holm),
+            c.difference(),
+            if c.no_worse() { "shown" } else { "not shown" }
+        );
     }
     s
 }
@@ -429,8 +638,8 @@ const COLOURS: [RGBColor; 6] = [
     RGBColor(140, 86, 75),
 ];
 
-/// Draws `out`: per condition, the mean across seeds of the 20-episode running mean of
-/// return, with a 95% bootstrap band; for `buffer` also the final mean and std of
+/// Draws `out`: per condition, the mean across seeds of the full 20-episode running
+/// mean of return (from episode 20 on), with a 95% bootstrap band; for `buffer` also the final mean and std of
 /// return against buffer size (the original's Figure 5).
 pub fn experiment_png(runs: &[Run], experiment: &str, out: &Path) -> Result<(), ReportError> {
     let draw_err = |e: String| ReportError::Draw { path: out.to_owned(), problem: e };
@@ -447,13 +656,7 @@ pub fn experiment_png(runs: &[Run], experiment: &str, out: &Path) -> Result<(), 
         .iter()
         .enumerate()
         .map(|(i, (c, rs))| {
-            let per_seed: Vec<Vec<f64>> = rs
-                .iter()
-                .map(|r| {
-                    let n = r.returns.len().min(r.episode_budget);
-                    running_stats(&r.returns[..n], WINDOW).into_iter().map(|(m, _)| m).collect()
-                })
-                .collect();
+            let per_seed: Vec<Vec<f64>> = rs.iter().map(|r| r.window_means()).collect();
             (c.clone(), rs.len(), curve_band(&per_seed, 1000, 17 + i as u64))
         })
         .collect();
@@ -464,7 +667,7 @@ pub fn experiment_png(runs: &[Run], experiment: &str, out: &Path) -> Result<(), 
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(56)
-        .build_cartesian_2d(1f64..budget.max(2) as f64, 0f64..ymax)
+        .build_cartesian_2d(WINDOW as f64..budget.max(WINDOW + 1) as f64, 0f64..ymax)
         .map_err(|e| draw_err(e.to_string()))?;
     chart
         .configure_mesh()
@@ -480,15 +683,15 @@ pub fn experiment_png(runs: &[Run], experiment: &str, out: &Path) -> Result<(), 
         let poly: Vec<(f64, f64)> = band
             .iter()
             .enumerate()
-            .map(|(j, e)| ((j + 1) as f64, e.hi))
-            .chain(band.iter().enumerate().rev().map(|(j, e)| ((j + 1) as f64, e.lo)))
+            .map(|(j, e)| ((j + WINDOW) as f64, e.hi))
+            .chain(band.iter().enumerate().rev().map(|(j, e)| ((j + WINDOW) as f64, e.lo)))
             .collect();
         chart
             .draw_series(std::iter::once(Polygon::new(poly, colour.mix(0.18).filled())))
             .map_err(|e| draw_err(e.to_string()))?;
         chart
             .draw_series(LineSeries::new(
-                band.iter().enumerate().map(|(j, e)| ((j + 1) as f64, e.value)),
+                band.iter().enumerate().map(|(j, e)| ((j + WINDOW) as f64, e.value)),
                 colour.stroke_width(2),
             ))
             .map_err(|e| draw_err(e.to_string()))?
@@ -544,7 +747,10 @@ pub fn experiment_png(runs: &[Run], experiment: &str, out: &Path) -> Result<(), 
 pub fn write_report(dir: &Path) -> Result<String, ReportError> {
     let runs = read_study(dir)?;
     let write = |name: &str, text: &str| crate::plot::write_report_file(dir, name, text);
-    write("study.csv", &study_csv(&runs))?;
+    write("study.csv", &study_csv(&runs, false))?;
+    if runs.iter().any(|r| r.experiment == LONG) {
+        write("long.csv", &study_csv(&runs, true))?;
+    }
     write("curves.csv", &curves_csv(&runs))?;
     let md = study_md(&runs);
     write("study.md", &md)?;
@@ -553,4 +759,108 @@ pub fn write_report(dir: &Path) -> Result<String, ReportError> {
         experiment_png(&runs, e, &dir.join(format!("{e}.png")))?;
     }
     Ok(md)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(experiment: &str, condition: &str, seed: u64, returns: Vec<f64>) -> Run {
+        Run {
+            experiment: experiment.into(),
+            condition: condition.into(),
+            seed,
+            episodes: returns.len() as u64,
+            env_steps: returns.iter().sum::<f64>() as u64,
+            lengths: returns.iter().map(|&r| r as u64).collect(),
+            returns,
+            eval_mean_return: 9.5,
+            solved_at_env_steps: None,
+            episode_budget: 200,
+            step_budget: 5000,
+        }
+    }
+
+    #[test]
+    fn forgetting_and_reached_use_full_windows_only() {
+        // One long first episode, then 199 short ones: a mean over the first few
+        // episodes would make 100 the run's peak and "reach 100" at episode 1.
+        let mut returns = vec![100.0];
+        returns.extend([10.0; 199]);
+        let r = run("x", "y", 1, returns);
+        assert_eq!(r.window_means().len(), 181);
+        assert!((r.forgetting() - 4.5).abs() < 1e-12, "peak (100 + 19·10)/20 − 10: {}", r.forgetting());
+        assert_eq!(r.episodes_to(LEVEL), None);
+        // A run that climbs reaches the level at the end of its first full window at it.
+        let climb = run("x", "y", 1, (0..200).map(|i| if i >= 50 { 150.0 } else { 10.0 }).collect());
+        // Episodes 51..: the window ending at episode e holds e − 50 episodes of 150.
+        // (150·m + 10·(20 − m))/20 ≥ 100 from m = 13: episode 63.
+        assert_eq!(climb.episodes_to(LEVEL), Some(63));
+        assert_eq!(climb.forgetting(), 0.0);
+        assert!(run("x", "y", 1, vec![50.0; 19]).forgetting().is_nan(), "no full window");
+    }
+
+    #[test]
+    fn comparisons_test_each_condition_with_exact_p_values_corrected_over_the_study() {
+        let mut runs = Vec::new();
+        for s in 1..=10u64 {
+            let f = s as f64;
+            // algo: ddqn scores above every dqn run; target: no-target the same as target.
+            runs.push(run("algo", "dqn", s, vec![10.0 + f; 200]));
+            runs.push(run("algo", "ddqn", s, vec![30.0 + f; 200]));
+            runs.push(run("target", "target", s, vec![10.0 + f; 200]));
+            runs.push(run("target", "no-target", s, vec![10.5 + f; 200]));
+        }
+        let all = comparisons(&runs);
+        // Two conditions, two budgets each (episodes of length = return: 5000 steps hold them).
+        assert_eq!(all.len(), 4, "{all:#?}");
+        let get = |e: &str, b: Budget| all.iter().find(|c| c.experiment == e && c.budget == b).unwrap();
+        let ddqn = get("algo", Budget::Episodes);
+        assert_eq!(ddqn.p_improvement.value, 1.0);
+        assert!((ddqn.p_value - 2.0 / 184_756.0).abs() < 1e-15);
+        // Holm: the two smallest of 4 (both algo comparisons) get ×4 and ×3, then the running max.
+        assert!((ddqn.p_holm - 4.0 * ddqn.p_value).abs() < 1e-15, "{ddqn:?}");
+        assert_eq!(ddqn.difference(), "higher");
+        assert!(ddqn.no_worse());
+        let nt = get("target", Budget::Episodes);
+        assert!(nt.p_value > 0.5 && nt.p_holm >= nt.p_value, "{nt:?}");
+        assert_eq!(nt.difference(), "not shown");
+        let md = study_md(&runs);
+        assert!(md.contains("after Holm's correction over all 4"), "{md}");
+        assert!(
+            md.contains(
+                "| algo | ddqn | dqn | episodes | 10 vs 10 | 1.00 [1.00, 1.00] | 1.1e-5 | 4.3e-5 | higher | shown |"
+            ),
+            "{md}"
+        );
+        // The reverse direction is "lower", and not shown no worse.
+        let rev = Comparison { p_improvement: Estimate { value: 0.0, lo: 0.0, hi: 0.0 }, ..ddqn.clone() };
+        assert_eq!(rev.difference(), "lower");
+        assert!(!rev.no_worse());
+    }
+
+    #[test]
+    fn long_runs_go_to_long_csv_and_come_back() {
+        let mut runs = vec![run("algo", "dqn", 1, vec![12.0; 30]), run("long", "dqn", 1, vec![40.0; 60])];
+        runs[1].episode_budget = 1000;
+        runs[1].step_budget = 0;
+        let study = study_csv(&runs, false);
+        let long = study_csv(&runs, true);
+        assert_eq!(study.lines().count(), 2);
+        assert!(study.contains("\nalgo,dqn,1,"));
+        assert_eq!(long.lines().count(), 2);
+        assert!(long.starts_with(STUDY_HEADER) && long.contains("\nlong,dqn,1,60,"), "{long}");
+        let dir = std::env::temp_dir().join(format!("zcdqn-long-csv-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("study.csv"), &study).unwrap();
+        std::fs::write(dir.join("long.csv"), &long).unwrap();
+        std::fs::write(dir.join("curves.csv"), curves_csv(&runs)).unwrap();
+        let back = read_report_csvs(&dir);
+        std::fs::remove_dir_all(&dir).unwrap();
+        let back = back.unwrap();
+        assert_eq!(back.len(), 2);
+        assert_eq!(back[1].experiment, "long");
+        assert_eq!(back[1].returns, vec![40.0; 60]);
+        assert!(back[1].score_steps().is_nan(), "no env-step budget");
+    }
 }

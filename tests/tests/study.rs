@@ -27,14 +27,14 @@ fn experiments(args: &[&str]) -> std::process::Output {
 fn study_runs_resumes_shares_and_reports() {
     let dir = TempDir::new("study");
     let out = dir.join("study");
-    let args = ["--out", &out, "--only", "replay,target", "--seeds", "2", "--episodes", "6", "--env-steps", "1200"];
+    let args = ["--out", &out, "--only", "replay,aa", "--seeds", "2", "--episodes", "6", "--env-steps", "1200"];
     let first = experiments(&args);
     let stderr = String::from_utf8_lossy(&first.stderr);
     assert!(first.status.success(), "{stderr}");
-    // 8 runs asked for; replay/replay and target/target are the same configuration.
-    assert!(stderr.contains("8 runs (2 shared with another experiment), 6 to run"), "{stderr}");
+    // 10 runs asked for; replay/replay and aa/a are the same configuration.
+    assert!(stderr.contains("10 runs (2 shared with another experiment), 8 to run"), "{stderr}");
     let out = Path::new(&out);
-    for cond in ["replay/replay", "replay/no-replay", "target/target", "target/no-target"] {
+    for cond in ["replay/replay", "replay/no-replay", "replay/no-replay-matched", "aa/a", "aa/b"] {
         for s in 1..=2 {
             let run = out.join(format!("{cond}/seed-{s}"));
             for f in ["config.json", "metrics.csv", "summary.json"] {
@@ -42,13 +42,34 @@ fn study_runs_resumes_shares_and_reports() {
             }
         }
     }
-    assert!(std::fs::symlink_metadata(out.join("target/target/seed-1")).unwrap().file_type().is_symlink());
-    let config: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("replay/no-replay/seed-2/config.json")).unwrap())
-            .unwrap();
-    assert_eq!(config["train"]["dqn"]["no_replay"], true);
-    assert_eq!(config["train"]["run"]["seed"], 2);
-    assert_eq!(config["mode"], "multiprocess", "runs go through the actor–learner system");
+    assert!(std::fs::symlink_metadata(out.join("aa/a/seed-1")).unwrap().file_type().is_symlink());
+    let config = |run: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(out.join(run).join("config.json")).unwrap()).unwrap()
+    };
+    let c = config("replay/no-replay/seed-2");
+    assert_eq!(c["train"]["dqn"]["no_replay"], true);
+    assert_eq!(c["train"]["dqn"]["no_replay_matched"], false);
+    assert_eq!(c["train"]["run"]["seed"], 2);
+    assert_eq!(c["mode"], "multiprocess", "runs go through the actor–learner system");
+    let matched = config("replay/no-replay-matched/seed-1");
+    assert_eq!(matched["train"]["dqn"]["no_replay"], true);
+    assert_eq!(matched["train"]["dqn"]["no_replay_matched"], true);
+    // The matched control updates about as often as replay; plain no-replay once per batch.
+    let updates = |run: &str| {
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join(run).join("summary.json")).unwrap()).unwrap();
+        (s["updates"].as_u64().unwrap(), s["env_steps"].as_u64().unwrap())
+    };
+    let (u_replay, steps_replay) = updates("replay/replay/seed-1");
+    let (u_matched, steps_matched) = updates("replay/no-replay-matched/seed-1");
+    let (u_once, steps_once) = updates("replay/no-replay/seed-1");
+    // (A batch learning starts with, and at most one intake per actor left at the end.)
+    let slack = 256 + 2 * 64;
+    assert!(u_replay + slack >= steps_replay && u_matched + slack >= steps_matched, "{u_replay} {u_matched}");
+    assert!(u_once <= steps_once / 256, "{u_once} updates of {steps_once} steps");
+    // The A/A pair: the same setting, seeds 1001.. for b.
+    assert_eq!(config("aa/b/seed-2")["train"]["run"]["seed"], 1002);
+    assert_eq!(config("aa/b/seed-2")["train"]["dqn"], config("aa/a/seed-2")["train"]["dqn"]);
     // study.csv: one row per run, the interface's columns first.
     let csv = std::fs::read_to_string(out.join("study.csv")).unwrap();
     let mut lines = csv.lines();
@@ -57,19 +78,20 @@ fn study_runs_resumes_shares_and_reports() {
         "experiment,condition,seed,episodes,env_steps,mean_return_last_20,eval_mean_return,solved_at_env_steps"
     ));
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
-    assert_eq!(rows.len(), 8);
+    assert_eq!(rows.len(), 10);
     for r in &rows {
         let episodes: u64 = r[3].parse().unwrap();
         let steps: u64 = r[4].parse().unwrap();
         let score: f64 = r[5].parse().unwrap();
         assert!(episodes >= 6 && steps >= 1200 && (8.0..=500.0).contains(&score), "{r:?}");
     }
-    for png in ["replay.png", "target.png"] {
+    for png in ["replay.png", "aa.png"] {
         let bytes = std::fs::read(out.join(png)).unwrap();
         assert!(bytes.starts_with(b"\x89PNG") && bytes.len() > 5000, "{png}");
     }
     let md = std::fs::read_to_string(out.join("study.md")).unwrap();
     assert!(md.contains("### replay") && md.contains("| no-replay | 2 |"), "{md}");
+    assert!(md.contains("### Noise floor (A/A)") && md.contains("| aa | b | a | episodes | 2 vs 2 |"), "{md}");
     // The committed part of a report (study.csv, curves.csv) redraws it without the runs.
     let copy = TempDir::new("study-redraw");
     for f in ["study.csv", "curves.csv"] {
@@ -87,6 +109,39 @@ fn study_runs_resumes_shares_and_reports() {
     assert!(String::from_utf8_lossy(&again.stderr).contains(", 0 to run"));
     let after = std::fs::metadata(out.join("replay/no-replay/seed-1/summary.json")).unwrap().modified().unwrap();
     assert_eq!(before, after);
+}
+
+/// `long`: its own episode count, no env-step budget, rows in long.csv (the columns of
+/// study.csv), a figure beside the others; only when asked for.
+#[test]
+fn long_runs_have_their_own_budget_and_csv() {
+    let dir = TempDir::new("study-long");
+    let out = dir.join("study");
+    let args = ["--out", &out, "--only", "long", "--seeds", "1", "--long-episodes", "4", "--episodes", "2"];
+    let r = experiments(&args);
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    assert!(r.status.success(), "{stderr}");
+    assert!(stderr.contains("5 runs (0 shared with another experiment), 5 to run"), "{stderr}");
+    let out = Path::new(&out);
+    for cond in ["dqn", "ddqn", "ddqn-original", "no-target", "decay"] {
+        let c: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(out.join(format!("long/{cond}/seed-1/config.json"))).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(c["train"]["run"]["episodes"], 4, "{cond}");
+        assert_eq!(c["train"]["run"]["min_env_steps"], 0, "{cond}");
+    }
+    let long = std::fs::read_to_string(out.join("long.csv")).unwrap();
+    let study = std::fs::read_to_string(out.join("study.csv")).unwrap();
+    assert_eq!(long.lines().next(), study.lines().next(), "the columns of study.csv");
+    assert_eq!(study.lines().count(), 1, "no rows but long's, and those go to long.csv");
+    let rows: Vec<&str> = long.lines().skip(1).collect();
+    assert_eq!(rows.len(), 5);
+    assert!(rows.iter().all(|r| r.starts_with("long,") && r.split(',').nth(3) == Some("4")), "{long}");
+    assert!(std::fs::read(out.join("long.png")).unwrap().starts_with(b"\x89PNG"));
+    // Not part of a plain study.
+    let plain = experiments(&["--out", &dir.join("plain"), "--only", "bogus"]);
+    assert!(String::from_utf8_lossy(&plain.stderr).contains(", long"));
 }
 
 #[test]

@@ -194,6 +194,12 @@ pub struct DqnConfig {
     /// Ablation: no replay; each transition is trained on once, in consecutive batches of --batch.
     #[arg(long)]
     pub no_replay: bool,
+    /// Control for `--no-replay` with as many updates as a replay run: keep only the
+    /// newest --batch transitions and train on all of them, --updates-per-step times per
+    /// env step stored (never sampled; each transition is trained on up to --batch times).
+    #[arg(long, requires = "no_replay")]
+    #[serde(default)]
+    pub no_replay_matched: bool,
     /// Treat the 500-step truncation as terminal (no bootstrap), as the original did;
     /// `--truncation-as-terminal=false` turns it off under `--preset original`.
     #[arg(long, action = clap::ArgAction::Set, num_args = 0..=1, require_equals = true,
@@ -306,6 +312,16 @@ impl DqnConfig {
         }
         if !(1..=MAX_N_STEP).contains(&self.n_step) {
             return Err(invalid("--n-step", self.n_step, format!("N in 1..={MAX_N_STEP}")));
+        }
+        if self.no_replay_matched && !self.no_replay {
+            return Err(invalid("--no-replay-matched", "without --no-replay", "--no-replay as well"));
+        }
+        if self.no_replay_matched && self.learning_starts > self.batch {
+            return Err(invalid(
+                "--learning-starts",
+                self.learning_starts,
+                format!("at most --batch ({}) with --no-replay-matched, which holds one batch", self.batch),
+            ));
         }
         if self.priority.per && self.no_replay {
             return Err(invalid("--per", "with --no-replay", "a replay buffer to prioritize (drop one of them)"));
