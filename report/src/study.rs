@@ -375,47 +375,73 @@ pub fn reference(experiment: &str) -> &'static str {
     }
 }
 
-/// The budget a score is taken at.
+/// What a comparison compares: a run's score at one of the two budgets, or (a second
+/// family of tests, for the claims about stability) its forgetting or oscillation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Budget {
-    /// The first `episodes` episodes ([`Run::score_episodes`]).
+pub enum Measure {
+    /// The score within the first `episodes` episodes ([`Run::score_episodes`]).
     Episodes,
-    /// The episodes within the first `env_steps` env steps ([`Run::score_steps`]).
+    /// The score within the first `env_steps` env steps ([`Run::score_steps`]).
     EnvSteps,
+    /// [`Run::forgetting`].
+    Forgetting,
+    /// [`Run::oscillation`].
+    Oscillation,
 }
 
-impl Budget {
-    fn score(self, r: &Run) -> f64 {
+impl Measure {
+    /// Every measure, in the order of the comparisons table.
+    pub const ALL: [Measure; 4] = [Measure::Episodes, Measure::EnvSteps, Measure::Forgetting, Measure::Oscillation];
+
+    fn of(self, r: &Run) -> f64 {
         match self {
-            Budget::Episodes => r.score_episodes(),
-            Budget::EnvSteps => r.score_steps(),
+            Measure::Episodes => r.score_episodes(),
+            Measure::EnvSteps => r.score_steps(),
+            Measure::Forgetting => r.forgetting(),
+            Measure::Oscillation => r.oscillation(),
         }
     }
 
-    fn name(self) -> &'static str {
+    /// Its name in the comparisons table.
+    pub fn name(self) -> &'static str {
         match self {
-            Budget::Episodes => "episodes",
-            Budget::EnvSteps => "env steps",
+            Measure::Episodes => "score, episode budget",
+            Measure::EnvSteps => "score, env-step budget",
+            Measure::Forgetting => "forgetting",
+            Measure::Oscillation => "oscillation",
+        }
+    }
+
+    /// The family its tests are corrected within: the scores, or the run-shape
+    /// measures (forgetting and oscillation).
+    pub fn family(self) -> &'static str {
+        match self {
+            Measure::Episodes | Measure::EnvSteps => "score",
+            Measure::Forgetting | Measure::Oscillation => "shape",
         }
     }
 }
 
-/// One condition against its experiment's reference condition at one budget.
+/// One condition against its experiment's reference condition on one measure.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Comparison {
     /// Experiment.
     pub experiment: String,
     /// The condition compared.
     pub condition: String,
-    /// The budget the scores are taken at.
-    pub budget: Budget,
+    /// What it is compared with: the experiment's reference condition, or for a
+    /// comparison across experiments `<experiment>/<condition>`.
+    pub reference: String,
+    /// What is compared.
+    pub measure: Measure,
     /// Runs of the condition and of the reference.
     pub runs: (usize, usize),
-    /// P(a run of the condition scores above a run of the reference), 95% bootstrap CI.
+    /// P(the measure of a run of the condition is above a reference run's), 95% bootstrap CI.
     pub p_improvement: Estimate,
-    /// Exact two-sided Mann–Whitney p-value of the two sets of scores.
+    /// Exact two-sided Mann–Whitney p-value of the two sets of measures.
     pub p_value: f64,
-    /// `p_value` after Holm's correction over every comparison of the study.
+    /// `p_value` after Holm's correction over every comparison of the study in the
+    /// measure's family.
     pub p_holm: f64,
 }
 
@@ -441,38 +467,53 @@ impl Comparison {
     }
 }
 
-/// Every comparison of a condition with its experiment's reference, at each budget
-/// the runs have, with P(>ref), the exact p-value and the Holm-corrected p-value over
-/// all of them (the family is the whole study: every row of the comparisons table).
+/// Every comparison of a condition with its experiment's reference, on each measure
+/// the runs have, with P(>ref), the exact p-value and the Holm-corrected p-value
+/// within the measure's family over the whole study (every score row of the
+/// comparisons table is one family, every forgetting and oscillation row the other).
 pub fn comparisons(runs: &[Run]) -> Vec<Comparison> {
     let mut out = Vec::new();
+    let mut compare = |e: &str, c: &str, rs: &[&Run], reference: String, refs: &[&Run], seed: u64| {
+        for measure in Measure::ALL {
+            let mine: Vec<f64> = rs.iter().map(|r| measure.of(r)).collect();
+            let theirs: Vec<f64> = refs.iter().map(|r| measure.of(r)).collect();
+            if mine.iter().chain(&theirs).any(|v| v.is_nan()) {
+                continue;
+            }
+            out.push(Comparison {
+                experiment: e.to_string(),
+                condition: c.to_string(),
+                reference: reference.clone(),
+                measure,
+                runs: (rs.len(), refs.len()),
+                p_improvement: prob_improvement_ci(&mine, &theirs, BOOTSTRAP_REPS, seed + 100 * measure as u64),
+                p_value: mann_whitney_p(&mine, &theirs),
+                p_holm: f64::NAN,
+            });
+        }
+    };
     for (k, e) in experiments(runs).iter().enumerate() {
         let groups = by_condition(runs, e);
         let refc = reference(e);
         let Some((_, refs)) = groups.iter().find(|(c, _)| c == refc) else { continue };
         for (i, (c, rs)) in groups.iter().enumerate().filter(|(_, (c, _))| c != refc) {
-            for budget in [Budget::Episodes, Budget::EnvSteps] {
-                let mine: Vec<f64> = rs.iter().map(|r| budget.score(r)).collect();
-                let theirs: Vec<f64> = refs.iter().map(|r| budget.score(r)).collect();
-                if mine.iter().chain(&theirs).any(|v| v.is_nan()) {
-                    continue;
-                }
-                let seed = 1000 * k as u64 + i as u64 + if budget == Budget::Episodes { 7 } else { 8 };
-                out.push(Comparison {
-                    experiment: e.to_string(),
-                    condition: c.clone(),
-                    budget,
-                    runs: (rs.len(), refs.len()),
-                    p_improvement: prob_improvement_ci(&mine, &theirs, BOOTSTRAP_REPS, seed),
-                    p_value: mann_whitney_p(&mine, &theirs),
-                    p_holm: f64::NAN,
-                });
-            }
+            compare(e, c, rs, refc.to_string(), refs, 1000 * k as u64 + i as u64 + 7);
         }
     }
-    let adjusted = holm(&out.iter().map(|c| c.p_value).collect::<Vec<_>>());
-    for (c, p) in out.iter_mut().zip(adjusted) {
-        c.p_holm = p;
+    // Across experiments: the multi-process system against the one-process loop.
+    for (i, c) in ["dqn", "ddqn"].iter().enumerate() {
+        let of = |e: &str| runs.iter().filter(|r| r.experiment == e && r.condition == *c).collect::<Vec<_>>();
+        let (multi, inline) = (of("algo"), of("inline"));
+        if !multi.is_empty() && !inline.is_empty() {
+            compare("algo", c, &multi, format!("inline/{c}"), &inline, 90_000 + 10 * i as u64);
+        }
+    }
+    for family in ["score", "shape"] {
+        let members: Vec<usize> = (0..out.len()).filter(|&i| out[i].measure.family() == family).collect();
+        let adjusted = holm(&members.iter().map(|&i| out[i].p_value).collect::<Vec<_>>());
+        for (&i, p) in members.iter().zip(adjusted) {
+            out[i].p_holm = p;
+        }
     }
     out
 }
@@ -508,18 +549,19 @@ pub fn study_md(runs: &[Run]) -> String {
          bootstrap CI (runs resampled within each condition). P(>ref) is the probability that a run of the \
          condition scores higher than a run of the reference condition, with a 95% bootstrap CI; beside it the \
          exact two-sided Mann–Whitney p-value, and in brackets that p-value after Holm's correction over all {} \
-         comparisons of this report. Oscillation: std of the return over the last {OSCILLATION_EPISODES} \
+         score comparisons of this report. Oscillation: std of the return over the last {OSCILLATION_EPISODES} \
          episodes of the episode budget; forgetting: best full {WINDOW}-episode running mean minus the final \
          one; both IQM over runs. Reached: runs whose full {WINDOW}-episode running mean reached the level within \
          the episode budget.\n",
-        all.len()
+        all.iter().filter(|c| c.measure.family() == "score").count()
     );
-    let cell =
-        |e: &str, c: &str, b: Budget| match all.iter().find(|x| x.experiment == e && x.condition == c && x.budget == b)
-        {
-            Some(x) => (fmt_pi(x.p_improvement), format!("{} ({})", fmt_p(x.p_value), fmt_p(x.p_holm))),
-            None => ("–".into(), "–".into()),
-        };
+    let cell = |e: &str, c: &str, b: Measure| match all
+        .iter()
+        .find(|x| x.experiment == e && x.condition == c && x.measure == b && x.reference == reference(e))
+    {
+        Some(x) => (fmt_pi(x.p_improvement), format!("{} ({})", fmt_p(x.p_value), fmt_p(x.p_holm))),
+        None => ("–".into(), "–".into()),
+    };
     for (k, e) in experiments(runs).iter().enumerate() {
         let groups = by_condition(runs, e);
         let ep_budget = groups.first().and_then(|g| g.1.first()).map_or(0, |r| r.episode_budget);
@@ -538,8 +580,8 @@ pub fn study_md(runs: &[Run]) -> String {
             let seed = 1000 * k as u64 + i as u64;
             let ep: Vec<f64> = rs.iter().map(|r| r.score_episodes()).collect();
             let st: Vec<f64> = rs.iter().map(|r| r.score_steps()).collect();
-            let (ep_pi, ep_p) = cell(e, c, Budget::Episodes);
-            let (st_pi, st_p) = cell(e, c, Budget::EnvSteps);
+            let (ep_pi, ep_p) = cell(e, c, Measure::Episodes);
+            let (st_pi, st_p) = cell(e, c, Measure::EnvSteps);
             let steps_in_budget: Vec<f64> =
                 rs.iter().map(|r| r.lengths.iter().take(r.episode_budget).sum::<u64>() as f64).collect();
             let evals: Vec<f64> = rs.iter().map(|r| r.eval_mean_return).collect();
@@ -570,54 +612,75 @@ pub fn study_md(runs: &[Run]) -> String {
             );
         }
     }
-    if let Some(aa) = all.iter().find(|c| c.experiment == "aa" && c.budget == Budget::Episodes) {
-        let d = (aa.p_improvement.value - 0.5).abs();
+    let aa: Vec<&Comparison> = all.iter().filter(|c| c.experiment == "aa" && c.measure.family() == "score").collect();
+    if !aa.is_empty() {
+        let g = by_condition(runs, "aa");
         let _ = write!(
             s,
-            "\n### Noise floor (A/A)\n\nThe reference setting run twice with different seeds ({} and {} runs): \
-             P(b > a) = {}, p = {} (Holm {}). Two identical conditions differ here by |P − 0.5| = {d:.2} and by an \
-             IQM gap of {:.1}; an effect no larger than that is within this study's noise.\n",
-            aa.runs.0,
-            aa.runs.1,
-            fmt_pi(aa.p_improvement),
-            fmt_p(aa.p_value),
-            fmt_p(aa.p_holm),
-            {
-                let g = by_condition(runs, "aa");
-                let score = |c: &str| {
-                    g.iter()
-                        .find(|x| x.0 == c)
-                        .map_or(f64::NAN, |x| iqm(&x.1.iter().map(|r| r.score_episodes()).collect::<Vec<_>>()))
-                };
-                (score("b") - score("a")).abs()
-            }
+            "\n### Noise floor (A/A)\n\nThe reference setting run twice with different seeds (`b` with seeds 1001 \
+             on). Two identical conditions differ here by:\n\n| measure | runs | IQM a | IQM b | P(b > a) | \
+             distance from 0.5 | p (Holm) |\n|---|---|---|---|---|---|---|\n"
         );
+        for c in aa {
+            let score = |cond: &str| {
+                g.iter()
+                    .find(|x| x.0 == cond)
+                    .map_or(f64::NAN, |x| iqm(&x.1.iter().map(|r| c.measure.of(r)).collect::<Vec<_>>()))
+            };
+            let _ = writeln!(
+                s,
+                "| {} | {} vs {} | {:.1} | {:.1} | {} | {:.2} | {} ({}) |",
+                c.measure.name(),
+                c.runs.0,
+                c.runs.1,
+                score("a"),
+                score("b"),
+                fmt_pi(c.p_improvement),
+                (c.p_improvement.value - 0.5).abs(),
+                fmt_p(c.p_value),
+                fmt_p(c.p_holm)
+            );
+        }
+        s.push_str("\nAn effect no larger than these is within this study's noise.\n");
     }
     let _ = write!(
         s,
         "\n### Comparisons and the verdicts of the rules\n\nDifference: \"higher\" or \"lower\" when the \
-         Holm-corrected p is below {ALPHA}, else \"not shown\". No worse: shown when the lower end of P(>ref)'s 95% \
-         CI is at least {:.2} (a margin of {NON_INFERIORITY_MARGIN} below an even chance), else \"not shown\".\n\n\
-         | experiment | condition | vs | budget | runs | P(>ref) | p | p (Holm) | difference | no worse |\n\
-         |---|---|---|---|---|---|---|---|---|---|\n",
-        0.5 - NON_INFERIORITY_MARGIN
+         Holm-corrected p is below {ALPHA}, else \"not shown\". No worse (scores only): shown when the lower end of \
+         P(>ref)'s 95% CI is at least {:.2} (a margin of {NON_INFERIORITY_MARGIN} below an even chance), else \"not \
+         shown\". Holm's correction runs over each table: the scores ({} tests), and forgetting and oscillation \
+         ({} tests; P(>ref) there is the chance that a run forgets or oscillates more than a reference run).\n",
+        0.5 - NON_INFERIORITY_MARGIN,
+        all.iter().filter(|c| c.measure.family() == "score").count(),
+        all.iter().filter(|c| c.measure.family() == "shape").count(),
     );
-    for c in &all {
-        let _ = writeln!(
+    for (family, title) in [("score", "Scores"), ("shape", "Forgetting and oscillation")] {
+        let _ = write!(
             s,
-            "| {} | {} | {} | {} | {} vs {} | {} | {} | {} | {} | {} |",
-            c.experiment,
-            c.condition,
-            reference(&c.experiment),
-            c.budget.name(),
-            c.runs.0,
-            c.runs.1,
-            fmt_pi(c.p_improvement),
-            fmt_p(c.p_value),
-            fmt_p(c.p_holm),
-            c.difference(),
-            if c.no_worse() { "shown" } else { "not shown" }
+            "\n#### {title}\n\n| experiment | condition | vs | measure | runs | P(>ref) | p | p (Holm) | difference | \
+             no worse |\n|---|---|---|---|---|---|---|---|---|---|\n"
         );
+        for c in all.iter().filter(|c| c.measure.family() == family) {
+            let no_worse = match (family, c.no_worse()) {
+                ("shape", _) => "–",
+                (_, true) => "shown",
+                (_, false) => "not shown",
+            };
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} vs {} | {} | {} | {} | {} | {no_worse} |",
+                c.experiment,
+                c.condition,
+                c.reference,
+                c.measure.name(),
+                c.runs.0,
+                c.runs.1,
+                fmt_pi(c.p_improvement),
+                fmt_p(c.p_value),
+                fmt_p(c.p_holm),
+                c.difference(),
+            );
+        }
     }
     s
 }
@@ -812,27 +875,38 @@ mod tests {
             runs.push(run("target", "no-target", s, vec![10.5 + f; 200]));
         }
         let all = comparisons(&runs);
-        // Two conditions, two budgets each (episodes of length = return: 5000 steps hold them).
-        assert_eq!(all.len(), 4, "{all:#?}");
-        let get = |e: &str, b: Budget| all.iter().find(|c| c.experiment == e && c.budget == b).unwrap();
-        let ddqn = get("algo", Budget::Episodes);
+        // Two conditions, four measures each (episodes of length = return: 5000 steps hold them).
+        assert_eq!(all.len(), 8, "{all:#?}");
+        assert_eq!(all.iter().filter(|c| c.measure.family() == "score").count(), 4);
+        let get = |e: &str, b: Measure| all.iter().find(|c| c.experiment == e && c.measure == b).unwrap();
+        let ddqn = get("algo", Measure::Episodes);
         assert_eq!(ddqn.p_improvement.value, 1.0);
         assert!((ddqn.p_value - 2.0 / 184_756.0).abs() < 1e-15);
-        // Holm: the two smallest of 4 (both algo comparisons) get ×4 and ×3, then the running max.
+        // Holm within the 4 scores: the two smallest (both algo comparisons) get ×4 and ×3, then
+        // the running max.
         assert!((ddqn.p_holm - 4.0 * ddqn.p_value).abs() < 1e-15, "{ddqn:?}");
         assert_eq!(ddqn.difference(), "higher");
         assert!(ddqn.no_worse());
-        let nt = get("target", Budget::Episodes);
+        let nt = get("target", Measure::Episodes);
         assert!(nt.p_value > 0.5 && nt.p_holm >= nt.p_value, "{nt:?}");
         assert_eq!(nt.difference(), "not shown");
         let md = study_md(&runs);
-        assert!(md.contains("after Holm's correction over all 4"), "{md}");
-        assert!(
-            md.contains(
-                "| algo | ddqn | dqn | episodes | 10 vs 10 | 1.00 [1.00, 1.00] | 1.1e-5 | 4.3e-5 | higher | shown |"
-            ),
-            "{md}"
-        );
+        // Constant returns forget nothing: the shape family has p = 1 throughout.
+        let forget = get("algo", Measure::Forgetting);
+        assert_eq!((forget.p_value, forget.p_holm, forget.difference()), (1.0, 1.0, "not shown"));
+        assert!(md.contains("after Holm's correction over all 4 score comparisons"), "{md}");
+        let row = "| algo | ddqn | dqn | score, episode budget | 10 vs 10 | 1.00 [1.00, 1.00] | 1.1e-5 | 4.3e-5 | higher | shown |";
+        assert!(md.contains(row), "{md}");
+        let row = "| algo | ddqn | dqn | forgetting | 10 vs 10 | 0.50 [0.50, 0.50] | 1.000 | 1.000 | not shown | – |";
+        assert!(md.contains(row), "{md}");
+        // The multi-process DQN is also compared with the one-process loop's.
+        let mut with_inline = runs.clone();
+        with_inline.extend((1..=10u64).map(|s| run("inline", "dqn", s, vec![10.2 + s as f64; 200])));
+        let all = comparisons(&with_inline);
+        let across = all.iter().find(|c| c.reference == "inline/dqn" && c.measure == Measure::Episodes).unwrap();
+        assert_eq!((across.experiment.as_str(), across.condition.as_str()), ("algo", "dqn"));
+        assert!(across.p_improvement.value < 0.5 && across.difference() == "not shown", "{across:?}");
+        assert_eq!(all.len(), 12, "the Holm families grow with it");
         // The reverse direction is "lower", and not shown no worse.
         let rev = Comparison { p_improvement: Estimate { value: 0.0, lo: 0.0, hi: 0.0 }, ..ddqn.clone() };
         assert_eq!(rev.difference(), "lower");

@@ -91,7 +91,10 @@ fn study_runs_resumes_shares_and_reports() {
     }
     let md = std::fs::read_to_string(out.join("study.md")).unwrap();
     assert!(md.contains("### replay") && md.contains("| no-replay | 2 |"), "{md}");
-    assert!(md.contains("### Noise floor (A/A)") && md.contains("| aa | b | a | episodes | 2 vs 2 |"), "{md}");
+    assert!(
+        md.contains("### Noise floor (A/A)") && md.contains("| aa | b | a | score, episode budget | 2 vs 2 |"),
+        "{md}"
+    );
     // The committed part of a report (study.csv, curves.csv) redraws it without the runs.
     let copy = TempDir::new("study-redraw");
     for f in ["study.csv", "curves.csv"] {
@@ -137,7 +140,7 @@ fn long_runs_have_their_own_budget_and_csv() {
     assert_eq!(study.lines().count(), 1, "no rows but long's, and those go to long.csv");
     let rows: Vec<&str> = long.lines().skip(1).collect();
     assert_eq!(rows.len(), 5);
-    assert!(rows.iter().all(|r| r.starts_with("long,") && r.split(',').nth(3) == Some("4")), "{long}");
+    assert!(rows.iter().all(|r| r.starts_with("long,") && r.split(',').nth(10) == Some("4")), "{long}");
     assert!(std::fs::read(out.join("long.png")).unwrap().starts_with(b"\x89PNG"));
     // Not part of a plain study.
     let plain = experiments(&["--out", &dir.join("plain"), "--only", "bogus"]);

@@ -484,3 +484,61 @@ fn open_logs(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::{CommandFactory, FromArgMatches, Parser};
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        train: TrainConfig,
+        #[command(flatten)]
+        dist: DistributedConfig,
+    }
+
+    fn configs(args: &[&str]) -> (TrainConfig, DistributedConfig) {
+        let mut argv = vec!["x"];
+        argv.extend_from_slice(args);
+        let m = Cli::command().try_get_matches_from(argv).unwrap();
+        let mut cli = Cli::from_arg_matches(&m).unwrap();
+        cli.train.apply_preset(&m);
+        (cli.train, cli.dist)
+    }
+
+    /// The study's decaying ε (0.9 → 0.05 over 1000 steps) with N actor streams: when
+    /// every stream has made k steps (N·k in all), each has the ε a one-process run
+    /// has after N·k steps, so the decay spans the same 1000 env steps in total.
+    #[test]
+    fn an_epsilon_decay_counts_every_actors_env_steps() {
+        for (actors, envs) in [(1u32, 1u32), (2, 1), (4, 3)] {
+            let (a, e) = (actors.to_string(), envs.to_string());
+            let (cfg, dist) = configs(&[
+                "--preset",
+                "original",
+                "--epsilon-decay",
+                "0.9,0.05,1000",
+                "--actors",
+                &a,
+                "--envs-per-actor",
+                &e,
+            ]);
+            let layout = cfg.layout().unwrap();
+            let wire = wire_config(&cfg, &dist, &layout).unwrap();
+            let one_process = cfg.exploration.schedule().unwrap();
+            let n = u64::from(actors * envs);
+            for (i, env) in [(0, 0), (actors - 1, envs - 1)] {
+                let stream = wire.schedule_for_env(i, env).unwrap();
+                for k in [0u64, 50, 250, 1000] {
+                    let (mine, total) = (stream.value(k), one_process.value(n * k));
+                    assert!((mine - total).abs() < 1e-12, "{actors}×{envs}, step {k}: {mine} vs {total}");
+                }
+            }
+        }
+        // The same for a linear decay (whole steps per stream, rounded up).
+        let (cfg, dist) = configs(&["--epsilon-linear", "1.0,0.05,10000", "--actors", "2"]);
+        let wire = wire_config(&cfg, &dist, &cfg.layout().unwrap()).unwrap();
+        assert_eq!(wire.schedule_for(1).unwrap(), EpsilonSchedule::Linear { start: 1.0, end: 0.05, duration: 5000 });
+    }
+}
