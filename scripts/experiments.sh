@@ -66,7 +66,8 @@ done
 
 # condition:flags, flags joined by '+'; an empty flag list is the original study's
 # setting, which seven experiments share: it is run once per seed (as epsilon/eps-0.09)
-# and linked. `--seed-offset=N` (for the script, not the learner) runs seed s as seed N + s.
+# and linked. A leading `--seed-offset=N` (for the script, not the learner) runs seed s
+# as seed N + s; runs are shared by mode, flags and that seed.
 declare -A conditions=(
   [epsilon]="eps-0.05:--epsilon=0.05 eps-0.09: eps-0.2:--epsilon=0.2 eps-0.3:--epsilon=0.3 decay:--epsilon-decay=0.9,0.05,1000"
   [buffer]="buf-300:--buffer=300 buf-1300:--buffer=1300 buf-2300:--buffer=2300 buf-3300:--buffer=3300 buf-10000:--buffer=10000"
@@ -102,45 +103,49 @@ links="$out/.links"
 declare -A first=()
 total=0
 for e in $selected; do
+  # The mode sets how a run is made beyond its flags (process layout, budgets).
   mode=multi
-  [[ $e == inline ]] && mode=inline
-  n_episodes=$episodes
-  [[ $e == long ]] && n_episodes=$long_episodes
+  [[ $e == inline || $e == long ]] && mode=$e
   for c in ${conditions[$e]}; do
     name=${c%%:*}
     flags=${c#*:}
     flags=${flags//+/ }
+    offset=0
+    if [[ $flags == --seed-offset=* ]]; then
+      offset=${flags%% *}
+      offset=${offset#--seed-offset=}
+      flags=${flags#--seed-offset=$offset}
+      flags=${flags# }
+    fi
     for ((s = 1; s <= seeds; s++)); do
       total=$((total + 1))
-      key="$mode|$n_episodes|$flags|$s"
+      seed=$((offset + s))
+      key="$mode|$flags|$seed"
       if [[ -n "${first[$key]:-}" ]]; then
         echo "${first[$key]} $e/$name/seed-$s" >>"$links"
         continue
       fi
       first[$key]="$e/$name/seed-$s"
       [[ -f "$out/$e/$name/seed-$s/summary.json" ]] && continue
-      echo "$e $name $s $n_episodes $flags" >>"$plan"
+      echo "$mode $e $name $s $seed $flags" >>"$plan"
     done
   done
 done
 todo=$(wc -l <"$plan")
 echo "experiments.sh: $total runs ($(wc -l <"$links") shared with another experiment), $todo to run, $jobs at a time" >&2
 
-run_one() { # experiment condition seed episodes [flags]
-  local e=$1 c=$2 s=$3 n=$4; shift 4
+run_one() { # mode experiment condition seed-index run-seed [flags]
+  local mode=$1 e=$2 c=$3 s=$4 seed=$5; shift 5
   local dir="$out/$e/$c/seed-$s"
-  local seed=$s min_steps=$env_steps eval_every=2500 flags=()
-  # Long runs: no env-step budget, and fewer evaluations over their many steps.
-  [[ $e == long ]] && min_steps=0 eval_every=10000
-  for f in "$@"; do
-    if [[ $f == --seed-offset=* ]]; then seed=$((${f#--seed-offset=} + s)); else flags+=("$f"); fi
-  done
+  local n=$episodes min_steps=$env_steps eval_every=2500
+  # Long runs: their own episode count, no env-step budget, fewer evaluations.
+  [[ $mode == long ]] && n=$long_episodes min_steps=0 eval_every=10000
   rm -rf "$dir.partial"
   mkdir -p "$(dirname "$dir")"
   local common=(--preset original --learner-threads "$threads" --seed "$seed" --episodes "$n"
-    --min-env-steps "$min_steps" --eval-every "$eval_every" --quiet --out "$dir.partial" ${flags[@]+"${flags[@]}"})
+    --min-env-steps "$min_steps" --eval-every "$eval_every" --quiet --out "$dir.partial" "$@")
   local status=0
-  if [[ $e == inline ]]; then
+  if [[ $mode == inline ]]; then
     target/release/learner train --inline "${common[@]}" >"$dir.log" 2>&1 || status=$?
   else
     scripts/train.sh --actors "$actors" "${common[@]}" >"$dir.log" 2>&1 || status=$?
@@ -156,7 +161,7 @@ run_one() { # experiment condition seed episodes [flags]
   fi
 }
 export -f run_one
-export out env_steps threads actors
+export out episodes env_steps long_episodes threads actors
 
 killtree() { # pid: TERM to it and all its descendants, children first
   local c

@@ -11,14 +11,14 @@
 //! Statistics follow [`crate::stats`]: IQM over runs with a 95% bootstrap CI, mean
 //! curves across seeds with a 95% bootstrap band, and the probability of improvement
 //! of each condition over the experiment's reference condition, with an exact
-//! Mann–Whitney p-value Holm-corrected over every comparison of the study. Running
+//! Mann–Whitney p-value Holm-corrected over the study's comparisons (the scores one
+//! family, forgetting and oscillation the other). Running
 //! means (forgetting, "reached", the curves) use full 20-episode windows only, so no
 //! mean of a few early episodes can be a run's peak.
 //!
 //! The experiment `long` (1000-episode runs) is reported like the others but its rows
 //! go to `long.csv` (the columns of `study.csv`).
 
-use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -817,8 +817,7 @@ pub fn write_report(dir: &Path) -> Result<String, ReportError> {
     write("curves.csv", &curves_csv(&runs))?;
     let md = study_md(&runs);
     write("study.md", &md)?;
-    let experiments: BTreeMap<&str, ()> = runs.iter().map(|r| (r.experiment.as_str(), ())).collect();
-    for e in experiments.keys() {
+    for e in experiments(&runs) {
         experiment_png(&runs, e, &dir.join(format!("{e}.png")))?;
     }
     Ok(md)
