@@ -18,23 +18,24 @@
 //! evaluation.
 #![forbid(unsafe_code)]
 
+pub mod cli;
 pub mod remote;
 
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
-use shared::env::{Env, EnvId, Obs, Step, StepError};
+use shared::env::{Env, EnvMaker, Step, StepError};
 use shared::frames::FrameStack;
 use shared::mlp::{Layout, Mlp, MlpError, MlpView, Workspace};
 use shared::schedule::EpsilonSchedule;
 use shared::seeds::{seed_for, Stream};
-use shared::transition::Transition;
+use shared::transition::{OwnedTransition, Transition, TransitionMeta, Transitions};
 
 /// Where an actor's transitions go.
 pub trait TransitionSink {
     /// The transport's error.
     type Error;
     /// Takes one transition; `episode_end` marks the last one of an episode.
-    fn push(&mut self, t: &Transition, episode_end: bool) -> Result<(), Self::Error>;
+    fn push(&mut self, t: &Transition<'_>, episode_end: bool) -> Result<(), Self::Error>;
 }
 
 /// Where an actor's weights come from.
@@ -47,18 +48,16 @@ pub trait WeightSource {
 
 /// In-memory sink and source, for the inline mode and tests.
 pub mod memory {
-    use std::collections::VecDeque;
-
     use shared::mlp::MlpError;
-    use shared::transition::Transition;
+    use shared::transition::{Transition, Transitions};
 
     use super::{Actor, TransitionSink, WeightSource};
 
     /// A queue the learner drains.
-    impl TransitionSink for VecDeque<Transition> {
+    impl TransitionSink for Transitions {
         type Error = std::convert::Infallible;
-        fn push(&mut self, t: &Transition, _episode_end: bool) -> Result<(), Self::Error> {
-            self.push_back(*t);
+        fn push(&mut self, t: &Transition<'_>, _episode_end: bool) -> Result<(), Self::Error> {
+            self.push_transition(t);
             Ok(())
         }
     }
@@ -154,14 +153,15 @@ struct EnvStream {
     episode: u64,
     step_in_episode: u32,
     ret: f32,
-    state: Obs,
+    /// The observation the next step starts from.
+    state: Vec<f32>,
 }
 
 impl EnvStream {
-    fn new(env: EnvId, stream_seed: u64, frames: usize, schedule: EpsilonSchedule) -> Self {
+    fn new(env: &EnvMaker, stream_seed: u64, frames: usize, schedule: EpsilonSchedule) -> Self {
         let mut rng = StdRng::seed_from_u64(stream_seed);
         let mut env = env.make();
-        let state = env.reset(&mut rng);
+        let state = env.reset(&mut rng).to_vec();
         let mut stack = FrameStack::new(frames, env.spec().obs_dim);
         stack.reset(&state);
         Self {
@@ -185,8 +185,42 @@ impl EnvStream {
         self.episode += u64::from(self.step_in_episode > 0);
         self.step_in_episode = 0;
         self.ret = 0.0;
-        self.state = self.env.reset(&mut self.rng);
+        self.restart();
+    }
+
+    /// A fresh episode's observation into `state` and the frame stack.
+    fn restart(&mut self) {
+        let obs = self.env.reset(&mut self.rng);
+        self.state.clear();
+        self.state.extend_from_slice(obs);
         self.frames.reset(&self.state);
+    }
+}
+
+/// One lockstep step's output: a transition per environment (env order) and, for
+/// each, its episode summary if it ended one.
+#[derive(Debug, Clone, Default)]
+pub struct Lockstep {
+    /// The transitions, env by env.
+    pub transitions: Transitions,
+    /// Env `e`'s episode summary if its step ended an episode.
+    pub ends: Vec<Option<EpisodeEnd>>,
+}
+
+impl Lockstep {
+    /// Env `e`'s transition and episode end.
+    pub fn get(&self, e: usize) -> (Transition<'_>, Option<EpisodeEnd>) {
+        (self.transitions.get(e), self.ends[e])
+    }
+
+    /// How many envs stepped.
+    pub fn len(&self) -> usize {
+        self.ends.len()
+    }
+
+    /// Whether none did.
+    pub fn is_empty(&self) -> bool {
+        self.ends.is_empty()
     }
 }
 
@@ -213,7 +247,7 @@ pub struct Actor {
     q_sa: Vec<f32>,
     bootstrap: Vec<f32>,
     outs: Vec<Step>,
-    lockstep: Vec<(Transition, Option<EpisodeEnd>)>,
+    lockstep: Lockstep,
 }
 
 /// What a stream drew before acting: its ε, and the action if it explores.
@@ -224,10 +258,10 @@ struct Pick {
 }
 
 impl Actor {
-    /// An actor with one environment of `env` and its own RNG stream (`seed`,
+    /// An actor with one environment made by `env` and its own RNG stream (`seed`,
     /// `index`), acting with `policy` (version 0) until new weights arrive. Starts its
     /// first episode at once.
-    pub fn new(index: u32, seed: u64, env: EnvId, frames: usize, policy: Mlp, schedule: EpsilonSchedule) -> Self {
+    pub fn new(index: u32, seed: u64, env: &EnvMaker, frames: usize, policy: Mlp, schedule: EpsilonSchedule) -> Self {
         Self::with_envs(index, seed, env, frames, policy, vec![schedule])
     }
 
@@ -240,7 +274,7 @@ impl Actor {
     pub fn with_envs(
         index: u32,
         seed: u64,
-        env: EnvId,
+        env: &EnvMaker,
         frames: usize,
         policy: Mlp,
         schedules: Vec<EpsilonSchedule>,
@@ -276,7 +310,7 @@ impl Actor {
             q_sa: Vec::new(),
             bootstrap: Vec::new(),
             outs: Vec::new(),
-            lockstep: Vec::new(),
+            lockstep: Lockstep { transitions: Transitions::new(spec.obs_dim), ends: Vec::new() },
         }
     }
 
@@ -349,6 +383,11 @@ impl Actor {
         self.streams.iter().map(|s| s.steps).sum()
     }
 
+    /// The spec of the envs it steps.
+    pub fn env_spec(&self) -> &shared::env::EnvSpec {
+        self.streams[0].env.spec()
+    }
+
     /// The stacked observation the policy acts on at env 0's next step.
     pub fn observation(&self) -> &[f32] {
         self.streams[0].frames.as_slice()
@@ -377,9 +416,10 @@ impl Actor {
         let mut out = std::mem::take(&mut self.lockstep);
         let stepped = self.step_all(&mut out);
         let pushed = stepped.map_err(E::from).and_then(|()| {
-            out.iter().try_for_each(|(t, end)| {
-                ended.extend(*end);
-                sink.push(t, end.is_some()).map_err(E::from)
+            (0..out.len()).try_for_each(|e| {
+                let (t, end) = out.get(e);
+                ended.extend(end);
+                sink.push(&t, end.is_some()).map_err(E::from)
             })
         });
         self.lockstep = out;
@@ -391,10 +431,13 @@ impl Actor {
     ///
     /// # Panics
     /// If the actor has more than one environment (use [`Actor::step_all`]).
-    pub fn step(&mut self) -> Result<(Transition, Option<EpisodeEnd>), StepError> {
+    pub fn step(&mut self) -> Result<(OwnedTransition, Option<EpisodeEnd>), StepError> {
         assert_eq!(self.streams.len(), 1, "Actor::step with several environments");
         let mut out = std::mem::take(&mut self.lockstep);
-        let r = self.step_all(&mut out).map(|()| out[0]);
+        let r = self.step_all(&mut out).map(|()| {
+            let (t, end) = out.get(0);
+            (t.into(), end)
+        });
         self.lockstep = out;
         r
     }
@@ -403,8 +446,14 @@ impl Actor {
     /// its own RNG, the greedy ones act on one batched forward pass of all `M` stacked
     /// observations, and `out` is overwritten with one transition per environment (env
     /// order), each with its episode summary if it ended one (that env starts the next).
-    pub fn step_all(&mut self, out: &mut Vec<(Transition, Option<EpisodeEnd>)>) -> Result<(), StepError> {
-        out.clear();
+    /// `out` may start as `Lockstep::default()`: it takes the env's observation size.
+    pub fn step_all(&mut self, out: &mut Lockstep) -> Result<(), StepError> {
+        let obs_dim = self.streams[0].env.spec().obs_dim;
+        if out.transitions.obs_dim() != obs_dim {
+            out.transitions = Transitions::new(obs_dim);
+        }
+        out.transitions.clear();
+        out.ends.clear();
         self.choose();
         self.outs.clear();
         for (s, &a) in self.streams.iter_mut().zip(&self.actions) {
@@ -412,7 +461,8 @@ impl Actor {
         }
         self.bootstraps();
         for e in 0..self.streams.len() {
-            out.push(self.emit(e));
+            let end = self.emit(e, &mut out.transitions);
+            out.ends.push(end);
         }
         Ok(())
     }
@@ -462,11 +512,11 @@ impl Actor {
         let Some(gamma) = self.priority_gamma else { return };
         let (d, na) = (self.layout.input(), self.layout.output());
         self.next_obs.clear();
-        for (s, o) in self.streams.iter().zip(&self.outs).filter(|(_, o)| !o.terminated) {
+        for (s, _) in self.streams.iter().zip(&self.outs).filter(|(_, o)| !o.terminated) {
             // The next stack: this one shifted by a frame, the new observation last.
             let obs_dim = s.env.spec().obs_dim;
             self.next_obs.extend_from_slice(&s.frames.as_slice()[obs_dim..]);
-            self.next_obs.extend_from_slice(&o.obs[..obs_dim]);
+            self.next_obs.extend_from_slice(s.env.obs());
         }
         let k = self.next_obs.len() / d.max(1);
         if k == 0 {
@@ -480,9 +530,9 @@ impl Actor {
         }
     }
 
-    /// Env `e`'s transition of this step, its counters moved on, and its episode
-    /// summary if the step ended one (the env resets).
-    fn emit(&mut self, e: usize) -> (Transition, Option<EpisodeEnd>) {
+    /// Appends env `e`'s transition of this step to `out`, moves its counters on, and
+    /// returns its episode summary if the step ended one (the env resets).
+    fn emit(&mut self, e: usize, out: &mut Transitions) -> Option<EpisodeEnd> {
         let o = self.outs[e];
         let priority = match self.priority_gamma {
             Some(_) => {
@@ -498,13 +548,11 @@ impl Actor {
         };
         let epsilon = self.picks[e].epsilon;
         let s = &mut self.streams[e];
-        let t = Transition {
+        let t = TransitionMeta {
             policy_version: self.policy_version,
             episode: s.episode,
             actor: self.index,
             step: s.step_in_episode,
-            state: s.state,
-            next_state: o.obs,
             reward: o.reward,
             epsilon: epsilon as f32,
             action: self.actions[e] as u8,
@@ -513,13 +561,14 @@ impl Actor {
             env: e as u8,
             priority,
         };
+        out.push(t, &s.state, s.env.obs());
         s.steps += 1;
         s.ret += o.reward;
         s.step_in_episode += 1;
         if !t.is_last() {
-            s.state = o.obs;
-            s.frames.push(&o.obs);
-            return (t, None);
+            s.state.copy_from_slice(s.env.obs());
+            s.frames.push(&s.state);
+            return None;
         }
         let end = EpisodeEnd {
             episode: s.episode,
@@ -531,9 +580,8 @@ impl Actor {
         s.episode += 1;
         s.step_in_episode = 0;
         s.ret = 0.0;
-        s.state = s.env.reset(&mut s.rng);
-        s.frames.reset(&s.state);
-        (t, Some(end))
+        s.restart();
+        Some(end)
     }
 }
 
@@ -556,20 +604,21 @@ impl Evaluation {
     }
 }
 
-/// Runs `episodes` greedy (ε = 0) episodes of `env` with `policy`, from resets drawn with `seed`.
-pub fn evaluate(policy: &Mlp, env: EnvId, frames: usize, episodes: u32, seed: u64) -> Evaluation {
+/// Runs `episodes` greedy (ε = 0) episodes of an env made by `env` with `policy`,
+/// from resets drawn with `seed`.
+pub fn evaluate(policy: &Mlp, env: &EnvMaker, frames: usize, episodes: u32, seed: u64) -> Evaluation {
     evaluate_view(policy.view(), env, frames, episodes, seed)
 }
 
 /// [`evaluate`] on weights held elsewhere.
-pub fn evaluate_view(policy: MlpView<'_>, env: EnvId, frames: usize, episodes: u32, seed: u64) -> Evaluation {
+pub fn evaluate_view(policy: MlpView<'_>, env: &EnvMaker, frames: usize, episodes: u32, seed: u64) -> Evaluation {
     let mut rng = StdRng::seed_from_u64(seed);
     let mut ws = Workspace::default();
     let mut env = env.make();
     let mut stack = FrameStack::new(frames, env.spec().obs_dim);
     let mut returns = Vec::with_capacity(episodes as usize);
     for _ in 0..episodes {
-        stack.reset(&env.reset(&mut rng));
+        stack.reset(env.reset(&mut rng));
         let mut ret = 0.0;
         loop {
             let a = policy.argmax(stack.as_slice(), &mut ws) as u32;
@@ -579,7 +628,7 @@ pub fn evaluate_view(policy: MlpView<'_>, env: EnvId, frames: usize, episodes: u
             if s.terminated || s.truncated {
                 break;
             }
-            stack.push(&s.obs);
+            stack.push(env.obs());
         }
         returns.push(ret);
     }
@@ -589,22 +638,23 @@ pub fn evaluate_view(policy: MlpView<'_>, env: EnvId, frames: usize, episodes: u
 #[cfg(test)]
 mod tests {
     use super::*;
+    use shared::envs::EnvId;
     use shared::mlp::Layout;
 
     fn actor(frames: usize, eps: f64) -> Actor {
         let layout = Layout::new(4 * frames, &[8], 2).unwrap();
         let net = Mlp::new(layout, &mut StdRng::seed_from_u64(0));
-        Actor::new(0, 7, EnvId::CartPole, frames, net, EpsilonSchedule::Constant { epsilon: eps })
+        Actor::new(0, 7, &EnvId::CartPole.maker(), frames, net, EpsilonSchedule::Constant { epsilon: eps })
     }
 
     #[test]
     fn transitions_chain_within_and_across_episodes() {
         let mut a = actor(2, 0.5);
-        let mut prev: Option<Transition> = None;
+        let mut prev: Option<OwnedTransition> = None;
         let mut episodes = 0;
         for _ in 0..2000 {
             let (t, end) = a.step().unwrap();
-            if let Some(p) = prev {
+            if let Some(p) = &prev {
                 if p.is_last() {
                     assert_eq!((t.step, t.episode), (0, p.episode + 1));
                 } else {
@@ -635,24 +685,23 @@ mod tests {
     #[test]
     fn evaluation_is_greedy_and_seeded() {
         let a = actor(1, 0.0);
-        let e1 = evaluate_view(a.policy(), EnvId::CartPole, 1, 5, 3);
-        let e2 = evaluate_view(a.policy(), EnvId::CartPole, 1, 5, 3);
+        let e1 = evaluate_view(a.policy(), &EnvId::CartPole.maker(), 1, 5, 3);
+        let e2 = evaluate_view(a.policy(), &EnvId::CartPole.maker(), 1, 5, 3);
         assert_eq!(e1, e2);
         assert!(e1.returns.iter().all(|&r| (1.0..=500.0).contains(&r)));
     }
 
     #[test]
     fn act_uses_the_sink_and_takes_only_newer_weights() {
-        use std::collections::VecDeque;
         let mut a = actor(1, 0.0);
-        let mut queue: VecDeque<Transition> = VecDeque::new();
+        let mut queue = Transitions::new(4);
         let other = Mlp::new(Layout::new(4, &[8], 2).unwrap(), &mut StdRng::seed_from_u64(9));
         let mut latest = memory::Latest { version: 3, params: other.params() };
         let mut ended = Vec::new();
         a.act::<_, _, Box<dyn std::error::Error>>(&mut queue, &mut latest, &mut ended).unwrap();
         assert_eq!(queue.len(), 1);
         assert_eq!(a.policy_version(), 3);
-        assert_eq!(queue[0].policy_version, 3);
+        assert_eq!(queue.get(0).policy_version, 3);
         assert_eq!(a.policy().params(), other.params());
         assert!(ended.is_empty());
         // An older or equal version is not loaded again.
@@ -690,32 +739,35 @@ mod tests {
     fn envs_in_lockstep_are_streams_of_their_own() {
         let net = || Mlp::new(Layout::new(8, &[8], 2).unwrap(), &mut StdRng::seed_from_u64(0));
         let schedule = EpsilonSchedule::Constant { epsilon: 0.3 };
-        let mut one = Actor::new(2, 7, EnvId::CartPole, 2, net(), schedule);
-        let mut four = Actor::with_envs(2, 7, EnvId::CartPole, 2, net(), vec![schedule; 4]);
+        let mut one = Actor::new(2, 7, &EnvId::CartPole.maker(), 2, net(), schedule);
+        let mut four = Actor::with_envs(2, 7, &EnvId::CartPole.maker(), 2, net(), vec![schedule; 4]);
         assert_eq!(four.envs(), 4);
-        let mut out = Vec::new();
-        let mut prev: [Option<Transition>; 4] = [None; 4];
+        let mut out = Lockstep::default();
+        let mut prev: [Option<OwnedTransition>; 4] = Default::default();
         let mut episodes = [0u32; 4];
         for _ in 0..1500 {
             four.step_all(&mut out).unwrap();
             assert_eq!(out.len(), 4);
-            assert_eq!(out[0], one.step().unwrap(), "env 0 is the one-env actor");
-            for (e, (t, end)) in out.iter().enumerate() {
+            let (t0, end0) = out.get(0);
+            assert_eq!((OwnedTransition::from(t0), end0), one.step().unwrap(), "env 0 is the one-env actor");
+            for e in 0..out.len() {
+                let (t, end) = out.get(e);
                 assert_eq!((t.actor, usize::from(t.env)), (2, e));
-                if let Some(p) = prev[e] {
+                if let Some(p) = &prev[e] {
                     if p.is_last() {
                         assert_eq!((t.step, t.episode), (0, p.episode + 1));
                     } else {
-                        assert_eq!((t.state, t.step, t.episode), (p.next_state, p.step + 1, p.episode));
+                        assert_eq!((t.state, t.step, t.episode), (&p.next_state[..], p.step + 1, p.episode));
                     }
                 }
                 episodes[e] += u32::from(end.is_some());
-                prev[e] = Some(*t);
+                prev[e] = Some(t.into());
             }
         }
         assert_eq!(four.steps(), 6000);
         assert!(episodes.iter().all(|&n| n > 20), "{episodes:?}");
-        let firsts: std::collections::HashSet<_> = prev.iter().map(|t| t.unwrap().state.map(f32::to_bits)).collect();
+        let firsts: std::collections::HashSet<Vec<u32>> =
+            prev.iter().map(|t| t.as_ref().unwrap().state.iter().map(|v| v.to_bits()).collect()).collect();
         assert_eq!(firsts.len(), 4, "the envs run apart");
         // A rejoin splits the position over the envs.
         four.rejoin(10);
@@ -724,7 +776,7 @@ mod tests {
 
     /// |r + γ·max Q(s′) − Q(s, a)| of `t` by hand from `net`'s forward passes on the
     /// stack `obs` it acted on and the next one (no bootstrap after a termination).
-    fn td_error_by_hand(net: &Mlp, obs: &[f32], t: &Transition, gamma: f32) -> f32 {
+    fn td_error_by_hand(net: &Mlp, obs: &[f32], t: &Transition<'_>, gamma: f32) -> f32 {
         let q = |x: &[f32]| net.forward(x, 1, &mut Workspace::default()).to_vec();
         let mut next = obs[4..].to_vec();
         next.extend_from_slice(&t.next_state[..4]);
@@ -740,18 +792,19 @@ mod tests {
     fn priorities_of_lockstep_envs_are_their_own_td_errors() {
         let net = Mlp::new(Layout::new(8, &[8], 2).unwrap().with_dueling(true).unwrap(), &mut StdRng::seed_from_u64(3));
         let schedule = EpsilonSchedule::Constant { epsilon: 0.5 };
-        let mut with = Actor::with_envs(0, 1, EnvId::CartPole, 2, net.clone(), vec![schedule; 3]);
-        let mut without = Actor::with_envs(0, 1, EnvId::CartPole, 2, net.clone(), vec![schedule; 3]);
+        let mut with = Actor::with_envs(0, 1, &EnvId::CartPole.maker(), 2, net.clone(), vec![schedule; 3]);
+        let mut without = Actor::with_envs(0, 1, &EnvId::CartPole.maker(), 2, net.clone(), vec![schedule; 3]);
         with.set_priorities(Some(0.9));
-        let (mut a, mut b) = (Vec::new(), Vec::new());
+        let (mut a, mut b) = (Lockstep::default(), Lockstep::default());
         let mut terminal = 0;
         for _ in 0..300 {
             let stacks: Vec<Vec<f32>> = with.streams.iter().map(|s| s.frames.as_slice().to_vec()).collect();
             with.step_all(&mut a).unwrap();
             without.step_all(&mut b).unwrap();
-            for (((t, _), (u, _)), obs) in a.iter().zip(&b).zip(&stacks) {
+            for (e, obs) in stacks.iter().enumerate() {
+                let ((t, _), (u, _)) = (a.get(e), b.get(e));
                 assert_eq!((t.action, t.next_state, u.priority), (u.action, u.next_state, 0.0));
-                let expected = td_error_by_hand(&net, obs, t, 0.9);
+                let expected = td_error_by_hand(&net, obs, &t, 0.9);
                 terminal += u32::from(t.terminated);
                 assert!((t.priority - expected).abs() < 1e-5, "{} vs {expected}", t.priority);
             }
@@ -773,9 +826,9 @@ mod tests {
             let obs = with.observation().to_vec();
             let (t, _) = with.step().unwrap();
             let (u, _) = without.step().unwrap();
-            assert_eq!((t.action, t.state, t.next_state), (u.action, u.state, u.next_state));
+            assert_eq!((t.action, &t.state, &t.next_state), (u.action, &u.state, &u.next_state));
             assert_eq!(u.priority, 0.0);
-            let expected = td_error_by_hand(&net, &obs, &t, 0.9);
+            let expected = td_error_by_hand(&net, &obs, &t.view(), 0.9);
             terminal += u32::from(t.terminated);
             assert!((t.priority - expected).abs() < 1e-5, "{} vs {expected}", t.priority);
         }
@@ -790,16 +843,16 @@ mod tests {
         for env in [EnvId::Acrobot, EnvId::MountainCar] {
             let spec = env.spec();
             let net = Mlp::new(Layout::new(2 * spec.obs_dim, &[8], 3).unwrap(), &mut StdRng::seed_from_u64(1));
-            let mut a = Actor::new(0, 7, env, 2, net, EpsilonSchedule::Constant { epsilon: 1.0 });
+            let mut a = Actor::new(0, 7, &env.maker(), 2, net, EpsilonSchedule::Constant { epsilon: 1.0 });
             assert_eq!(a.observation().len(), 2 * spec.obs_dim);
-            let mut prev: Option<Transition> = None;
+            let mut prev: Option<OwnedTransition> = None;
             let (mut seen, mut ends) = ([false; 3], 0);
             for _ in 0..3 * spec.time_limit {
                 let (t, end) = a.step().unwrap();
                 seen[usize::from(t.action)] = true;
-                assert!(t.state[spec.obs_dim..].iter().chain(&t.next_state[spec.obs_dim..]).all(|&v| v == 0.0));
+                assert_eq!((t.state.len(), t.next_state.len()), (spec.obs_dim, spec.obs_dim));
                 assert!(t.reward == -1.0 || (env == EnvId::Acrobot && t.terminated == 1 && t.reward == 0.0));
-                if let Some(p) = prev.filter(|p| !p.is_last()) {
+                if let Some(p) = prev.as_ref().filter(|p| !p.is_last()) {
                     assert_eq!(t.state, p.next_state);
                 }
                 if let Some(e) = end {
@@ -811,7 +864,7 @@ mod tests {
             }
             assert_eq!(seen, [true; 3], "{env}");
             assert!(ends >= 1, "{env}");
-            let ev = evaluate_view(a.policy(), env, 2, 2, 3);
+            let ev = evaluate_view(a.policy(), &env.maker(), 2, 2, 3);
             assert!(ev.returns.iter().all(|&r| r <= 0.0 && r >= -(spec.time_limit as f32)), "{env}: {:?}", ev.returns);
         }
     }
@@ -820,6 +873,6 @@ mod tests {
     #[should_panic(expected = "does not fit Acrobot-v1")]
     fn a_policy_of_another_env_is_refused() {
         let net = Mlp::new(Layout::new(4, &[8], 2).unwrap(), &mut StdRng::seed_from_u64(1));
-        Actor::new(0, 7, EnvId::Acrobot, 1, net, EpsilonSchedule::Constant { epsilon: 0.1 });
+        Actor::new(0, 7, &EnvId::Acrobot.maker(), 1, net, EpsilonSchedule::Constant { epsilon: 0.1 });
     }
 }

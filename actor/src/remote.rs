@@ -12,10 +12,11 @@ use std::time::{Duration, Instant};
 
 use link::credit::Window;
 use link::wire::{WireConfig, BATCH_FINAL, MAX_SEND_BATCH};
-use link::{ActorLink, ActorPorts, BatchHeader, Names, TransportError, WeightPorts};
+use link::{ActorLink, ActorPorts, Names, SendHeader, TransportError, WeightPorts};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
-use shared::env::EnvId;
+use shared::env::EnvMaker;
+use shared::envs::EnvId;
 use shared::frames::StackRecord;
 use shared::mlp::{Layout, Mlp};
 use shared::sys::{monotonic_ns, process_cpu_seconds, run_queue_wait_seconds, Latencies, LatencySummary};
@@ -48,6 +49,9 @@ pub enum ActorError {
     /// Another learner process took over the run (a resumed one).
     #[error("another learner process took over the run (a resumed learner); exiting (--wait-for-learner S joins it)")]
     LearnerReplaced,
+    /// The learner runs an env this actor binary cannot make.
+    #[error("the learner runs {0}, an env this actor does not have: start an actor built with it (docs/envs.md: actor::cli::main with the env's maker)")]
+    UnknownEnv(String),
     /// The environment refused a step (a bug if it happens).
     #[error("environment: {0}")]
     Env(#[from] shared::env::StepError),
@@ -59,8 +63,12 @@ pub enum ActorError {
 /// What the actor may be told on its command line, checked against the learner.
 #[derive(Debug, Clone, Default)]
 pub struct Expect {
-    /// The environment this actor expects (`--env`).
+    /// The built-in environment this actor expects (`--env`).
     pub env: Option<EnvId>,
+    /// The environment this actor brings (a user's own actor binary): the learner's
+    /// env must have its spec, and the actor steps envs of this maker. `None`: the
+    /// built-in env the learner names.
+    pub maker: Option<EnvMaker>,
     /// Frames this actor expects.
     pub frames: Option<usize>,
     /// Hidden widths this actor expects: with `frames`, the layout it expects on the
@@ -129,18 +137,33 @@ pub struct ActorReport {
     pub weight_latency: LatencySummary,
 }
 
-fn check(cfg: &WireConfig, expect: &Expect) -> Result<(Layout, EnvId), ActorError> {
+/// The env this actor steps for the learner of `cfg`: the one it brings
+/// (`expect.maker`, whose spec must be the run's) or the built-in one the run names.
+fn env_of(cfg: &WireConfig, expect: &Expect) -> Result<EnvMaker, ActorError> {
+    let mismatch = |(what, ours, theirs)| ActorError::Mismatch { what, ours, theirs };
+    if let Some(maker) = &expect.maker {
+        cfg.check_env(maker.spec()).map_err(mismatch)?;
+        return Ok(maker.clone());
+    }
+    let env = cfg.env().ok_or_else(|| ActorError::UnknownEnv(cfg.env_name()))?;
+    if let Some(ours) = expect.env.filter(|&e| e != env) {
+        return Err(ActorError::Mismatch { what: "env", ours: ours.to_string(), theirs: env.to_string() });
+    }
+    // A built-in env whose spec on the wire is not this build's: another build's env.
+    cfg.check_env(env.spec()).map_err(mismatch)?;
+    Ok(env.maker())
+}
+
+fn check(cfg: &WireConfig, expect: &Expect) -> Result<(Layout, EnvMaker), ActorError> {
     let layout = cfg.layout().ok_or_else(|| ActorError::Malformed(format!("layout sizes {:?}", cfg.sizes)))?;
     if layout.fingerprint() != cfg.fingerprint {
         return Err(ActorError::Malformed("layout fingerprint does not match its sizes".into()));
     }
-    let env = cfg.env().ok_or_else(|| ActorError::Malformed(format!("env code {}, expected 0 to 2", cfg.env)))?;
-    if let Some(ours) = expect.env.filter(|&e| e != env) {
-        return Err(ActorError::Mismatch { what: "env", ours: ours.to_string(), theirs: env.to_string() });
-    }
+    let env = env_of(cfg, expect)?;
     let spec = env.spec();
     if layout.input() != spec.obs_dim * cfg.frames as usize || layout.output() != spec.num_actions {
-        return Err(ActorError::Malformed(format!("layout {layout} does not fit {env} with {} frames", cfg.frames)));
+        let name = &spec.name;
+        return Err(ActorError::Malformed(format!("layout {layout} does not fit {name} with {} frames", cfg.frames)));
     }
     if cfg.send_batch == 0 || cfg.send_batch as usize > MAX_SEND_BATCH {
         return Err(ActorError::Malformed(format!("send batch {}", cfg.send_batch)));
@@ -189,7 +212,7 @@ struct ShmSink<'a> {
 impl ShmSink<'_> {
     fn send(&mut self, flags: u32) -> Result<(), TransportError> {
         let (sent_total, wake) = self.credit.send(flags & BATCH_FINAL != 0);
-        let header = BatchHeader { actor: self.index, incarnation: self.incarnation, seq: self.seq, sent_total, flags };
+        let header = SendHeader { actor: self.index, incarnation: self.incarnation, seq: self.seq, sent_total, flags };
         self.undelivered += u64::from(!self.link.send(header)?);
         self.seq += 1;
         self.just_sent = true;
@@ -202,7 +225,7 @@ impl ShmSink<'_> {
 
 impl TransitionSink for ShmSink<'_> {
     type Error = TransportError;
-    fn push(&mut self, t: &Transition, _episode_end: bool) -> Result<(), TransportError> {
+    fn push(&mut self, t: &Transition<'_>, _episode_end: bool) -> Result<(), TransportError> {
         let n = self.link.push(t)?;
         self.credit.written(n);
         if n >= self.send_batch {
@@ -355,7 +378,7 @@ fn session(
     let schedules = env_schedules(&cfg, index, opts, state.actor.as_ref())?;
     let actor = state.actor.get_or_insert_with(|| {
         let policy = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(0));
-        Actor::with_envs(index, cfg.seed, env, cfg.frames as usize, policy, schedules)
+        Actor::with_envs(index, cfg.seed, &env, cfg.frames as usize, policy, schedules)
     });
     actor.set_priorities((cfg.actor_priorities == 1).then_some(cfg.gamma as f32));
     let fingerprint = layout.fingerprint();

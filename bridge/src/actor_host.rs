@@ -269,15 +269,16 @@ pub fn serve(opts: ConnectOptions) -> Result<ConnectReport, BridgeError> {
         let mut round = Vec::new();
         while n < 256 {
             let mut out = None;
-            if !ports.receive(|slot, b| out = Some((slot, *b)))? {
+            if !ports.receive(|slot, b| out = Some((slot, b.to_owned())))? {
                 break;
             }
             n += 1;
             let Some((slot, b)) = out else { continue };
-            let bytes = encode_as(host_id, opts.protocol, &Message::Batch(Box::new(b)));
+            let (count, header) = (b.header.count, b.header);
+            let bytes = encode_as(host_id, opts.protocol, &Message::Batch(b));
             report.batches_sent += 1;
-            report.transitions_sent += u64::from(b.count);
-            round.push((slot, b, bytes));
+            report.transitions_sent += u64::from(count);
+            round.push((slot, header, bytes));
         }
         if !round.is_empty() {
             let message = bundle(round.iter().map(|(_, _, bytes)| bytes.as_slice()));
@@ -389,7 +390,7 @@ fn acknowledge(locals: &mut HashMap<usize, Local>, c: &Control, before: Option<&
 
 impl Local {
     /// Queues batch `b`, just put on the link as `bytes`.
-    fn sent(&mut self, b: &link::wire::TransitionBatch, bytes: Vec<u8>, now: Instant) {
+    fn sent(&mut self, b: &link::wire::BatchHeader, bytes: Vec<u8>, now: Instant) {
         if b.incarnation != self.incarnation {
             self.granted = 0;
         }
@@ -487,10 +488,10 @@ fn join(session: &zenoh::Session, opts: &ConnectOptions, run_sel: &str, host_id:
 #[cfg(test)]
 mod tests {
     use super::*;
-    use link::wire::TransitionBatch;
+    use link::wire::BatchHeader;
 
     fn send(l: &mut Local, incarnation: u64, sent_total: u64, at: Instant) {
-        let b = TransitionBatch { incarnation, sent_total, count: 16, ..Default::default() };
+        let b = BatchHeader { incarnation, sent_total, count: 16, ..Default::default() };
         l.sent(&b, sent_total.to_le_bytes().to_vec(), at);
     }
 

@@ -21,7 +21,7 @@
 //! puts the batches of one round on the link as one bundle, so the per-message cost of
 //! the link is paid once per round instead of once per batch.
 
-use link::wire::{Control, Plain, TransitionBatch, WeightsHeader, WireConfig, PROTOCOL_VERSION};
+use link::wire::{Control, OwnedBatch, Plain, WeightsHeader, WireConfig, PROTOCOL_VERSION};
 
 /// Version of this framing; bumped on any change to the header or the payloads' layout.
 /// 2: bundles of frames.
@@ -131,8 +131,8 @@ pub enum Message {
     Join(Join),
     /// See [`Welcome`].
     Welcome(Welcome),
-    /// A transition batch, as the actor wrote it.
-    Batch(Box<TransitionBatch>),
+    /// A transition batch, as the actor wrote it: its header and `count` records.
+    Batch(OwnedBatch),
     /// Weights: the learner's header and the parameters.
     Weights(WeightsHeader, Vec<f32>),
     /// The learner's control message.
@@ -213,9 +213,9 @@ pub fn encode_as(host: u64, protocol: u32, message: &Message) -> Vec<u8> {
         Message::Batch(b) => {
             // A batch whose count is beyond the payload goes out as its header only, and
             // the receiver refuses it as malformed, as the learner would.
-            let bytes = b.used_bytes().unwrap_or(&b.as_bytes()[..link::wire::BATCH_HEADER_BYTES]);
+            let bytes = b.view().used_bytes().unwrap_or_else(|| b.header.as_bytes().to_vec());
             let mut v = header(Kind::Batch, host, protocol, bytes.len());
-            v.extend_from_slice(bytes);
+            v.extend_from_slice(&bytes);
             v
         }
         Message::Weights(h, params) => encode_weights_as(host, protocol, h, params),
@@ -296,9 +296,9 @@ pub fn decode(bytes: &[u8]) -> Result<Frame, FrameError> {
                 .ok_or_else(|| bad("run id does not fit its length"))?;
             Message::Welcome(Welcome { first_index, run_id: run_id.to_string(), config })
         }
-        Some(Kind::Batch) => Message::Batch(Box::new(
-            TransitionBatch::from_used_bytes(body).ok_or_else(|| bad("not a header plus `count` transitions"))?,
-        )),
+        Some(Kind::Batch) => Message::Batch(
+            OwnedBatch::from_used_bytes(body).ok_or_else(|| bad("not a header plus `count` records of its obs_dim"))?,
+        ),
         Some(Kind::Weights) => {
             let h = WeightsHeader::read_from(body).ok_or_else(|| bad("shorter than the weights header"))?;
             let rest = &body[std::mem::size_of::<WeightsHeader>()..];
@@ -321,7 +321,19 @@ pub fn decode(bytes: &[u8]) -> Result<Frame, FrameError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared::transition::Transition;
+    use link::wire::BatchHeader;
+    use shared::transition::{Transition, TransitionMeta};
+
+    /// A batch of `count` transitions of `obs_dim`-float observations.
+    fn batch(header: BatchHeader, count: u32, obs_dim: usize) -> OwnedBatch {
+        let mut b = OwnedBatch::new(header, obs_dim);
+        let obs = vec![0.25; obs_dim];
+        for k in 0..count {
+            let meta = TransitionMeta { reward: 1.0, step: 9 + k, ..Default::default() };
+            b.push(&Transition { meta, state: &obs, next_state: &obs });
+        }
+        b
+    }
 
     fn round_trip(m: Message) {
         let f = decode(&encode(42, &m)).unwrap();
@@ -350,13 +362,17 @@ mod tests {
             envs: 3,
             link_window: 0,
             env: 0,
-            _reserved: 0,
-        };
+            obs_dim: 0,
+            num_actions: 0,
+            time_limit: 0,
+            env_name: [0; shared::env::MAX_ENV_NAME],
+        }
+        .with_env(&shared::acrobot::SPEC, 1);
         round_trip(Message::Welcome(Welcome { first_index: 2, run_id: "run-1".into(), config }));
-        let mut b =
-            TransitionBatch { count: 2, seq: 4, sent_total: 40, incarnation: 7, actor: 3, ..Default::default() };
-        b.items[1] = Transition { reward: 1.0, step: 9, ..Default::default() };
-        round_trip(Message::Batch(Box::new(b)));
+        for d in [1, 4, 6, 128, 256] {
+            let header = BatchHeader { seq: 4, sent_total: 40, incarnation: 7, actor: 3, ..Default::default() };
+            round_trip(Message::Batch(batch(header, 2, d)));
+        }
         let h = WeightsHeader { protocol: PROTOCOL_VERSION, version: 5, len: 3, publish_ns: 77, ..Default::default() };
         round_trip(Message::Weights(h, vec![1.5, -2.0, f32::MIN_POSITIVE]));
         round_trip(Message::Control(Box::new(Control { heartbeat: 3, stop: 1, ..Default::default() })));
@@ -364,11 +380,12 @@ mod tests {
 
     #[test]
     fn a_batch_crosses_as_its_used_bytes_only() {
-        let b = TransitionBatch { count: 1, incarnation: 1, ..Default::default() };
-        assert_eq!(
-            encode(1, &Message::Batch(Box::new(b))).len(),
-            HEADER_BYTES + 40 + std::mem::size_of::<Transition>()
-        );
+        // A CartPole transition is 72 bytes on the link, as in shared memory; an
+        // Acrobot one 88: the batch header (48) and the frame header are per batch.
+        for (d, bytes) in [(4, 72), (6, 88)] {
+            let b = batch(BatchHeader { incarnation: 1, ..Default::default() }, 3, d);
+            assert_eq!(encode(1, &Message::Batch(b)).len(), HEADER_BYTES + 48 + 3 * bytes);
+        }
     }
 
     #[test]
@@ -390,19 +407,14 @@ mod tests {
     #[test]
     fn bundles_carry_frames_in_order() {
         let frames: Vec<Vec<u8>> = (1..=3u32)
-            .map(|k| {
-                encode(
-                    7,
-                    &Message::Batch(Box::new(TransitionBatch { count: k, seq: u64::from(k), ..Default::default() })),
-                )
-            })
+            .map(|k| encode(7, &Message::Batch(batch(BatchHeader { seq: u64::from(k), ..Default::default() }, k, 4))))
             .collect();
         let b = bundle(frames.iter().map(Vec::as_slice));
         let back = unbundle(&b).unwrap();
         assert_eq!(back, frames.iter().map(Vec::as_slice).collect::<Vec<_>>());
         for (k, f) in back.iter().enumerate() {
             let Ok(Frame { host: 7, message: Message::Batch(m) }) = decode(f) else { panic!("frame {k}") };
-            assert_eq!(m.seq, k as u64 + 1);
+            assert_eq!(m.header.seq, k as u64 + 1);
         }
         assert_eq!(unbundle(&[]).unwrap().len(), 0);
         assert!(unbundle(&b[..b.len() - 1]).is_err());
@@ -418,9 +430,13 @@ mod tests {
         assert!(matches!(decode(&w).unwrap_err(), FrameError::Malformed { kind: Some(Kind::Weights), .. }));
         let c = encode(0, &Message::Control(Box::default()));
         assert!(matches!(decode(&c[..c.len() - 8]).unwrap_err(), FrameError::Malformed { .. }));
-        let mut b = encode(0, &Message::Batch(Box::new(TransitionBatch { count: 2, ..Default::default() })));
+        let mut b = encode(0, &Message::Batch(batch(BatchHeader::default(), 2, 4)));
         b.truncate(b.len() - 72);
         assert!(matches!(decode(&b).unwrap_err(), FrameError::Malformed { kind: Some(Kind::Batch), .. }));
+        // A header that claims observations larger than any run's.
+        let mut big = encode(0, &Message::Batch(batch(BatchHeader::default(), 0, 4)));
+        big[HEADER_BYTES + 40..HEADER_BYTES + 44].copy_from_slice(&1_000_000u32.to_ne_bytes());
+        assert!(matches!(decode(&big).unwrap_err(), FrameError::Malformed { kind: Some(Kind::Batch), .. }));
         let mut k = encode(0, &Message::Control(Box::default()));
         k[6] = 77;
         assert!(matches!(decode(&k).unwrap_err(), FrameError::Malformed { kind: None, .. }));

@@ -29,7 +29,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use link::validate::{check_batch, check_transition, Malformed, Rules};
-use link::wire::{TransitionBatch, BATCH_FINAL, MAX_ACTORS};
+use link::wire::{BatchHeader, OwnedBatch, BATCH_FINAL, MAX_ACTORS};
 use link::{BridgeSlot, LearnerView, Names};
 use serde::Serialize;
 use zenoh::qos::{CongestionControl, Priority};
@@ -159,7 +159,7 @@ enum Verdict {
 }
 
 impl Sequence {
-    fn judge(&self, b: &TransitionBatch) -> Verdict {
+    fn judge(&self, b: &BatchHeader) -> Verdict {
         if b.incarnation != self.incarnation {
             if self.past.contains(&b.incarnation) {
                 Verdict::Superseded
@@ -177,7 +177,7 @@ impl Sequence {
 
     /// Books `b` (judged [`Verdict::Forward`]) as taken in by the learner; returns the
     /// batches and transitions it shows were lost before it.
-    fn passed(&mut self, b: &TransitionBatch) -> (u64, u64) {
+    fn passed(&mut self, b: &BatchHeader) -> (u64, u64) {
         if b.incarnation != self.incarnation {
             if self.incarnation != 0 {
                 self.past.push(self.incarnation);
@@ -416,7 +416,8 @@ impl Server {
             ));
         }
         for index in first..first + count {
-            let port = BridgeSlot::open(&self.names, index).map_err(|e| format!("actor slot {index}: {e}"))?;
+            let obs_dim = self.view.config().obs_dim as usize;
+            let port = BridgeSlot::open(&self.names, index, obs_dim).map_err(|e| format!("actor slot {index}: {e}"))?;
             self.slots
                 .insert(index, Slot { port, host, seq: Sequence::default(), finished: false, unannounced: false });
         }
@@ -472,7 +473,7 @@ impl Server {
             return Ok(false);
         };
         let r = &mut h.report;
-        let slot = match self.slots.get_mut(&b.actor) {
+        let slot = match self.slots.get_mut(&b.header.actor) {
             Some(slot) if slot.host == host => slot,
             _ => {
                 r.foreign_index += 1;
@@ -480,14 +481,12 @@ impl Server {
             }
         };
         // The learner's checks, with its envs per actor.
-        let config = self.view.config();
-        let env = config.env().unwrap_or_default().spec();
-        let rules = Rules::of(env).with_envs(config.envs.max(1) as usize);
+        let rules = Rules::of_config(self.view.config());
         let fault = check(&b, rules);
         let forwarded = forward(slot, r, &b, fault.as_ref())?;
         if let Some((_, why)) = fault {
             let name = r.host.clone();
-            self.refuse(format!("host {name}: batch of actor {} seq {}: {why}", b.actor, b.seq));
+            self.refuse(format!("host {name}: batch of actor {} seq {}: {why}", b.header.actor, b.header.seq));
         }
         Ok(forwarded)
     }
@@ -495,16 +494,17 @@ impl Server {
 
 /// Whether a bad part of `b` is its header (`true`: nothing of it can be booked) or a
 /// transition, and why; `None` if all of it passes the learner's checks.
-fn check(b: &TransitionBatch, rules: Rules) -> Option<(bool, Malformed)> {
-    let items = match check_batch(b, b.actor as usize, MAX_ACTORS) {
+fn check(b: &OwnedBatch, rules: Rules) -> Option<(bool, Malformed)> {
+    let actor = b.header.actor;
+    let mut items = match check_batch(&b.view(), actor as usize, MAX_ACTORS, rules.obs_dim) {
         Ok(items) => items,
         Err(why) => return Some((true, why)),
     };
-    items.iter().find_map(|t| check_transition(t, b.actor, rules).err()).map(|why| (false, why))
+    items.find_map(|t| check_transition(&t, actor, rules).err()).map(|why| (false, why))
 }
 
 /// Books malformed batch `b` (a bad `header`, or a bad transition) for its host.
-fn refuse_malformed(seq: &mut Sequence, r: &mut HostReport, b: &TransitionBatch, header: bool) {
+fn refuse_malformed(seq: &mut Sequence, r: &mut HostReport, b: &BatchHeader, header: bool) {
     r.batches_malformed += 1;
     if !header && seq.judge(b) == Verdict::Forward {
         // Booked as passed, not forwarded: the learner counts it in the seq gap.
@@ -520,9 +520,10 @@ fn refuse_malformed(seq: &mut Sequence, r: &mut HostReport, b: &TransitionBatch,
 fn forward(
     slot: &mut Slot,
     r: &mut HostReport,
-    b: &TransitionBatch,
+    batch: &OwnedBatch,
     fault: Option<&(bool, Malformed)>,
 ) -> Result<bool, BridgeError> {
+    let b = &batch.header;
     if let Some(&(header, _)) = fault {
         refuse_malformed(&mut slot.seq, r, b, header);
         return Ok(false);
@@ -532,7 +533,7 @@ fn forward(
         Verdict::HeldBack => r.held_back += 1,
         Verdict::Superseded => r.superseded += 1,
         // Not booked unless delivered, so the resend can deliver it later.
-        Verdict::Forward if !slot.port.forward(b)? => r.delivery_failures += 1,
+        Verdict::Forward if !slot.port.forward(batch.view())? => r.delivery_failures += 1,
         Verdict::Forward => {
             slot.finished = b.flags & BATCH_FINAL != 0;
             slot.unannounced = true;
@@ -551,12 +552,12 @@ fn forward(
 mod tests {
     use super::*;
 
-    fn batch(incarnation: u64, seq: u64, count: u32, sent_total: u64) -> TransitionBatch {
-        TransitionBatch { incarnation, seq, count, sent_total, ..Default::default() }
+    fn batch(incarnation: u64, seq: u64, count: u32, sent_total: u64) -> BatchHeader {
+        BatchHeader { incarnation, seq, count, sent_total, ..Default::default() }
     }
 
     /// Judges and, if forwarded, books; returns the verdict and the losses found.
-    fn take(s: &mut Sequence, b: TransitionBatch) -> (Verdict, (u64, u64)) {
+    fn take(s: &mut Sequence, b: BatchHeader) -> (Verdict, (u64, u64)) {
         let v = s.judge(&b);
         (v, if v == Verdict::Forward { s.passed(&b) } else { (0, 0) })
     }
@@ -579,42 +580,44 @@ mod tests {
     /// passed so the learner's seq gap counts it; good batches go on around them.
     #[test]
     fn malformed_batches_are_refused_and_booked_exactly() {
-        use shared::transition::Transition;
-        let good = |seq: u64, sent_total: u64| {
-            let mut b = batch(7, seq, 2, sent_total);
-            b.actor = 3;
-            for (k, t) in b.items[..2].iter_mut().enumerate() {
-                *t = Transition { actor: 3, step: k as u32, reward: 1.0, ..Default::default() };
+        use shared::transition::{Transition, TransitionMeta};
+        let good_with = |seq: u64, sent_total: u64, action: u8, x: f32| {
+            let mut b = OwnedBatch::new(BatchHeader { actor: 3, ..batch(7, seq, 0, sent_total) }, 4);
+            for k in 0..2u8 {
+                let meta = TransitionMeta { actor: 3, step: u32::from(k), reward: 1.0, ..Default::default() };
+                let meta = TransitionMeta { action: if k == 1 { action } else { 0 }, ..meta };
+                let state = [0.0, 0.0, if k == 0 { x } else { 0.0 }, 0.0];
+                b.push(&Transition { meta, state: &state, next_state: &[0.0; 4] });
             }
             b
         };
+        let good = |seq, sent_total| good_with(seq, sent_total, 0, 0.0);
         let mut s = Sequence::default();
         let mut r = HostReport::default();
         // What `forward` does, minus the shared-memory port: refuse, or judge and book.
-        let step = |b: TransitionBatch, s: &mut Sequence, r: &mut HostReport| match check(&b, Rules::CARTPOLE) {
+        let step = |b: OwnedBatch, s: &mut Sequence, r: &mut HostReport| match check(&b, Rules::CARTPOLE) {
             Some((header, why)) => {
-                refuse_malformed(s, r, &b, header);
+                refuse_malformed(s, r, &b.header, header);
                 (None, Some(why))
             }
             None => {
-                let v = s.judge(&b);
+                let v = s.judge(&b.header);
                 if v == Verdict::Forward {
-                    s.passed(&b);
-                    r.transitions_forwarded += u64::from(b.count);
+                    s.passed(&b.header);
+                    r.transitions_forwarded += u64::from(b.header.count);
                 }
                 (Some(v), None)
             }
         };
         assert_eq!(step(good(0, 2), &mut s, &mut r).0, Some(Verdict::Forward));
         // An action of 7 in seq 1: refused, booked as passed.
-        let mut bad = good(1, 4);
-        bad.items[1].action = 7;
+        let bad = good_with(1, 4, 7, 0.0);
         assert!(matches!(step(bad, &mut s, &mut r).1, Some(Malformed::Action { action: 7, .. })));
         // A NaN state in seq 2 likewise; incarnation 0 is a bad header, booked nowhere.
-        let mut nan = good(2, 6);
-        nan.items[0].state[2] = f32::NAN;
+        let nan = good_with(2, 6, 0, f32::NAN);
         assert!(matches!(step(nan, &mut s, &mut r).1, Some(Malformed::NonFinite { .. })));
-        let header = TransitionBatch { incarnation: 0, ..good(3, 8) };
+        let mut header = good(3, 8);
+        header.header.incarnation = 0;
         assert_eq!(step(header, &mut s, &mut r).1, Some(Malformed::NoIncarnation));
         assert_eq!(step(good(3, 8), &mut s, &mut r).0, Some(Verdict::Forward));
         assert_eq!((r.batches_malformed, r.transitions_malformed, r.transitions_lost), (3, 4, 0));

@@ -13,7 +13,7 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use shared::config::{Algo, DqnConfig, LossKind, OptimizerKind, PriorityConfig, Threads};
 use shared::mlp::{Layout, Mlp};
-use shared::transition::Transition;
+use shared::transition::{Transition, TransitionMeta};
 
 fn config(algo: Algo) -> DqnConfig {
     DqnConfig {
@@ -55,17 +55,15 @@ fn filled_learner_with(frames: usize, hidden: &[usize], algo: Algo, threads: usi
     cfg.priority.per = per;
     let mut l = DqnLearner::new(&cfg, frames, net, 1);
     for k in 0..5000u32 {
-        let s = shared::env::padded(&std::array::from_fn::<f32, 4, _>(|_| rng.random_range(-0.1..0.1)));
-        let t = Transition {
+        let s: [f32; 4] = std::array::from_fn(|_| rng.random_range(-0.1..0.1));
+        let meta = TransitionMeta {
             step: k % 200,
-            state: s,
-            next_state: s,
             reward: 1.0,
             action: (k % 2) as u8,
             terminated: u8::from(k % 200 == 199),
             ..Default::default()
         };
-        l.observe(&t);
+        l.observe(&Transition { meta, state: &s, next_state: &s });
     }
     l
 }

@@ -14,7 +14,8 @@ use shared::mlp::{Layout, Mlp};
 use crate::dqn::LearnerState;
 use crate::output::atomic_write;
 pub use crate::run::summary::RunProgress;
-use shared::env::EnvId;
+use shared::env::{EnvMaker, EnvSpec};
+use shared::envs::EnvId;
 
 const MAGIC: &[u8; 8] = b"ZCDQNCKP";
 /// Format version written by this build (3: the network's head, and a replay buffer
@@ -48,14 +49,31 @@ pub struct Checkpoint {
     /// `config_json` when the checkpoint is made or read.
     #[serde(skip)]
     pub env: EnvId,
+    /// The spec of an env in no registry (the config's `train.env_spec`, `--env-spec`
+    /// or an env's own learner binary); it, not `env`, is then the policy's env.
+    #[serde(skip)]
+    pub custom: Option<EnvSpec>,
 }
 
 /// The env of a run's config.json (`train.env`; none: CartPole, the only env of the
 /// runs from before there were others).
 pub fn env_of_config(config_json: &str) -> Result<EnvId, String> {
+    Ok(envs_of_config(config_json)?.0)
+}
+
+/// The built-in env of a run's config.json and its `train.env_spec`, if any.
+fn envs_of_config(config_json: &str) -> Result<(EnvId, Option<EnvSpec>), String> {
     let config: serde_json::Value =
         serde_json::from_str(config_json).map_err(|e| format!("config is not JSON ({e})"))?;
-    EnvId::of_config(&config)
+    let custom = match &config["train"]["env_spec"] {
+        serde_json::Value::Null => None,
+        v => {
+            let spec = EnvSpec::deserialize(v).map_err(|e| format!("config's train.env_spec: {e}"))?;
+            spec.validate().map_err(|e| format!("config's train.env_spec: {e}"))?;
+            Some(spec)
+        }
+    };
+    Ok((EnvId::of_config(&config)?, custom))
 }
 
 /// What a checkpoint records besides the learner.
@@ -112,6 +130,7 @@ impl Checkpoint {
         let layout = learner.online().layout();
         Self {
             env: env_of_config(&meta.config_json).unwrap_or_default(),
+            custom: envs_of_config(&meta.config_json).ok().and_then(|(_, c)| c),
             sizes: layout.sizes().to_vec(),
             fingerprint: layout.fingerprint(),
             dueling: layout.is_dueling(),
@@ -187,8 +206,8 @@ impl Checkpoint {
         if let Some(r) = &l.replay {
             r.check(layout.input()).map_err(corrupt)?;
         }
-        ck.env = env_of_config(&ck.config_json).map_err(corrupt)?;
-        let spec = ck.env.spec();
+        (ck.env, ck.custom) = envs_of_config(&ck.config_json).map_err(corrupt)?;
+        let spec = ck.spec().clone();
         if ck.frames == 0 || ck.frames * spec.obs_dim != layout.input() {
             return Err(corrupt(format!(
                 "{} frames of {}'s {} observations do not match the input width of {layout}",
@@ -221,6 +240,27 @@ impl Checkpoint {
     /// The delivered policy network.
     pub fn policy_net(&self) -> Result<Mlp, shared::mlp::MlpError> {
         Mlp::from_params(self.layout()?, self.policy.clone())
+    }
+
+    /// The spec of the env the policy acts in.
+    pub fn spec(&self) -> &EnvSpec {
+        self.custom.as_ref().unwrap_or(self.env.spec())
+    }
+
+    /// A maker of the checkpoint's env for a command asked for `asked` (`--env`) in a
+    /// binary that brings `own` (an env's own learner binary): a policy of one env
+    /// cannot act in another, and an `--env-spec` env only where its maker is.
+    pub fn maker_for(&self, asked: Option<EnvId>, own: Option<&EnvMaker>, path: &Path) -> Result<EnvMaker, String> {
+        let Some(spec) = &self.custom else { return self.env_for(asked, path).map(EnvId::maker) };
+        match own {
+            Some(m) if m.spec() == spec && asked.is_none() => Ok(m.clone()),
+            _ => Err(format!(
+                "checkpoint {} holds a policy for {}, an env in no registry (--env-spec): this binary cannot \
+                 step it; run the command with that env's own learner binary (docs/envs.md)",
+                path.display(),
+                spec.name
+            )),
+        }
     }
 
     /// The checkpoint's env, checked against the one a command was asked for (`--env`):

@@ -424,8 +424,8 @@ impl DqnLearner {
     /// Callers hand in checked transitions (`link::validate`); an action beyond the
     /// network's outputs is still refused here (returns false, nothing changes),
     /// since it would index another sample's Q-value in the update.
-    pub fn observe(&mut self, t: &Transition) -> bool {
-        self.observe_all(std::slice::from_ref(t)) == 1
+    pub fn observe(&mut self, t: &Transition<'_>) -> bool {
+        self.observe_all(std::iter::once(*t)) == 1
     }
 
     /// Takes transitions in order, as [`Self::observe`] each, and stores the n-step
@@ -434,7 +434,7 @@ impl DqnLearner {
     /// refreshed once for all of them). The learner state after it is exactly that
     /// after observing them one by one. Returns how many were taken (the others had
     /// an action beyond the network's outputs).
-    pub fn observe_all(&mut self, ts: &[Transition]) -> u64 {
+    pub fn observe_all<'a>(&mut self, ts: impl IntoIterator<Item = Transition<'a>>) -> u64 {
         let mut emitted = std::mem::take(&mut self.emitted);
         let mut taken = 0;
         for t in ts {
@@ -445,7 +445,7 @@ impl DqnLearner {
             self.transitions += 1;
             self.lag_sum += self.updates.saturating_sub(t.policy_version) as f64;
             self.lag_count += 1;
-            if self.ingest.stack(t, &mut self.obs, &mut self.next_obs) {
+            if self.ingest.stack(&t, &mut self.obs, &mut self.next_obs) {
                 let terminated = t.terminated != 0 || (self.cfg.truncation_as_terminal && t.truncated != 0);
                 let step = Step {
                     obs: &self.obs,
@@ -699,6 +699,7 @@ mod tests {
     use clap::Parser;
     use rand::rngs::StdRng;
     use shared::config::LossKind;
+    use shared::transition::{OwnedTransition, TransitionMeta};
 
     #[derive(Parser)]
     struct Cli {
@@ -721,17 +722,24 @@ mod tests {
         Mlp::new(Layout::new(4, &[16], 2).unwrap(), &mut StdRng::seed_from_u64(0))
     }
 
-    fn transition(step: u32, last: bool) -> Transition {
+    fn transition(step: u32, last: bool) -> OwnedTransition {
         let x = step as f32 * 0.01;
-        Transition {
-            step,
-            state: shared::env::padded(&[x, 0.0, 0.0, 0.0]),
-            next_state: shared::env::padded(&[x + 0.01, 0.0, 0.0, 0.0]),
-            reward: 1.0,
-            action: (step % 2) as u8,
-            terminated: u8::from(last),
-            ..Default::default()
+        OwnedTransition {
+            meta: TransitionMeta {
+                step,
+                reward: 1.0,
+                action: (step % 2) as u8,
+                terminated: u8::from(last),
+                ..Default::default()
+            },
+            state: vec![x, 0.0, 0.0, 0.0],
+            next_state: vec![x + 0.01, 0.0, 0.0, 0.0],
         }
+    }
+
+    /// A CartPole-sized transition of zero observations with `meta`.
+    fn owned(meta: TransitionMeta) -> OwnedTransition {
+        OwnedTransition { meta, state: vec![0.0; 4], next_state: vec![0.0; 4] }
     }
 
     /// Taking a batch's transitions together (one batch insert into the replay) leaves
@@ -746,18 +754,18 @@ mod tests {
             &["--batch", "8", "--no-replay"],
         ];
         for args in runs {
-            let ts: Vec<Transition> = (0..130u32)
-                .map(|s| Transition {
-                    priority: (s % 7) as f32 * 0.5,
-                    episode: u64::from(s / 40),
-                    ..transition(s % 40, s % 40 == 39)
+            let ts: Vec<OwnedTransition> = (0..130u32)
+                .map(|s| {
+                    let mut t = transition(s % 40, s % 40 == 39);
+                    (t.meta.priority, t.meta.episode) = ((s % 7) as f32 * 0.5, u64::from(s / 40));
+                    t
                 })
                 .collect();
             let mut one = DqnLearner::new(&cfg(args), 1, net(), 0);
             let mut all = DqnLearner::new(&cfg(args), 1, net(), 0);
             for chunk in ts.chunks(32) {
-                chunk.iter().for_each(|t| assert!(one.observe(t)));
-                assert_eq!(all.observe_all(chunk), chunk.len() as u64);
+                chunk.iter().for_each(|t| assert!(one.observe(&t.view())));
+                assert_eq!(all.observe_all(chunk.iter().map(OwnedTransition::view)), chunk.len() as u64);
                 assert_eq!(one.state(true), all.state(true), "{args:?}");
                 assert_eq!(one.pending_updates(), all.pending_updates(), "{args:?}");
             }
@@ -771,7 +779,7 @@ mod tests {
         let mut l = DqnLearner::new(&c, 1, net(), 0);
         let mut total = 0;
         for s in 0..220 {
-            l.observe(&transition(s, false));
+            l.observe(&transition(s, false).view());
             total += l.train_pending().0;
         }
         // Training starts at the 20th stored transition: 201 transitions earn 0.25 each.
@@ -784,13 +792,13 @@ mod tests {
         let c = cfg(&["--batch", "4", "--learning-starts", "4", "--target-update-steps", "3"]);
         let mut l = DqnLearner::new(&c, 1, net(), 0);
         for s in 0..5 {
-            l.observe(&transition(s, false));
+            l.observe(&transition(s, false).view());
             l.train_pending();
         }
         // 2 updates so far: target still the initial network.
         assert_eq!(l.updates(), 2);
         assert_ne!(l.target().params(), l.online().params());
-        l.observe(&transition(5, false));
+        l.observe(&transition(5, false).view());
         l.train_pending();
         assert_eq!(l.target().params(), l.online().params());
 
@@ -798,13 +806,13 @@ mod tests {
         let mut l = DqnLearner::new(&c, 1, net(), 0);
         let initial = l.target().params().to_vec();
         for s in 0..6 {
-            l.observe(&transition(s, s == 5));
+            l.observe(&transition(s, s == 5).view());
             l.train_pending();
         }
         assert_eq!(l.episodes(), 1);
         assert_eq!(l.target().params(), &initial[..]);
         for s in 0..3 {
-            l.observe(&transition(s, s == 2));
+            l.observe(&transition(s, s == 2).view());
             if s == 2 {
                 // The second episode end copies the online network, before the next update.
                 assert_eq!(l.episodes(), 2);
@@ -822,13 +830,13 @@ mod tests {
         let c = cfg(&["--batch", "8", "--learning-starts", "8", "--target-update-steps", "7", "--optimizer", "adam"]);
         let mut a = DqnLearner::new(&c, 1, net(), 5);
         for s in 0..40 {
-            a.observe(&transition(s, s % 13 == 12));
+            a.observe(&transition(s, s % 13 == 12).view());
             a.train_pending();
         }
         for replay in [true, false] {
             let mut a = DqnLearner::new(&c, 1, net(), 5);
             for s in 0..40 {
-                a.observe(&transition(s, s % 13 == 12));
+                a.observe(&transition(s, s % 13 == 12).view());
                 a.train_pending();
             }
             // Another seed and fresh weights: everything must come from the state.
@@ -841,8 +849,8 @@ mod tests {
                 continue;
             }
             for s in 40..80 {
-                a.observe(&transition(s, s % 13 == 12));
-                b.observe(&transition(s, s % 13 == 12));
+                a.observe(&transition(s, s % 13 == 12).view());
+                b.observe(&transition(s, s % 13 == 12).view());
                 assert_eq!(a.train_pending().0, b.train_pending().0);
             }
             assert_eq!(a.online().params(), b.online().params());
@@ -861,7 +869,7 @@ mod tests {
         let c = cfg(&["--batch", "5", "--no-replay"]);
         let mut l = DqnLearner::new(&c, 1, net(), 0);
         for s in 0..23 {
-            l.observe(&transition(s, false));
+            l.observe(&transition(s, false).view());
             l.train_pending();
         }
         assert_eq!(l.updates(), 4);
@@ -881,11 +889,11 @@ mod tests {
             if l.ready() {
                 // This observe trains on the full batch before storing `t`.
                 let before = l.updates();
-                l.observe(&t);
+                l.observe(&t.view());
                 assert_eq!(l.updates(), before + 1);
                 trained_rewards.extend(l.batch.rewards.iter().copied());
             } else {
-                l.observe(&t);
+                l.observe(&t.view());
             }
         }
         let (n, _) = l.train_pending();
@@ -907,7 +915,7 @@ mod tests {
             for s in 0..40u32 {
                 let mut t = transition(s, s % 9 == 8);
                 t.reward = s as f32;
-                l.observe(&t);
+                l.observe(&t.view());
                 if l.train_pending().0 > 0 {
                     last = l.batch.rewards.clone();
                 }
@@ -948,7 +956,7 @@ mod tests {
             let mut t = transition(0, true);
             t.action = (k % 2) as u8;
             t.reward = if t.action == 1 { 2.0 } else { -1.0 };
-            l.observe(&t);
+            l.observe(&t.view());
             l.train_pending();
         }
         let q = l.online().forward(&[0.0; 4], 1, &mut Workspace::default()).to_vec();
@@ -1033,7 +1041,7 @@ mod tests {
                 for k in 0..300u32 {
                     let mut t = transition(k % 50, k % 50 == 49);
                     t.state[1] = (k as f32 * 0.37).sin();
-                    l.observe(&t);
+                    l.observe(&t.view());
                 }
                 assert!(l.ready() && d > 0);
             };
@@ -1068,8 +1076,8 @@ mod tests {
 
     /// Stores `t` alone and returns the sum-of-squares loss of the minibatch drawn
     /// from it: (Q(s, a) − y)², so the target y the update used is read back exactly.
-    fn loss_of(l: &mut DqnLearner, t: &Transition) -> f32 {
-        l.observe(t);
+    fn loss_of(l: &mut DqnLearner, t: &OwnedTransition) -> f32 {
+        l.observe(&t.view());
         l.replay.sample_into(1, &mut StdRng::seed_from_u64(0), 1.0, &mut l.batch);
         l.gradient().0
     }
@@ -1083,17 +1091,17 @@ mod tests {
     fn the_original_ddqn_chooses_with_a_selector_refreshed_every_n_episodes() {
         let args =
             ["--loss", "sum-squares", "--gamma", "0.9", "--algo", "ddqn-original", "--selector-refresh-episodes", "2"];
-        let end = |episode: u64| Transition { episode, terminated: 1, reward: 1.0, ..Default::default() };
+        let end = |episode: u64| owned(TransitionMeta { episode, terminated: 1, reward: 1.0, ..Default::default() });
         let sq = |y: f32| (1.0 - y) * (1.0 - y);
         let mut l = constant_q([1.0, 3.0], [5.0, 2.0], &args);
         let picks_0 = constant_q([4.0, 1.0], [0.0, 0.0], &args).online;
         l.selector = Some(picks_0.clone());
-        let step = Transition { reward: 1.0, action: 0, ..Default::default() };
+        let step = owned(TransitionMeta { reward: 1.0, action: 0, ..Default::default() });
         assert_eq!(loss_of(&mut l, &step), sq(1.0 + 0.9 * 5.0));
         // One episode end: not yet refreshed; the second: a copy of the online network.
-        l.observe(&end(0));
+        l.observe(&end(0).view());
         assert_eq!(l.selector.as_ref().unwrap().params(), picks_0.params());
-        l.observe(&end(1));
+        l.observe(&end(1).view());
         assert_eq!(l.selector.as_ref().unwrap().params(), l.online.params());
         let mut fresh = constant_q([1.0, 3.0], [5.0, 2.0], &args);
         fresh.selector = Some(fresh.online.clone());
@@ -1111,17 +1119,20 @@ mod tests {
     fn the_update_bootstraps_as_each_rule_says() {
         let sse = ["--loss", "sum-squares", "--gamma", "0.9"];
         let args = |extra: &[&'static str]| [&sse[..], extra].concat();
-        let step = |truncated: bool, terminated: bool| Transition {
-            step: if truncated { 499 } else { 0 },
-            reward: 1.0,
-            action: 0,
-            truncated: u8::from(truncated),
-            terminated: u8::from(terminated),
-            ..Default::default()
+        let step = |truncated: bool, terminated: bool| {
+            owned(TransitionMeta {
+                step: if truncated { 499 } else { 0 },
+                reward: 1.0,
+                action: 0,
+                truncated: u8::from(truncated),
+                terminated: u8::from(terminated),
+                ..Default::default()
+            })
         };
         let sq = |y: f32| (1.0 - y) * (1.0 - y);
-        let case =
-            |extra: &[&'static str], t: Transition| loss_of(&mut constant_q([1.0, 3.0], [5.0, 2.0], &args(extra)), &t);
+        let case = |extra: &[&'static str], t: OwnedTransition| {
+            loss_of(&mut constant_q([1.0, 3.0], [5.0, 2.0], &args(extra)), &t)
+        };
         // DQN: y = 1 + 0.9·5; DDQN: y = 1 + 0.9·Q_target(s', argmax Q_online(s')) = 1 + 0.9·2.
         assert_eq!(case(&["--algo", "dqn"], step(false, false)), sq(1.0 + 0.9 * 5.0));
         assert_eq!(case(&["--algo", "ddqn"], step(false, false)), sq(1.0 + 0.9 * 2.0));
@@ -1199,7 +1210,7 @@ mod tests {
             let mut t = transition(s, s == 4);
             t.reward = (s + 1) as f32;
             t.action = 0;
-            l.observe(&t);
+            l.observe(&t.view());
             assert_eq!(l.replay.len(), [0, 0, 1, 2, 5][s as usize], "after step {s}");
         }
         let held: Vec<(f32, f32)> =
@@ -1237,7 +1248,7 @@ mod tests {
         assert!(l.replay.is_prioritized());
         assert!((l.beta() - 0.4).abs() < 1e-12);
         for s in 0..8 {
-            l.observe(&transition(s, false));
+            l.observe(&transition(s, false).view());
         }
         // Every new transition took the initial largest priority, 1.
         assert!((0..8).all(|i| l.replay.priority(i) == Some(1.0)));
@@ -1266,7 +1277,7 @@ mod tests {
         for s in 0..3 {
             let mut t = transition(s, false);
             t.priority = s as f32 * 2.0;
-            l.observe(&t);
+            l.observe(&t.view());
         }
         assert_eq!((0..3).map(|i| l.replay.priority(i).unwrap()).collect::<Vec<_>>(), [0.5, 2.5, 4.5]);
     }

@@ -104,7 +104,7 @@ pub fn metadata(ck: &Checkpoint) -> Result<Vec<(String, String)>, ExportError> {
         ("sizes".into(), sizes),
         ("activation".into(), "relu".into()),
         ("dueling".into(), layout.is_dueling().to_string()),
-        ("env_id".into(), ck.env.spec().name.into()),
+        ("env_id".into(), ck.spec().name.to_string()),
         ("algorithm".into(), algorithm),
         ("run_id".into(), text(&config["run_id"]).unwrap_or_default()),
         ("updates".into(), ck.learner.updates.to_string()),

@@ -58,7 +58,7 @@ impl Ingest {
     /// returns false if `t` cannot be stacked (gap) and was skipped.
     /// An actor index of [`MAX_ACTORS`] or more, or an env beyond the run's, is never given a stack (callers check
     /// indices against the run's slots first; this keeps a bad one from allocating).
-    pub fn stack(&mut self, t: &Transition, obs: &mut [f32], next_obs: &mut [f32]) -> bool {
+    pub fn stack(&mut self, t: &Transition<'_>, obs: &mut [f32], next_obs: &mut [f32]) -> bool {
         let (frames, obs_dim) = (self.frames, self.obs_dim);
         let i = t.stream(self.envs);
         if t.actor as usize >= MAX_ACTORS || usize::from(t.env) >= self.envs {
@@ -75,17 +75,17 @@ impl Ingest {
         }
         let s = &mut self.actors[i];
         if t.step == 0 {
-            s.stack.reset(&t.state);
+            s.stack.reset(t.state);
             s.valid = true;
         } else if frames == 1 {
-            s.stack.reset(&t.state);
+            s.stack.reset(t.state);
         } else if !s.valid || t.step != s.next_step || t.episode != s.episode {
             s.valid = false;
             self.skipped += 1;
             return false;
         }
         obs.copy_from_slice(s.stack.as_slice());
-        s.stack.push(&t.next_state);
+        s.stack.push(t.next_state);
         next_obs.copy_from_slice(s.stack.as_slice());
         s.next_step = t.step + 1;
         s.episode = t.episode;
@@ -96,15 +96,13 @@ impl Ingest {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use shared::transition::{OwnedTransition, TransitionMeta};
 
-    fn t(actor: u32, episode: u64, step: u32, x: f32) -> Transition {
-        Transition {
-            actor,
-            episode,
-            step,
-            state: shared::env::padded(&[x; 4]),
-            next_state: shared::env::padded(&[x + 1.0; 4]),
-            ..Default::default()
+    fn t(actor: u32, episode: u64, step: u32, x: f32) -> OwnedTransition {
+        OwnedTransition {
+            meta: TransitionMeta { actor, episode, step, ..Default::default() },
+            state: vec![x; 4],
+            next_state: vec![x + 1.0; 4],
         }
     }
 
@@ -112,11 +110,11 @@ mod tests {
     fn rebuilds_stacks_per_actor() {
         let mut ing = Ingest::new(2, 4);
         let (mut o, mut n) = ([0.0; 8], [0.0; 8]);
-        assert!(ing.stack(&t(0, 0, 0, 1.0), &mut o, &mut n));
+        assert!(ing.stack(&t(0, 0, 0, 1.0).view(), &mut o, &mut n));
         assert_eq!((o, n), ([1.0; 8], [1., 1., 1., 1., 2., 2., 2., 2.]));
         // Another actor interleaved does not disturb actor 0.
-        assert!(ing.stack(&t(1, 0, 0, 10.0), &mut o, &mut n));
-        assert!(ing.stack(&t(0, 0, 1, 2.0), &mut o, &mut n));
+        assert!(ing.stack(&t(1, 0, 0, 10.0).view(), &mut o, &mut n));
+        assert!(ing.stack(&t(0, 0, 1, 2.0).view(), &mut o, &mut n));
         assert_eq!((o, n), ([1., 1., 1., 1., 2., 2., 2., 2.], [2., 2., 2., 2., 3., 3., 3., 3.]));
     }
 
@@ -127,17 +125,17 @@ mod tests {
     fn rebuilds_stacks_per_env_stream() {
         let mut ing = Ingest::new(2, 4).with_envs(2);
         let (mut o, mut n) = ([0.0; 8], [0.0; 8]);
-        let env = |e: u8, mut x: Transition| {
-            x.env = e;
+        let env = |e: u8, mut x: OwnedTransition| {
+            x.meta.env = e;
             x
         };
-        assert!(ing.stack(&env(0, t(0, 0, 0, 1.0)), &mut o, &mut n));
-        assert!(ing.stack(&env(1, t(0, 0, 0, 10.0)), &mut o, &mut n));
+        assert!(ing.stack(&env(0, t(0, 0, 0, 1.0)).view(), &mut o, &mut n));
+        assert!(ing.stack(&env(1, t(0, 0, 0, 10.0)).view(), &mut o, &mut n));
         assert_eq!(n, [10., 10., 10., 10., 11., 11., 11., 11.]);
-        assert!(ing.stack(&env(0, t(0, 0, 1, 2.0)), &mut o, &mut n));
+        assert!(ing.stack(&env(0, t(0, 0, 1, 2.0)).view(), &mut o, &mut n));
         assert_eq!((o, n), ([1., 1., 1., 1., 2., 2., 2., 2.], [2., 2., 2., 2., 3., 3., 3., 3.]));
-        assert!(ing.stack(&env(1, t(1, 0, 0, 5.0)), &mut o, &mut n), "actor 1's env 1 is stream 3");
-        assert!(!ing.stack(&env(2, t(0, 0, 0, 1.0)), &mut o, &mut n));
+        assert!(ing.stack(&env(1, t(1, 0, 0, 5.0)).view(), &mut o, &mut n), "actor 1's env 1 is stream 3");
+        assert!(!ing.stack(&env(2, t(0, 0, 0, 1.0)).view(), &mut o, &mut n));
         assert_eq!(ing.skipped(), 1);
     }
 
@@ -145,11 +143,11 @@ mod tests {
     fn gap_skips_until_next_episode() {
         let mut ing = Ingest::new(3, 4);
         let (mut o, mut n) = ([0.0; 12], [0.0; 12]);
-        assert!(ing.stack(&t(0, 0, 0, 1.0), &mut o, &mut n));
-        assert!(!ing.stack(&t(0, 0, 2, 3.0), &mut o, &mut n));
-        assert!(!ing.stack(&t(0, 0, 3, 4.0), &mut o, &mut n));
+        assert!(ing.stack(&t(0, 0, 0, 1.0).view(), &mut o, &mut n));
+        assert!(!ing.stack(&t(0, 0, 2, 3.0).view(), &mut o, &mut n));
+        assert!(!ing.stack(&t(0, 0, 3, 4.0).view(), &mut o, &mut n));
         assert_eq!(ing.skipped(), 2);
-        assert!(ing.stack(&t(0, 1, 0, 7.0), &mut o, &mut n));
+        assert!(ing.stack(&t(0, 1, 0, 7.0).view(), &mut o, &mut n));
         assert_eq!(o, [7.0; 12]);
     }
 
@@ -157,7 +155,50 @@ mod tests {
     fn single_frame_never_skips() {
         let mut ing = Ingest::new(1, 4);
         let (mut o, mut n) = ([0.0; 4], [0.0; 4]);
-        assert!(ing.stack(&t(0, 0, 5, 3.0), &mut o, &mut n));
+        assert!(ing.stack(&t(0, 0, 5, 3.0).view(), &mut o, &mut n));
         assert_eq!((o, n), ([3.0; 4], [4.0; 4]));
+    }
+    /// Observations of `d` floats are stacked unchanged: three frames after three steps
+    /// are the three observations, oldest first, each exactly as sent.
+    fn stacks_observations_of(d: usize) {
+        let obs = |k: usize| -> Vec<f32> { (0..d).map(|i| (k * 1000 + i) as f32).collect() };
+        let mut ing = Ingest::new(3, d);
+        let (mut o, mut n) = (vec![0.0; 3 * d], vec![0.0; 3 * d]);
+        for step in 0..3u32 {
+            let k = step as usize;
+            let t = OwnedTransition {
+                meta: TransitionMeta { step, ..Default::default() },
+                state: obs(k),
+                next_state: obs(k + 1),
+            };
+            assert!(ing.stack(&t.view(), &mut o, &mut n));
+        }
+        assert_eq!(o, [obs(0), obs(1), obs(2)].concat(), "obs_dim {d}");
+        assert_eq!(n, [obs(1), obs(2), obs(3)].concat(), "obs_dim {d}");
+    }
+
+    #[test]
+    fn stacks_one_float_observations() {
+        stacks_observations_of(1);
+    }
+
+    #[test]
+    fn stacks_cartpole_sized_observations() {
+        stacks_observations_of(4);
+    }
+
+    #[test]
+    fn stacks_acrobot_sized_observations() {
+        stacks_observations_of(6);
+    }
+
+    #[test]
+    fn stacks_observations_of_128_floats() {
+        stacks_observations_of(128);
+    }
+
+    #[test]
+    fn stacks_observations_of_the_largest_size() {
+        stacks_observations_of(shared::env::MAX_OBS_DIM);
     }
 }

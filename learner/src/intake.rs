@@ -29,9 +29,9 @@ use std::path::PathBuf;
 
 use link::books::{Admit, Books};
 use link::validate::{check_batch, check_transition, Malformed, Rules};
-use link::wire::TransitionBatch;
+use link::wire::Batch;
 use shared::frames::StackRecord;
-use shared::transition::Transition;
+use shared::transition::{Transition, Transitions};
 
 use crate::dqn::DqnLearner;
 use crate::output::{CsvLog, EpisodeLog, EpisodeRow};
@@ -62,7 +62,7 @@ pub struct Intake {
     stack_record: Option<(PathBuf, StackRecord)>,
     /// The checked transitions of the batch being taken in, handed to the learner
     /// together at its end (one batch insert into the replay).
-    staged: Vec<Transition>,
+    staged: Transitions,
     /// Episodes that end among `staged`.
     staged_episodes: u64,
     /// Per slot: processes that took it over, and the ε and policy version of its
@@ -105,7 +105,7 @@ impl Intake {
             log: EpisodeLog::new(metrics),
             echo: true,
             stack_record: None,
-            staged: Vec::new(),
+            staged: Transitions::new(rules.obs_dim),
             staged_episodes: 0,
             slot_info: vec![SlotInfo::default(); slots],
         }
@@ -206,12 +206,12 @@ impl Intake {
     }
 
     /// Takes in batch `b`, which came on actor slot `slot` (see the module docs).
-    pub fn ingest(&mut self, slot: usize, b: &TransitionBatch, learner: &mut DqnLearner, wall: f64) -> Taken {
-        let items = match check_batch(b, slot, self.books.slots()) {
+    pub fn ingest(&mut self, slot: usize, b: Batch<'_>, learner: &mut DqnLearner, wall: f64) -> Taken {
+        let items = match check_batch(&b, slot, self.books.slots(), self.rules.obs_dim) {
             Ok(items) => items,
             Err(why) => return self.refuse_batch(slot, why),
         };
-        let at = match self.books.admit(slot, b) {
+        let at = match self.books.admit(slot, b.header) {
             Ok(Admit::Booked { at, restart }) => {
                 if let Some(after_final) = restart {
                     self.restarted(slot, after_final);
@@ -224,7 +224,7 @@ impl Intake {
         };
         let mut taken = 0;
         for t in items {
-            match self.take(slot, at, t, learner, wall) {
+            match self.take(slot, at, &t, learner, wall) {
                 Ok(()) => taken += 1,
                 Err(why) => {
                     self.books.refuse(slot, at);
@@ -257,7 +257,7 @@ impl Intake {
         &mut self,
         slot: usize,
         at: usize,
-        t: &Transition,
+        t: &Transition<'_>,
         learner: &mut DqnLearner,
         wall: f64,
     ) -> Result<(), Malformed> {
@@ -267,7 +267,7 @@ impl Intake {
         // check_transition refused an env beyond the run's.
         let Some(book) = book.env_mut(usize::from(t.env)) else { unreachable!("env checked") };
         book.stream.admit(t)?;
-        self.staged.push(*t);
+        self.staged.push_transition(t);
         (self.slot_info[slot].epsilon, self.slot_info[slot].policy_version) = (t.epsilon, t.policy_version);
         if t.is_last() {
             self.staged_episodes += 1;
@@ -305,7 +305,7 @@ impl Intake {
 
     /// Hands the staged transitions to the learner.
     fn observe_staged(&mut self, learner: &mut DqnLearner) {
-        learner.observe_all(&self.staged);
+        learner.observe_all(self.staged.iter());
         self.staged.clear();
         self.staged_episodes = 0;
     }

@@ -20,6 +20,8 @@
 //! - [`tensorboard`]: the run's TensorBoard event file (records, `Event` protobufs).
 //! - [`export`]: a checkpoint's policy as safetensors or ONNX (`learner export`).
 //! - [`top`]: `learner top`, the live view of a running run from its status service.
+//! - [`cli`]: the `learner` command line as a library entry point (an env's own
+//!   learner binary is `learner::cli::main` with the env's maker).
 //!
 //! Data flow: `Transition` → `Ingest` (stack) → `Streams` (n-step) → `ReplayBuffer`
 //! → `DqnLearner::update` (priorities back into the buffer) → online parameters → the
@@ -27,6 +29,7 @@
 #![forbid(unsafe_code)]
 
 pub mod checkpoint;
+pub mod cli;
 pub mod dqn;
 pub mod export;
 pub mod ingest;

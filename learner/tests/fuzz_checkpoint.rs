@@ -12,7 +12,7 @@ use proptest::prelude::*;
 use rand::{rngs::StdRng, SeedableRng};
 use shared::config::DqnConfig;
 use shared::mlp::{Layout, Mlp};
-use shared::transition::Transition;
+use shared::transition::{Transition, TransitionMeta};
 
 #[derive(Parser)]
 struct Cli {
@@ -26,7 +26,8 @@ fn valid_bytes(dir: &Path) -> Vec<u8> {
     let cfg = Cli::parse_from(["x", "--batch", "4", "--buffer", "16", "--learning-starts", "4"]).dqn;
     let mut learner = DqnLearner::new(&cfg, 2, Mlp::new(layout, &mut StdRng::seed_from_u64(1)), 2);
     for step in 0..12u32 {
-        let t = Transition { step, reward: 1.0, action: (step % 2) as u8, ..Default::default() };
+        let meta = TransitionMeta { step, reward: 1.0, action: (step % 2) as u8, ..Default::default() };
+        let t = Transition { meta, state: &[0.0; 4], next_state: &[0.0; 4] };
         learner.observe(&t);
         learner.train_pending();
     }

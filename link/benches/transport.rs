@@ -10,8 +10,8 @@ use std::time::Duration;
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion, Throughput};
 use link::wire::{Control, WireConfig, MAX_SEND_BATCH};
-use link::{random_run_id, ActorPorts, BatchHeader, Capacity, LearnerPorts, Names};
-use shared::transition::Transition;
+use link::{random_run_id, ActorPorts, Capacity, LearnerPorts, Names, SendHeader};
+use shared::transition::{Transition, TransitionMeta};
 
 /// The learner side, on its own thread: serves the actor's connection and drains.
 fn learner_thread(names: Names, stop: Arc<AtomicBool>, ready: mpsc::Sender<()>) -> std::thread::JoinHandle<u64> {
@@ -29,7 +29,7 @@ fn learner_thread(names: Names, stop: Arc<AtomicBool>, ready: mpsc::Sender<()>) 
             fingerprint: 0,
             seed: 0,
             schedule_kind: 0,
-            send_batch: 16,
+            send_batch: MAX_SEND_BATCH as u32,
             eps: [0.0; 3],
             window: 256,
             dueling: 0,
@@ -38,7 +38,10 @@ fn learner_thread(names: Names, stop: Arc<AtomicBool>, ready: mpsc::Sender<()>) 
             envs: 1,
             link_window: 0,
             env: 0,
-            _reserved: 0,
+            obs_dim: 4,
+            num_actions: 2,
+            time_limit: 500,
+            env_name: [0; shared::env::MAX_ENV_NAME],
         };
         learner.publish_config(&cfg).expect("config");
         learner.publish_control(&Control::default()).expect("control");
@@ -46,7 +49,7 @@ fn learner_thread(names: Names, stop: Arc<AtomicBool>, ready: mpsc::Sender<()>) 
         let mut got = 0u64;
         while !stop.load(Ordering::Relaxed) {
             learner.serve_late_joiners().expect("serve");
-            while learner.receive(|_, b| got += u64::from(b.count)).expect("receive") {}
+            while learner.receive(|_, b| got += u64::from(b.header.count)).expect("receive") {}
             learner.wait_for_data(Duration::from_micros(200)).expect("wait");
         }
         got
@@ -61,7 +64,8 @@ fn loan_send(c: &mut Criterion) {
     rx.recv().expect("learner up");
     let (ports, _) = ActorPorts::open(&names, 0, Duration::from_secs(5)).expect("actor");
     let mut link = ports.link;
-    let t = Transition::default();
+    let obs = [0.5f32; 4];
+    let t = Transition { meta: TransitionMeta::default(), state: &obs, next_state: &obs };
     let mut group = c.benchmark_group("transport");
     let mut seq = 0u64;
     for n in [16usize, MAX_SEND_BATCH] {
@@ -73,7 +77,7 @@ fn loan_send(c: &mut Criterion) {
                 }
                 seq += 1;
                 black_box(
-                    link.send(BatchHeader { actor: 0, incarnation: 1, seq, sent_total: seq * n as u64, flags: 0 })
+                    link.send(SendHeader { actor: 0, incarnation: 1, seq, sent_total: seq * n as u64, flags: 0 })
                         .expect("send"),
                 )
             })

@@ -13,7 +13,8 @@ use iceoryx2::sample_mut::SampleMut;
 use crate::error::{ipc, TransportError};
 use crate::names::{leaf, Names};
 use crate::node::*;
-use crate::wire::{Control, TransitionBatch, WeightsHeader, WireConfig, PROTOCOL_VERSION};
+use crate::wire::{BatchHeader, Control, WeightsHeader, WireConfig, MAX_SEND_BATCH, PROTOCOL_VERSION};
+use shared::transition::{record_words, write_record, Transition};
 
 /// An actor's ports, in two parts so the transition sink and the weight source
 /// can be borrowed apart.
@@ -27,7 +28,7 @@ pub struct ActorPorts {
 
 /// What [`ActorLink::send`] writes into a batch's header.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct BatchHeader {
+pub struct SendHeader {
     /// The actor's index.
     pub actor: u32,
     /// The actor process's incarnation id.
@@ -47,10 +48,14 @@ pub struct ActorLink {
     term: TermFlag,
     control: Subscriber<Svc, Control, ()>,
     control_ev: Listener<Svc>,
-    transitions: Publisher<Svc, TransitionBatch, ()>,
+    transitions: Publisher<Svc, [u64], BatchHeader>,
     transitions_ev: Notifier<Svc>,
-    pending: Option<SampleMut<Svc, TransitionBatch, ()>>,
+    pending: Option<SampleMut<Svc, [u64], BatchHeader>>,
     last_control: Option<Control>,
+    /// Floats of one observation (the run's).
+    obs_dim: usize,
+    /// Words of one batch's payload: the run's send batch of records.
+    batch_words: usize,
 }
 
 impl std::fmt::Debug for ActorLink {
@@ -148,7 +153,11 @@ impl ActorPorts {
             .listener_builder()
             .create()
             .map_err(ipc("create control listener"))?;
-        let transitions = open_transitions_publisher(&node, names, index)?;
+        // Sized for the config's batches; a config out of bounds is refused by the
+        // actor before anything is sent, and sizes nothing beyond the bounds here.
+        let obs_dim = (config.obs_dim as usize).clamp(1, shared::env::MAX_OBS_DIM);
+        let batch_words = (config.send_batch as usize).clamp(1, MAX_SEND_BATCH) * record_words(obs_dim);
+        let transitions = open_transitions_publisher(&node, names, index, batch_words)?;
         let transitions_ev = open_transitions_notifier(&node, names, index)?;
         drop(config_sub);
         let link = ActorLink {
@@ -160,6 +169,8 @@ impl ActorPorts {
             transitions_ev,
             pending: None,
             last_control: None,
+            obs_dim,
+            batch_words,
         };
         Ok((Self { link, weights }, config))
     }
@@ -183,35 +194,53 @@ impl ActorLink {
         Ok(())
     }
 
-    /// Appends `t` to the batch being written in shared memory (loaning one if
-    /// needed); returns the number of transitions now in it.
-    pub fn push(&mut self, t: &shared::transition::Transition) -> Result<usize, TransportError> {
+    /// Floats of one observation, as the run's config says.
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// A fresh batch sample: the run's send batch of zeroed records, count 0.
+    fn loan(&self) -> Result<SampleMut<Svc, [u64], BatchHeader>, TransportError> {
+        let mut sample = self.transitions.loan_slice(self.batch_words).map_err(ipc("loan transition batch"))?;
+        *sample.user_header_mut() = BatchHeader { obs_dim: self.obs_dim as u32, ..BatchHeader::default() };
+        Ok(sample)
+    }
+
+    /// Appends `t` as a record to the batch being written in shared memory (loaning
+    /// one if needed); returns the number of transitions now in it.
+    ///
+    /// # Panics
+    /// If the batch is full (the caller sends at the run's send batch) or `t`'s
+    /// observations are not the run's size.
+    pub fn push(&mut self, t: &Transition<'_>) -> Result<usize, TransportError> {
         if self.pending.is_none() {
-            self.pending = Some(self.transitions.loan().map_err(ipc("loan transition batch"))?);
+            self.pending = Some(self.loan()?);
         }
         // Just set above.
         let Some(sample) = self.pending.as_mut() else { unreachable!() };
-        let b = sample.payload_mut();
-        b.items[b.count as usize] = *t;
-        b.count += 1;
-        Ok(b.count as usize)
+        let n = sample.user_header().count as usize;
+        let w = record_words(self.obs_dim);
+        write_record(&mut sample.payload_mut()[n * w..(n + 1) * w], t);
+        sample.user_header_mut().count += 1;
+        Ok(n + 1)
     }
 
     /// Sends the pending batch with this header; returns whether the learner got it
     /// (`false`: dropped). An empty final batch is loaned just to carry the header.
-    pub fn send(&mut self, header: BatchHeader) -> Result<bool, TransportError> {
-        let BatchHeader { actor, incarnation, seq, sent_total, flags } = header;
-        let mut sample = match self.pending.take() {
+    pub fn send(&mut self, header: SendHeader) -> Result<bool, TransportError> {
+        let SendHeader { actor, incarnation, seq, sent_total, flags } = header;
+        let sample = match self.pending.take() {
             Some(s) => s,
-            None => self.transitions.loan().map_err(ipc("loan transition batch"))?,
+            None => self.loan()?,
         };
-        let b = sample.payload_mut();
-        b.protocol = PROTOCOL_VERSION;
-        b.actor = actor;
-        b.seq = seq;
-        b.sent_total = sent_total;
-        b.incarnation = incarnation;
-        b.flags = flags;
+        let mut sample = sample;
+        let h = sample.user_header_mut();
+        h.protocol = PROTOCOL_VERSION;
+        h.actor = actor;
+        h.seq = seq;
+        h.sent_total = sent_total;
+        h.incarnation = incarnation;
+        h.flags = flags;
         let delivered = sample.send().map_err(ipc("send transition batch"))?;
         Ok(delivered > 0)
     }
@@ -357,7 +386,7 @@ mod tests {
                 (0..4).map(|i| ActorPorts::open(&names, i, Duration::from_secs(5)).unwrap().0).collect();
             // Slots 0 and 3 send a batch each; only slot 3 wakes the learner.
             for i in [0, 3] {
-                let header = BatchHeader { actor: i, incarnation: 1, seq: 0, sent_total: 0, flags: 0 };
+                let header = SendHeader { actor: i, incarnation: 1, seq: 0, sent_total: 0, flags: 0 };
                 assert!(ports[i as usize].link.send(header).unwrap(), "the learner subscribed to slot {i}");
             }
             ports[3].link.wake_learner().unwrap();
@@ -369,7 +398,7 @@ mod tests {
         serve_until(&learner, &sent, &actors);
         learner.wait_for_data(Duration::from_secs(5)).unwrap();
         let mut order = Vec::new();
-        while learner.receive(|slot, b| order.push((slot, b.actor))).unwrap() {}
+        while learner.receive(|slot, b| order.push((slot, b.header.actor))).unwrap() {}
         // In turn from slot 0 it would be [0, 3].
         assert_eq!(order, vec![(3, 3), (0, 0)]);
         done_tx.send(()).unwrap();
@@ -389,7 +418,7 @@ mod tests {
             let mut ports: Vec<ActorPorts> =
                 (0..3).map(|i| ActorPorts::open(&names, i, Duration::from_secs(5)).unwrap().0).collect();
             let mut send = move |i: u32, seq: u64| {
-                let header = BatchHeader { actor: i, incarnation: 1, seq, sent_total: 0, flags: 0 };
+                let header = SendHeader { actor: i, incarnation: 1, seq, sent_total: 0, flags: 0 };
                 assert!(ports[i as usize].link.send(header).unwrap());
                 ports[i as usize].link.wake_learner().unwrap();
             };
@@ -425,5 +454,75 @@ mod tests {
         assert_eq!(order.len() as u64, 2 * BUSY + 1);
         go_tx.send(()).unwrap();
         actors.join().unwrap();
+    }
+    /// Transitions of observation size `d` written by an actor's port into shared
+    /// memory and read by the learner's port arrive unchanged, at exactly
+    /// `40 + 8·d` bytes a record (no padding).
+    fn records_cross_unchanged(d: usize) {
+        use crate::wire::Plain;
+        let (names, learner) = test_learner(&format!("obs-{d}"), 1, 8);
+        let mut cfg = WireConfig::read_from(&[0; std::mem::size_of::<WireConfig>()]).unwrap();
+        (cfg.protocol, cfg.obs_dim, cfg.send_batch) = (PROTOCOL_VERSION, d as u32, 8);
+        learner.publish_config(&cfg).unwrap();
+        let sent: Vec<(Vec<f32>, Vec<f32>)> = (0..5)
+            .map(|k| {
+                ((0..d).map(|i| (k * 1000 + i) as f32 * 0.5).collect(), (0..d).map(|i| -((k + i) as f32)).collect())
+            })
+            .collect();
+        let (ready_tx, ready) = std::sync::mpsc::channel();
+        let (done_tx, done) = std::sync::mpsc::channel::<()>();
+        let to_send = sent.clone();
+        let actor = std::thread::spawn(move || {
+            let (mut ports, _) = ActorPorts::open(&names, 0, Duration::from_secs(5)).unwrap();
+            assert_eq!(ports.link.obs_dim(), d);
+            for (k, (s, n)) in to_send.iter().enumerate() {
+                let meta = shared::transition::TransitionMeta { step: k as u32, ..Default::default() };
+                ports.link.push(&Transition { meta, state: s, next_state: n }).unwrap();
+            }
+            let header = SendHeader { actor: 0, incarnation: 1, seq: 0, sent_total: 5, flags: 0 };
+            assert!(ports.link.send(header).unwrap());
+            ready_tx.send(()).unwrap();
+            done.recv().unwrap();
+        });
+        serve_until(&learner, &ready, &actor);
+        let mut got = Vec::new();
+        while got.is_empty() {
+            learner
+                .receive(|_, b| {
+                    assert_eq!((b.header.obs_dim as usize, b.header.count), (d, 5));
+                    assert_eq!(b.records.len() * 8, 8 * (40 + 8 * d), "a batch of 8 records of 40 + 8·{d} bytes");
+                    got = b.transitions().unwrap().map(|t| (t.step, t.state.to_vec(), t.next_state.to_vec())).collect();
+                })
+                .unwrap();
+        }
+        let want: Vec<_> = sent.into_iter().enumerate().map(|(k, (s, n))| (k as u32, s, n)).collect();
+        assert_eq!(got, want, "obs_dim {d}");
+        done_tx.send(()).unwrap();
+        actor.join().unwrap();
+    }
+
+    #[test]
+    fn one_float_observations_cross_unchanged() {
+        records_cross_unchanged(1);
+    }
+
+    #[test]
+    fn cartpole_sized_observations_cross_unchanged() {
+        records_cross_unchanged(4);
+    }
+
+    #[test]
+    fn acrobot_sized_observations_cross_unchanged() {
+        records_cross_unchanged(6);
+    }
+
+    #[test]
+    fn observations_of_128_floats_cross_unchanged() {
+        records_cross_unchanged(128);
+    }
+
+    #[test]
+    fn observations_of_the_largest_size_cross_unchanged() {
+        records_cross_unchanged(shared::env::MAX_OBS_DIM);
     }
 }

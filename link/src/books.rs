@@ -24,7 +24,7 @@
 //! process, those folded away too (a slot keeps at most [`BOOKS_KEPT`] books).
 
 use crate::validate::{Malformed, Stream};
-use crate::wire::{TransitionBatch, BATCH_FINAL, MAX_SEND_BATCH};
+use crate::wire::{BatchHeader, BATCH_FINAL, MAX_SEND_BATCH};
 
 /// Processes' books kept per actor slot; older ones are folded into the totals.
 pub const BOOKS_KEPT: usize = 8;
@@ -172,7 +172,7 @@ impl Books {
 
     /// Books the header of `b`, which came on `slot` and passed
     /// [`check_batch`](crate::validate::check_batch): see the module docs.
-    pub fn admit(&mut self, slot: usize, b: &TransitionBatch) -> Result<Admit, Malformed> {
+    pub fn admit(&mut self, slot: usize, b: &BatchHeader) -> Result<Admit, Malformed> {
         let books = &mut self.slots[slot];
         let Some(at) = books.iter().rposition(|k| k.incarnation == b.incarnation) else {
             return self.open(slot, b);
@@ -207,7 +207,7 @@ impl Books {
     }
 
     /// A batch of a process the slot has no book of.
-    fn open(&mut self, slot: usize, b: &TransitionBatch) -> Result<Admit, Malformed> {
+    fn open(&mut self, slot: usize, b: &BatchHeader) -> Result<Admit, Malformed> {
         if b.seq > 0 {
             // Its counts belong to the replaced learner's books: refused until the
             // actor sees the new learner id and starts over.
@@ -232,7 +232,7 @@ impl Books {
         Ok(Admit::Booked { at, restart })
     }
 
-    fn record(&mut self, slot: usize, at: usize, b: &TransitionBatch) {
+    fn record(&mut self, slot: usize, at: usize, b: &BatchHeader) {
         let book = &mut self.slots[slot][at];
         book.next_seq = b.seq + 1;
         book.acked = b.sent_total;
@@ -307,20 +307,27 @@ impl Books {
 mod tests {
     use super::*;
     use crate::validate::check_batch;
-    use shared::transition::Transition;
+    use crate::wire::OwnedBatch;
+    use shared::transition::{Transition, TransitionMeta};
 
     const WINDOW: u64 = 64;
 
-    fn batch(slot: u32, incarnation: u64, seq: u64, count: u32, sent_total: u64, flags: u32) -> TransitionBatch {
-        let mut b = TransitionBatch { actor: slot, incarnation, seq, count, sent_total, flags, ..Default::default() };
-        for (k, t) in b.items.iter_mut().take(count as usize).enumerate() {
-            *t = Transition { actor: slot, step: k as u32, ..Default::default() };
+    fn batch(slot: u32, incarnation: u64, seq: u64, count: u32, sent_total: u64, flags: u32) -> BatchHeader {
+        BatchHeader { actor: slot, incarnation, seq, count, sent_total, flags, ..Default::default() }
+    }
+
+    /// `header` with `count` CartPole-sized transitions of its actor.
+    fn with_records(header: BatchHeader) -> OwnedBatch {
+        let mut b = OwnedBatch::new(header, 4);
+        for k in 0..header.count {
+            let meta = TransitionMeta { actor: header.actor, step: k, ..Default::default() };
+            b.push(&Transition { meta, state: &[0.0; 4], next_state: &[0.0; 4] });
         }
         b
     }
 
     /// Admits `b` and, if booked, takes in all its transitions.
-    fn take(books: &mut Books, slot: usize, b: &TransitionBatch) -> Result<Admit, Malformed> {
+    fn take(books: &mut Books, slot: usize, b: &BatchHeader) -> Result<Admit, Malformed> {
         let admit = books.admit(slot, b)?;
         if let Admit::Booked { at, .. } = admit {
             books.receive(slot, at, u64::from(b.count));
@@ -418,10 +425,11 @@ mod tests {
 
     #[test]
     fn a_slot_mismatch_is_refused_before_the_books() {
-        let b = batch(1, 5, 0, 4, 4, 0);
-        assert!(matches!(check_batch(&b, 0, 4), Err(Malformed::Slot { actor: 1, slot: 0, slots: 4 })));
-        assert!(matches!(check_batch(&batch(7, 5, 0, 4, 4, 0), 7, 4), Err(Malformed::Slot { .. })));
-        assert_eq!(check_batch(&b, 1, 4).map(<[_]>::len), Ok(4));
+        let b = with_records(batch(1, 5, 0, 4, 4, 0));
+        assert!(matches!(check_batch(&b.view(), 0, 4, 4).err(), Some(Malformed::Slot { actor: 1, slot: 0, slots: 4 })));
+        let seven = with_records(batch(7, 5, 0, 4, 4, 0));
+        assert!(matches!(check_batch(&seven.view(), 7, 4, 4).err(), Some(Malformed::Slot { .. })));
+        assert_eq!(check_batch(&b.view(), 1, 4, 4).map(|t| t.len()), Ok(4));
     }
 
     #[test]

@@ -11,7 +11,7 @@ use crate::actor_ports::{open_readers, WeightPorts};
 use crate::error::{ipc, TransportError};
 use crate::names::Names;
 use crate::node::*;
-use crate::wire::{Control, TransitionBatch, WireConfig};
+use crate::wire::{Batch, BatchHeader, Control, WireConfig, MAX_SEND_BATCH};
 
 /// control, as one more reader beside the actors (no actor index, no credit).
 pub struct LearnerView {
@@ -61,7 +61,7 @@ impl LearnerView {
 /// named like the actor's, so the learner reports the actor dead if the bridge dies.
 pub struct BridgeSlot {
     _node: Node<Svc>,
-    transitions: Publisher<Svc, TransitionBatch, ()>,
+    transitions: Publisher<Svc, [u64], BatchHeader>,
     transitions_ev: Notifier<Svc>,
 }
 
@@ -72,18 +72,28 @@ impl std::fmt::Debug for BridgeSlot {
 }
 
 impl BridgeSlot {
-    /// Opens actor slot `index` of the learner's run (the learner must be up).
-    pub fn open(names: &Names, index: u32) -> Result<Self, TransportError> {
+    /// Opens actor slot `index` of the learner's run (the learner must be up), for
+    /// observations of `obs_dim` floats (the run's).
+    pub fn open(names: &Names, index: u32, obs_dim: usize) -> Result<Self, TransportError> {
         let (node, _) = node(&format!("{}actor-{index}", names.node_prefix()))?;
-        let transitions = open_transitions_publisher(&node, names, index)?;
+        let obs_dim = obs_dim.clamp(1, shared::env::MAX_OBS_DIM);
+        let max_words = MAX_SEND_BATCH * shared::transition::record_words(obs_dim);
+        let transitions = open_transitions_publisher(&node, names, index, max_words)?;
         let transitions_ev = open_transitions_notifier(&node, names, index)?;
         Ok(Self { _node: node, transitions, transitions_ev })
     }
 
-    /// Publishes `batch` unchanged; returns whether the learner got it.
-    pub fn forward(&self, batch: &TransitionBatch) -> Result<bool, TransportError> {
-        let sample = self.transitions.loan_uninit().map_err(ipc("loan transition batch"))?;
-        let delivered = sample.write_payload(*batch).send().map_err(ipc("send transition batch"))?;
+    /// Publishes `batch` unchanged (its header and records; an empty batch gets one
+    /// zero record so its payload is never empty); returns whether the learner got it.
+    /// A batch whose records do not fit the slot's payloads is refused with an error.
+    pub fn forward(&self, batch: Batch<'_>) -> Result<bool, TransportError> {
+        let words = batch.records;
+        let least = shared::transition::record_words((batch.header.obs_dim as usize).min(shared::env::MAX_OBS_DIM));
+        let len = if words.is_empty() { least } else { words.len() };
+        let mut sample = self.transitions.loan_slice(len).map_err(ipc("loan transition batch"))?;
+        sample.payload_mut()[..words.len()].copy_from_slice(words);
+        *sample.user_header_mut() = *batch.header;
+        let delivered = sample.send().map_err(ipc("send transition batch"))?;
         Ok(delivered > 0)
     }
 

@@ -12,7 +12,7 @@ use iceoryx2::prelude::*;
 use crate::error::{ipc, TransportError};
 use crate::names::{leaf, Names};
 use crate::node::*;
-use crate::wire::{Control, TransitionBatch, WeightsHeader, WireConfig, PROTOCOL_VERSION};
+use crate::wire::{Batch, BatchHeader, Control, WeightsHeader, WireConfig, PROTOCOL_VERSION};
 
 /// Sizes the learner creates services with.
 #[derive(Debug, Clone, Copy)]
@@ -55,7 +55,7 @@ pub struct LearnerPorts {
     /// Owns the ports' lifetime in iceoryx2 (dropping it deregisters this process).
     _node: Node<Svc>,
     term: TermFlag,
-    transitions: Vec<Subscriber<Svc, TransitionBatch, ()>>,
+    transitions: Vec<Subscriber<Svc, [u64], BatchHeader>>,
     next: std::cell::Cell<usize>,
     /// Slots to read first (bit `i`: `transitions/<i>`): those that woke the learner
     /// (their event id) or last gave a batch. Slots ≤ `MAX_ACTORS + 4` fit in 128 bits.
@@ -116,7 +116,8 @@ impl LearnerPorts {
         let transitions = (0..ports)
             .map(|i| {
                 node.service_builder(&names.service(&format!("{}/{i}", leaf::TRANSITIONS))?)
-                    .publish_subscribe::<TransitionBatch>()
+                    .publish_subscribe::<[u64]>()
+                    .user_header::<BatchHeader>()
                     .enable_safe_overflow(false)
                     .subscriber_max_buffer_size(cap.batches_in_flight)
                     .max_publishers(2)
@@ -248,7 +249,7 @@ impl LearnerPorts {
     /// batch, the notifications are read and then every slot is polled in turn. So
     /// a batch sent without a wake is never left behind, no sender starves the
     /// others, and idle or unused slots cost next to nothing while data flows.
-    pub fn receive(&self, f: impl FnOnce(usize, &TransitionBatch)) -> Result<bool, TransportError> {
+    pub fn receive(&self, f: impl FnOnce(usize, Batch<'_>)) -> Result<bool, TransportError> {
         let mut f = Some(f);
         if self.taken.get() >= self.ready.get().count_ones().max(1) {
             self.end_round()?;
@@ -287,7 +288,7 @@ impl LearnerPorts {
 
     /// One turn over the ready slots (`all`: over every slot), from the one after
     /// the last read: hands the first batch found to `f`.
-    fn poll(&self, all: bool, f: &mut Option<impl FnOnce(usize, &TransitionBatch)>) -> Result<bool, TransportError> {
+    fn poll(&self, all: bool, f: &mut Option<impl FnOnce(usize, Batch<'_>)>) -> Result<bool, TransportError> {
         let n = self.transitions.len();
         for k in 0..n {
             let i = (self.next.get() + k) % n;
@@ -300,7 +301,7 @@ impl LearnerPorts {
                 self.taken.set(self.taken.get() + 1);
                 self.ready.set(self.ready.get() | bit);
                 if let Some(f) = f.take() {
-                    f(i, sample.payload());
+                    f(i, Batch { header: sample.user_header(), records: sample.payload() });
                 }
                 return Ok(true);
             }

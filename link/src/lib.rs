@@ -2,8 +2,8 @@
 //!
 //! Everything that crosses a process boundary, and nothing else:
 //!
-//! - [`wire`]: the `#[repr(C)]` types in shared memory ([`wire::TransitionBatch`],
-//!   [`wire::WeightsHeader`], [`wire::WireConfig`], [`wire::Control`]) and protocol 3.
+//! - [`wire`]: the `#[repr(C)]` types in shared memory ([`wire::BatchHeader`] and its records,
+//!   [`wire::WeightsHeader`], [`wire::WireConfig`], [`wire::Control`]) and the protocol version.
 //! - [`validate`]: the checks every received batch passes (untrusted input).
 //! - [`books`]: the learner's protocol books: batch acceptance, incarnations, stale
 //!   batches, `seq` gaps and the exact sent = received + dropped arithmetic. Pure.
@@ -16,7 +16,8 @@
 //! - [`error`]: [`TransportError`], keeping iceoryx2's error as its source.
 //! - [`config`]: [`DistributedConfig`], the multi-process run's flags.
 //!
-//! Data flow: an actor writes transitions into a loaned [`wire::TransitionBatch`] and
+//! Data flow: an actor writes transitions into a loaned batch sample (records of the
+//! run's observation size) and
 //! sends it on `transitions/<index>` while its [`credit::Window`] allows; the learner
 //! receives it in place, [`validate`]s it, [`books::Books::admit`]s it and hands the
 //! credit back in [`wire::Control`]; weights go the other way as one `[f32]` sample.
@@ -34,7 +35,7 @@ pub mod status;
 pub mod validate;
 pub mod wire;
 
-pub use actor_ports::{ActorLink, ActorPorts, BatchHeader, WeightPorts, WeightsSample, WEIGHTS_MAX_BORROWED};
+pub use actor_ports::{ActorLink, ActorPorts, SendHeader, WeightPorts, WeightsSample, WEIGHTS_MAX_BORROWED};
 pub use bridge_ports::{BridgeSlot, LearnerView};
 pub use config::{DistributedConfig, MIN_WINDOW_BATCHES};
 pub use error::TransportError;

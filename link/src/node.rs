@@ -14,7 +14,7 @@ use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
 
 use crate::error::{ipc, TransportError};
 use crate::names::{leaf, Names};
-use crate::wire::{Control, TransitionBatch, WireConfig, PROTOCOL_VERSION};
+use crate::wire::{BatchHeader, Control, WireConfig, PROTOCOL_VERSION};
 
 pub(crate) type Svc = ipc::Service;
 
@@ -148,14 +148,18 @@ pub(crate) fn newest_control(sub: &Subscriber<Svc, Control, ()>) -> Result<Optio
     Ok(newest)
 }
 
+/// The publisher of actor slot `index`'s transition batches, for payloads of up to
+/// `max_words` words.
 pub(crate) fn open_transitions_publisher(
     node: &Node<Svc>,
     names: &Names,
     index: u32,
-) -> Result<Publisher<Svc, TransitionBatch, ()>, TransportError> {
+    max_words: usize,
+) -> Result<Publisher<Svc, [u64], BatchHeader>, TransportError> {
     let transitions = node
         .service_builder(&names.service(&format!("{}/{index}", leaf::TRANSITIONS))?)
-        .publish_subscribe::<TransitionBatch>()
+        .publish_subscribe::<[u64]>()
+        .user_header::<BatchHeader>()
         .enable_safe_overflow(false)
         .subscriber_max_buffer_size(1)
         .max_publishers(1)
@@ -166,6 +170,7 @@ pub(crate) fn open_transitions_publisher(
             "open transitions service of actor {index} (is --index below the learner's --actors + 4?)"
         )))?
         .publisher_builder()
+        .initial_max_slice_len(max_words)
         .backpressure_strategy(BackpressureStrategy::DiscardData)
         .create()
         .map_err(ipc("create transitions publisher"))?;

@@ -18,14 +18,13 @@
 //!
 //! A refusal is a [`Malformed`] that says what was wrong and what was expected.
 
-use crate::wire::{TransitionBatch, BATCH_FINAL, MAX_SEND_BATCH, PROTOCOL_VERSION};
-use shared::env::{Obs, MAX_OBS_DIM};
-use shared::transition::Transition;
+use crate::wire::{Batch, BATCH_FINAL, MAX_SEND_BATCH, PROTOCOL_VERSION};
+use shared::transition::{record_words, Transition};
 
 /// What the environment allows, which the checks hold transitions to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Rules {
-    /// Floats of an observation: the rest of [`shared::env::Obs`] must be 0.
+    /// Floats of an observation: every batch's records must have exactly this many.
     pub obs_dim: usize,
     /// Discrete actions: valid actions are `0..actions`.
     pub actions: usize,
@@ -42,6 +41,16 @@ impl Rules {
     /// `env`'s, for actors of one environment each.
     pub const fn of(env: &shared::env::EnvSpec) -> Self {
         Rules { obs_dim: env.obs_dim, actions: env.num_actions, time_limit: env.time_limit, envs: 1 }
+    }
+
+    /// The rules of the run whose learner published `cfg` (its env's spec and envs per actor).
+    pub fn of_config(cfg: &crate::wire::WireConfig) -> Self {
+        Rules {
+            obs_dim: cfg.obs_dim as usize,
+            actions: cfg.num_actions as usize,
+            time_limit: cfg.time_limit,
+            envs: cfg.envs.max(1) as usize,
+        }
     }
 
     /// These rules for actors of `envs` environments each.
@@ -133,14 +142,27 @@ pub enum Malformed {
         /// `state`, `next_state`, `reward`, `priority` or `epsilon`.
         field: &'static str,
     },
-    /// An observation with values past the env's observation size (another env's, or garbage).
-    #[error("{field}[{index}] is not 0, expected an observation of {obs_dim} floats padded with zeros")]
-    Padding {
-        /// `state` or `next_state`.
-        field: &'static str,
-        /// The first nonzero entry past the observation.
-        index: usize,
-        /// The env's observation size.
+    /// A batch of observations of another size than the run's (another env's, or garbage).
+    #[error("observations of {got} floats, expected the run's {expected}")]
+    ObsDim {
+        /// The size the batch claims.
+        got: usize,
+        /// The run's.
+        expected: usize,
+    },
+    /// A payload too short for the records the header claims.
+    #[error(
+        "a payload of {words} words for {count} records of {obs_dim}-float observations, expected a whole number of \
+         {}-word records, at least {}",
+        record_words(*obs_dim),
+        *count as usize * record_words(*obs_dim)
+    )]
+    Payload {
+        /// Words in the payload.
+        words: usize,
+        /// Records claimed.
+        count: u32,
+        /// Floats per observation claimed.
         obs_dim: usize,
     },
     /// A negative replay priority.
@@ -207,63 +229,50 @@ pub enum Malformed {
     },
 }
 
-/// Checks batch `b`'s header as it came on slot `slot` of a run with `slots` slots;
-/// returns its transitions.
-pub fn check_batch(b: &TransitionBatch, slot: usize, slots: usize) -> Result<&[Transition], Malformed> {
-    if b.protocol != PROTOCOL_VERSION {
-        return Err(Malformed::Protocol { got: b.protocol });
+/// Checks batch `b`'s header as it came on slot `slot` of a run with `slots` slots
+/// and observations of `obs_dim` floats, and that its payload holds the records it
+/// claims; returns its transitions.
+pub fn check_batch<'a>(
+    b: &Batch<'a>,
+    slot: usize,
+    slots: usize,
+    obs_dim: usize,
+) -> Result<impl ExactSizeIterator<Item = Transition<'a>> + 'a, Malformed> {
+    let h = b.header;
+    if h.protocol != PROTOCOL_VERSION {
+        return Err(Malformed::Protocol { got: h.protocol });
     }
-    if b.incarnation == 0 {
+    if h.incarnation == 0 {
         return Err(Malformed::NoIncarnation);
     }
-    let items = b.transitions().ok_or(Malformed::Count { count: b.count })?;
-    if b.flags & !BATCH_FINAL != 0 {
-        return Err(Malformed::Flags { flags: b.flags });
+    if h.count as usize > MAX_SEND_BATCH {
+        return Err(Malformed::Count { count: h.count });
     }
-    if b.actor as usize != slot || slot >= slots {
-        return Err(Malformed::Slot { actor: b.actor, slot, slots });
+    if h.obs_dim as usize != obs_dim {
+        return Err(Malformed::ObsDim { got: h.obs_dim as usize, expected: obs_dim });
     }
-    if b.sent_total < u64::from(b.count) {
-        return Err(Malformed::SentTotal { sent_total: b.sent_total, count: b.count });
+    // Records of another size than claimed leave a payload that is no whole number of them.
+    let whole = b.records.len().is_multiple_of(record_words(obs_dim));
+    let Some(items) = b.transitions().filter(|_| whole) else {
+        return Err(Malformed::Payload { words: b.records.len(), count: h.count, obs_dim });
+    };
+    if h.flags & !BATCH_FINAL != 0 {
+        return Err(Malformed::Flags { flags: h.flags });
+    }
+    if h.actor as usize != slot || slot >= slots {
+        return Err(Malformed::Slot { actor: h.actor, slot, slots });
+    }
+    if h.sent_total < u64::from(h.count) {
+        return Err(Malformed::SentTotal { sent_total: h.sent_total, count: h.count });
     }
     Ok(items)
 }
 
-/// Per observation size `d`, the bits that must be 0 in each float of an observation:
-/// none in the first `d`, every bit but the sign in the padding (±0 pass).
-const PADDING: [[u32; MAX_OBS_DIM]; MAX_OBS_DIM + 1] = {
-    let mut m = [[0u32; MAX_OBS_DIM]; MAX_OBS_DIM + 1];
-    let mut d = 0;
-    while d <= MAX_OBS_DIM {
-        let mut i = d;
-        while i < MAX_OBS_DIM {
-            m[d][i] = 0x7fff_ffff;
-            i += 1;
-        }
-        d += 1;
-    }
-    m
-};
-
-/// An observation's floats all finite, and those past `obs_dim` (the padding) 0. A
-/// fixed-size pass of bit tests without branches: it runs twice for every transition
-/// taken in (loops that stop at the first bad value cost the collect rate 6%).
-fn check_obs(field: &'static str, obs: &Obs, obs_dim: usize) -> Result<(), Malformed> {
-    let pad = &PADDING[obs_dim.min(MAX_OBS_DIM)];
-    let (mut non_finite, mut padding) = (false, 0u32);
-    for (v, m) in obs.iter().zip(pad) {
-        let bits = v.to_bits();
-        non_finite |= bits & 0x7f80_0000 == 0x7f80_0000;
-        padding |= bits & m;
-    }
-    if padding != 0 {
-        let index = obs.iter().zip(pad).position(|(v, m)| v.to_bits() & m != 0).unwrap_or(0);
-        return Err(Malformed::Padding { field, index, obs_dim });
-    }
-    if non_finite {
-        return Err(Malformed::NonFinite { field });
-    }
-    Ok(())
+/// Whether every float of `obs` is finite: one pass of bit tests without branches (it
+/// runs twice for every transition taken in; loops that stop at the first bad value
+/// cost the collect rate 6%).
+fn all_finite(obs: &[f32]) -> bool {
+    !obs.iter().fold(false, |bad, v| bad | (v.to_bits() & 0x7f80_0000 == 0x7f80_0000))
 }
 
 /// Checks one transition of a batch of actor `actor` on its own.
@@ -277,8 +286,13 @@ pub fn check_transition(t: &Transition, actor: u32, rules: Rules) -> Result<(), 
     if usize::from(t.action) >= rules.actions {
         return Err(Malformed::Action { action: t.action, actions: rules.actions });
     }
-    for (field, obs) in [("state", &t.state), ("next_state", &t.next_state)] {
-        check_obs(field, obs, rules.obs_dim)?;
+    for (field, obs) in [("state", t.state), ("next_state", t.next_state)] {
+        if obs.len() != rules.obs_dim {
+            return Err(Malformed::ObsDim { got: obs.len(), expected: rules.obs_dim });
+        }
+        if !all_finite(obs) {
+            return Err(Malformed::NonFinite { field });
+        }
     }
     if !t.reward.is_finite() {
         return Err(Malformed::NonFinite { field: "reward" });
@@ -315,14 +329,16 @@ struct Last {
     episode: u64,
     step: u32,
     ended: bool,
-    next_state: shared::env::Obs,
 }
 
 /// One actor process's transition stream: whether each transition follows the last
-/// one taken in. Fixed size, no allocation.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+/// one taken in. Its one buffer (the last `next_state`) is allocated at the first
+/// transition and reused after.
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct Stream {
     last: Option<Last>,
+    /// The last transition's `next_state`.
+    next_state: Vec<f32>,
     /// Something between `last` and the next transition is missing (a lost batch, a
     /// refused transition): only monotonicity can be checked across it.
     gap: bool,
@@ -340,8 +356,9 @@ impl Stream {
         let verdict = self.follows(t);
         match verdict {
             Ok(()) => {
-                self.last =
-                    Some(Last { episode: t.episode, step: t.step, ended: t.is_last(), next_state: t.next_state });
+                self.last = Some(Last { episode: t.episode, step: t.step, ended: t.is_last() });
+                self.next_state.clear();
+                self.next_state.extend_from_slice(t.next_state);
                 self.gap = false;
             }
             Err(_) => self.gap = true,
@@ -378,7 +395,7 @@ impl Stream {
         if t.episode != last.episode || t.step != last.step + 1 {
             return Err(continuity(format!("episode {} step {}", last.episode, last.step + 1)));
         }
-        if t.state != last.next_state {
+        if t.state != self.next_state.as_slice() {
             return Err(Malformed::StateJump { episode: t.episode, step: t.step });
         }
         Ok(())
@@ -388,33 +405,48 @@ impl Stream {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared::env::padded;
+    use crate::wire::{BatchHeader, OwnedBatch};
+    use shared::transition::TransitionMeta;
 
-    fn t(episode: u64, step: u32, last: bool) -> Transition {
+    /// An observation that lives as long as the test.
+    fn obs(v: &[f32]) -> &'static [f32] {
+        Box::leak(v.to_vec().into_boxed_slice())
+    }
+
+    fn t(episode: u64, step: u32, last: bool) -> Transition<'static> {
         let x = step as f32 * 0.01;
-        Transition {
+        let meta = TransitionMeta {
             episode,
             step,
             actor: 3,
-            state: padded(&[x; 4]),
-            next_state: padded(&[x + 0.01; 4]),
             reward: 1.0,
             epsilon: 0.1,
             action: 1,
             terminated: u8::from(last),
             ..Default::default()
-        }
+        };
+        Transition { meta, state: obs(&[x; 4]), next_state: obs(&[x + 0.01; 4]) }
     }
 
-    fn batch(count: u32) -> TransitionBatch {
-        TransitionBatch { actor: 3, incarnation: 9, count, sent_total: u64::from(count), ..Default::default() }
+    /// `t` with its meta changed by `f`.
+    fn with(mut t: Transition<'static>, f: impl FnOnce(&mut TransitionMeta)) -> Transition<'static> {
+        f(&mut t.meta);
+        t
+    }
+
+    fn batch(count: u32) -> OwnedBatch {
+        let header = BatchHeader { actor: 3, incarnation: 9, sent_total: u64::from(count), ..Default::default() };
+        let mut b = OwnedBatch::new(header, 4);
+        for k in 0..count {
+            b.push(&t(0, k, false));
+        }
+        b
     }
 
     /// An env beyond the run's envs per actor is refused by name; one within passes.
     #[test]
     fn an_env_the_actor_does_not_have_is_refused() {
-        let mut x = t(0, 0, false);
-        x.env = 3;
+        let x = with(t(0, 0, false), |m| m.env = 3);
         let four = Rules::CARTPOLE.with_envs(4);
         assert_eq!(check_transition(&x, 3, four), Ok(()));
         let e = check_transition(&x, 3, Rules::CARTPOLE).unwrap_err();
@@ -424,23 +456,34 @@ mod tests {
 
     #[test]
     fn headers_are_checked_field_by_field() {
-        assert_eq!(check_batch(&batch(2), 3, 6).map(<[_]>::len), Ok(2));
+        let good = batch(2);
+        assert_eq!(check_batch(&good.view(), 3, 6, 4).map(|t| t.len()), Ok(2));
+        let h = good.header;
         let bad = [
-            (TransitionBatch { protocol: 1, ..batch(2) }, Malformed::Protocol { got: 1 }),
-            (TransitionBatch { incarnation: 0, ..batch(2) }, Malformed::NoIncarnation),
-            (TransitionBatch { count: 65, ..batch(2) }, Malformed::Count { count: 65 }),
-            (TransitionBatch { flags: 6, ..batch(2) }, Malformed::Flags { flags: 6 }),
-            (
-                TransitionBatch { actor: 4_000_000_000, ..batch(2) },
-                Malformed::Slot { actor: 4_000_000_000, slot: 3, slots: 6 },
-            ),
-            (TransitionBatch { sent_total: 1, ..batch(2) }, Malformed::SentTotal { sent_total: 1, count: 2 }),
+            (BatchHeader { protocol: 1, ..h }, Malformed::Protocol { got: 1 }),
+            (BatchHeader { incarnation: 0, ..h }, Malformed::NoIncarnation),
+            (BatchHeader { count: 65, ..h }, Malformed::Count { count: 65 }),
+            (BatchHeader { obs_dim: 6, ..h }, Malformed::ObsDim { got: 6, expected: 4 }),
+            (BatchHeader { count: 3, sent_total: 3, ..h }, Malformed::Payload { words: 18, count: 3, obs_dim: 4 }),
+            (BatchHeader { flags: 6, ..h }, Malformed::Flags { flags: 6 }),
+            (BatchHeader { actor: 4_000_000_000, ..h }, Malformed::Slot { actor: 4_000_000_000, slot: 3, slots: 6 }),
+            (BatchHeader { sent_total: 1, ..h }, Malformed::SentTotal { sent_total: 1, count: 2 }),
         ];
-        for (b, why) in bad {
-            assert_eq!(check_batch(&b, 3, 6), Err(why));
+        for (header, why) in bad {
+            let b = Batch { header: &header, records: &good.records };
+            assert_eq!(check_batch(&b, 3, 6, 4).err(), Some(why));
         }
         // The slot itself beyond the run's slots.
-        assert!(matches!(check_batch(&batch(1), 3, 3), Err(Malformed::Slot { .. })));
+        assert!(matches!(check_batch(&batch(1).view(), 3, 3, 4).err(), Some(Malformed::Slot { .. })));
+        let e = Malformed::Payload { words: 18, count: 3, obs_dim: 4 }.to_string();
+        assert!(e.contains("a whole number of 9-word records, at least 27"), "{e}");
+        // Records of six floats under a header that claims four: no whole number of records.
+        let mut six = OwnedBatch::new(h, 6);
+        six.push(&Transition { state: obs(&[0.5; 6]), next_state: obs(&[0.5; 6]), ..t(0, 0, false) });
+        six.push(&Transition { state: obs(&[0.5; 6]), next_state: obs(&[0.5; 6]), ..t(0, 1, false) });
+        let claims_four = BatchHeader { obs_dim: 4, ..six.header };
+        let b = Batch { header: &claims_four, records: &six.records };
+        assert_eq!(check_batch(&b, 3, 6, 4).err(), Some(Malformed::Payload { words: 22, count: 2, obs_dim: 4 }));
     }
 
     /// Acrobot's rules: six observation floats and three actions pass, a seventh float
@@ -449,13 +492,14 @@ mod tests {
     fn rules_follow_the_env() {
         let acro = Rules::of(&shared::acrobot::SPEC);
         assert_eq!((acro.obs_dim, acro.actions, acro.time_limit), (6, 3, 500));
-        let six = Transition { state: padded(&[0.5; 6]), next_state: padded(&[0.5; 6]), action: 2, ..t(0, 5, false) };
+        let six =
+            Transition { state: obs(&[0.5; 6]), next_state: obs(&[0.5; 6]), ..with(t(0, 5, false), |m| m.action = 2) };
         assert_eq!(check_transition(&six, 3, acro), Ok(()));
-        let cartpole = check_transition(&Transition { action: 1, ..six }, 3, Rules::CARTPOLE);
-        assert!(matches!(cartpole, Err(Malformed::Padding { index: 4, .. })), "{cartpole:?}");
-        let seven = Transition { state: padded(&[0.5; 7]), ..six };
-        assert!(matches!(check_transition(&seven, 3, acro), Err(Malformed::Padding { index: 6, .. })));
-        assert!(matches!(check_transition(&Transition { action: 3, ..six }, 3, acro), Err(Malformed::Action { .. })));
+        let cartpole = check_transition(&with(six, |m| m.action = 1), 3, Rules::CARTPOLE);
+        assert_eq!(cartpole, Err(Malformed::ObsDim { got: 6, expected: 4 }));
+        let seven = Transition { state: obs(&[0.5; 7]), ..six };
+        assert_eq!(check_transition(&seven, 3, acro), Err(Malformed::ObsDim { got: 7, expected: 6 }));
+        assert!(matches!(check_transition(&with(six, |m| m.action = 3), 3, acro), Err(Malformed::Action { .. })));
         let car = Rules::of(&shared::mountain_car::SPEC);
         assert_eq!((car.obs_dim, car.actions, car.time_limit), (2, 3, 200));
     }
@@ -465,30 +509,30 @@ mod tests {
         let r = Rules::CARTPOLE;
         assert_eq!(check_transition(&t(0, 5, false), 3, r), Ok(()));
         let cases: Vec<(Transition, &str)> = vec![
-            (Transition { actor: 2, ..t(0, 5, false) }, "actor 2"),
-            (Transition { action: 7, ..t(0, 5, false) }, "action 7, expected 0..2"),
-            (Transition { state: padded(&[0.0, f32::NAN, 0.0, 0.0]), ..t(0, 5, false) }, "non-finite state"),
-            (Transition { next_state: padded(&[f32::INFINITY; 4]), ..t(0, 5, false) }, "non-finite next_state"),
-            (Transition { reward: f32::NEG_INFINITY, ..t(0, 5, false) }, "non-finite reward"),
+            (with(t(0, 5, false), |m| m.actor = 2), "actor 2"),
+            (with(t(0, 5, false), |m| m.action = 7), "action 7, expected 0..2"),
+            (Transition { state: obs(&[0.0, f32::NAN, 0.0, 0.0]), ..t(0, 5, false) }, "non-finite state"),
+            (Transition { next_state: obs(&[f32::INFINITY; 4]), ..t(0, 5, false) }, "non-finite next_state"),
+            (with(t(0, 5, false), |m| m.reward = f32::NEG_INFINITY), "non-finite reward"),
             (
-                Transition { state: padded(&[0.0, 0.0, 0.0, 0.0, 0.5]), ..t(0, 5, false) },
-                "state[4] is not 0, expected an observation of 4 floats padded with zeros",
+                Transition { state: obs(&[0.0, 0.0, 0.0, 0.0, 0.5]), ..t(0, 5, false) },
+                "observations of 5 floats, expected the run's 4",
             ),
-            (Transition { next_state: padded(&[1.0; 8]), ..t(0, 5, false) }, "next_state[4] is not 0"),
-            (Transition { priority: -1.0, ..t(0, 5, false) }, "priority -1, expected a finite number >= 0"),
-            (Transition { priority: f32::NAN, ..t(0, 5, false) }, "non-finite priority"),
-            (Transition { epsilon: 1.5, ..t(0, 5, false) }, "epsilon 1.5"),
-            (Transition { epsilon: f32::NAN, ..t(0, 5, false) }, "non-finite epsilon"),
-            (Transition { terminated: 2, ..t(0, 5, false) }, "terminated = 2"),
+            (Transition { next_state: obs(&[1.0; 8]), ..t(0, 5, false) }, "observations of 8 floats"),
+            (with(t(0, 5, false), |m| m.priority = -1.0), "priority -1, expected a finite number >= 0"),
+            (with(t(0, 5, false), |m| m.priority = f32::NAN), "non-finite priority"),
+            (with(t(0, 5, false), |m| m.epsilon = 1.5), "epsilon 1.5"),
+            (with(t(0, 5, false), |m| m.epsilon = f32::NAN), "non-finite epsilon"),
+            (with(t(0, 5, false), |m| m.terminated = 2), "terminated = 2"),
             (t(0, 500, false), "step 500"),
-            (Transition { truncated: 1, ..t(0, 5, false) }, "step 5 with truncated = 1"),
+            (with(t(0, 5, false), |m| m.truncated = 1), "step 5 with truncated = 1"),
             (t(0, 499, false), "step 499 with truncated = 0"),
         ];
         for (x, needle) in cases {
             let e = check_transition(&x, 3, r).unwrap_err().to_string();
             assert!(e.contains(needle), "{e} should say {needle}");
         }
-        assert_eq!(check_transition(&Transition { truncated: 1, ..t(0, 499, false) }, 3, r), Ok(()));
+        assert_eq!(check_transition(&with(t(0, 499, false), |m| m.truncated = 1), 3, r), Ok(()));
     }
 
     #[test]
@@ -499,19 +543,19 @@ mod tests {
         s.admit(&t(0, 0, false)).unwrap();
         s.admit(&t(0, 1, false)).unwrap();
         // A skipped step, a repeated one, another episode mid-way: refused.
-        let mut skip = s;
+        let mut skip = s.clone();
         assert!(matches!(skip.admit(&t(0, 3, false)), Err(Malformed::Continuity { .. })));
-        let mut again = s;
+        let mut again = s.clone();
         assert!(again.admit(&t(0, 1, false)).is_err());
-        let mut other = s;
+        let mut other = s.clone();
         assert!(other.admit(&t(1, 2, false)).is_err());
         // A state that is not where the last step ended.
-        let mut jump = s;
-        let moved = Transition { state: padded(&[9.0; 4]), ..t(0, 2, false) };
+        let mut jump = s.clone();
+        let moved = Transition { state: obs(&[9.0; 4]), ..t(0, 2, false) };
         assert_eq!(jump.admit(&moved), Err(Malformed::StateJump { episode: 0, step: 2 }));
         s.admit(&t(0, 2, true)).unwrap();
         // After an episode's last step: the next episode's step 0 only.
-        let mut wrong = s;
+        let mut wrong = s.clone();
         assert!(wrong.admit(&t(2, 0, false)).is_err());
         assert!(s.clone().admit(&t(0, 3, false)).is_err());
         s.admit(&t(1, 0, false)).unwrap();
@@ -527,7 +571,7 @@ mod tests {
         assert!(s.admit(&t(4, 1, false)).is_err());
         assert!(s.admit(&t(3, 9, false)).is_err());
         // A later step of the same episode, with any state, is taken...
-        s.admit(&Transition { state: padded(&[5.0; 4]), ..t(4, 7, false) }).unwrap();
+        s.admit(&Transition { state: obs(&[5.0; 4]), ..t(4, 7, false) }).unwrap();
         // ...and from there exact continuity is required again.
         assert!(s.admit(&t(4, 9, false)).is_err());
         s.admit(&t(5, 0, false)).unwrap();

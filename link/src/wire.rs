@@ -3,7 +3,7 @@
 //!
 //! | service (under `zcdqn/<run id>/`) | payload | direction |
 //! |---|---|---|
-//! | `transitions` | [`TransitionBatch`] | actors → learner |
+//! | `transitions` | `[u64]` records with a [`BatchHeader`] user header ([`Batch`]) | actors → learner |
 //! | `weights` | `[f32]` with a [`WeightsHeader`] user header | learner → actors |
 //! | `config` | [`WireConfig`] | learner → actors (history 1: late joiners get it) |
 //! | `control` | [`Control`] | learner → actors (credits, stop, heartbeat) |
@@ -15,16 +15,21 @@ use iceoryx2::prelude::ZeroCopySend;
 
 use shared::mlp::Layout;
 use shared::schedule::EpsilonSchedule;
-use shared::transition::Transition;
+#[cfg(test)]
+use shared::transition::TransitionMeta;
+use shared::transition::{read_record, record_words, write_record, Transition};
 
 /// Bumped on any change to these types; peers of another version are refused.
 /// 3: transitions carry the actor's priority; the config carries the head, who
 /// computes priorities, and γ.
 /// 4: transitions carry their env (`Transition::env`, a stream is (actor, env)); the
 /// config carries the envs per actor.
-/// 5: observations are [`shared::env::Obs`] (8 floats, padded); the config names the
-/// run's environment (`WireConfig::env`).
-pub const PROTOCOL_VERSION: u32 = 5;
+/// 5: observations padded to 8 floats; the config names the run's environment
+/// (`WireConfig::env`).
+/// 6: observations of the run's own size, unpadded: a batch is a [`BatchHeader`] and a
+/// payload of records of `40 + 8·obs_dim` bytes; the config carries the env's spec
+/// (observation size, actions, time limit, name).
+pub const PROTOCOL_VERSION: u32 = 6;
 /// Most transitions in one batch sample (`--send-batch` is at most this).
 pub const MAX_SEND_BATCH: usize = 64;
 /// Most layer sizes (input, hidden…, output) a config can describe.
@@ -34,15 +39,19 @@ pub const MAX_ACTORS: usize = 64;
 /// [`TransitionBatch::flags`]: the actor's last batch (it is exiting).
 pub const BATCH_FINAL: u32 = 1;
 
-/// Up to [`MAX_SEND_BATCH`] transitions of one actor, written in place into shared memory.
+/// The header of a batch of up to [`MAX_SEND_BATCH`] transitions of one actor: the
+/// user header of a `transitions` sample, whose payload is the batch's records
+/// (`[u64]`, [`shared::transition::record_words`]`(obs_dim)` words each, written in
+/// place in shared memory; see [`Batch`]).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TransitionBatch {
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[type_name("zcdqn::BatchHeader")]
+pub struct BatchHeader {
     /// [`PROTOCOL_VERSION`] of the sender.
     pub protocol: u32,
     /// Sending actor's index.
     pub actor: u32,
-    /// Valid entries in `items`.
+    /// Valid records in the payload.
     pub count: u32,
     /// Bit set of `BATCH_*` flags.
     pub flags: u32,
@@ -54,11 +63,13 @@ pub struct TransitionBatch {
     /// every reconnect: `seq` and `sent_total` count from 0 within one incarnation,
     /// so a restarted actor's books never mix with its dead predecessor's.
     pub incarnation: u64,
-    /// The transitions; only the first `count` are meaningful.
-    pub items: [Transition; MAX_SEND_BATCH],
+    /// Floats in each observation of the records (the run's `obs_dim`).
+    pub obs_dim: u32,
+    /// Always 0.
+    pub _pad: u32,
 }
 
-impl Default for TransitionBatch {
+impl Default for BatchHeader {
     fn default() -> Self {
         Self {
             protocol: PROTOCOL_VERSION,
@@ -68,15 +79,111 @@ impl Default for TransitionBatch {
             seq: 0,
             sent_total: 0,
             incarnation: 0,
-            items: [Transition::default(); MAX_SEND_BATCH],
+            obs_dim: 0,
+            _pad: 0,
         }
     }
 }
 
-impl TransitionBatch {
-    /// The valid transitions, or `None` if `count` is beyond the payload (malformed).
-    pub fn transitions(&self) -> Option<&[Transition]> {
-        self.items.get(..self.count as usize)
+/// A batch as it lies in shared memory (or in an [`OwnedBatch`]): its header and its
+/// payload of records, borrowed. Nothing in it is trusted: [`Batch::transitions`]
+/// reads only what the payload holds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Batch<'a> {
+    /// The header.
+    pub header: &'a BatchHeader,
+    /// The records (at least `count` of them in a well-formed batch).
+    pub records: &'a [u64],
+}
+
+impl<'a> Batch<'a> {
+    /// Words of the first `count` records at the header's `obs_dim`, or `None` if
+    /// `count` is beyond [`MAX_SEND_BATCH`] or the payload holds fewer records.
+    pub fn used_words(&self) -> Option<&'a [u64]> {
+        let h = self.header;
+        if h.count as usize > MAX_SEND_BATCH {
+            return None;
+        }
+        self.records.get(..h.count as usize * record_words(h.obs_dim as usize))
+    }
+
+    /// The first `count` transitions, in place, or `None` as [`Self::used_words`].
+    pub fn transitions(&self) -> Option<impl ExactSizeIterator<Item = Transition<'a>> + 'a> {
+        let d = self.header.obs_dim as usize;
+        let words = self.used_words()?;
+        // A record is never empty (it holds the meta), so chunks are never of size 0.
+        Some(
+            words
+                .chunks_exact(record_words(d))
+                .map(move |r| read_record(r, d).unwrap_or_else(|| unreachable!("chunks of one record"))),
+        )
+    }
+
+    /// A copy that owns its records (the first `count` only).
+    pub fn to_owned(&self) -> OwnedBatch {
+        let records = self.used_words().unwrap_or_default().to_vec();
+        OwnedBatch { header: *self.header, records }
+    }
+
+    /// The bytes that matter: the header, then the words of the first `count` records
+    /// (`None` as [`Self::used_words`]).
+    pub fn used_bytes(&self) -> Option<Vec<u8>> {
+        let words = self.used_words()?;
+        let mut v = Vec::with_capacity(BATCH_HEADER_BYTES + 8 * words.len());
+        v.extend_from_slice(self.header.as_bytes());
+        for w in words {
+            v.extend_from_slice(&w.to_ne_bytes());
+        }
+        Some(v)
+    }
+}
+
+/// A batch that owns its records: what a bridge carries, and what tests build.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct OwnedBatch {
+    /// The header.
+    pub header: BatchHeader,
+    /// The records.
+    pub records: Vec<u64>,
+}
+
+impl OwnedBatch {
+    /// An empty batch of observations of `obs_dim` floats under `header` (its count
+    /// and obs_dim are set here).
+    pub fn new(header: BatchHeader, obs_dim: usize) -> Self {
+        Self { header: BatchHeader { count: 0, obs_dim: obs_dim as u32, ..header }, records: Vec::new() }
+    }
+
+    /// Appends `t` as a record and counts it.
+    ///
+    /// # Panics
+    /// If its observations are not the batch's `obs_dim` floats.
+    pub fn push(&mut self, t: &Transition<'_>) {
+        let at = self.records.len();
+        self.records.resize(at + record_words(self.header.obs_dim as usize), 0);
+        write_record(&mut self.records[at..], t);
+        self.header.count += 1;
+    }
+
+    /// The batch, borrowed.
+    pub fn view(&self) -> Batch<'_> {
+        Batch { header: &self.header, records: &self.records }
+    }
+
+    /// A batch from [`Batch::used_bytes`], or `None` if the bytes are not a header
+    /// plus exactly `count` records of its `obs_dim`.
+    pub fn from_used_bytes(bytes: &[u8]) -> Option<Self> {
+        let header = BatchHeader::read_from(bytes)?;
+        let body = &bytes[BATCH_HEADER_BYTES..];
+        if header.count as usize > MAX_SEND_BATCH || header.obs_dim as usize > shared::env::MAX_OBS_DIM {
+            return None;
+        }
+        let words = header.count as usize * record_words(header.obs_dim as usize);
+        if body.len() != 8 * words {
+            return None;
+        }
+        let records = body.chunks_exact(8).map(|c| u64::from_ne_bytes(c.try_into().unwrap_or_default())).collect();
+        Some(Self { header, records })
     }
 }
 
@@ -152,16 +259,70 @@ pub struct WireConfig {
     /// when a bridge on its host re-grants credit (`--link-window`; 0: the actor-host
     /// bridge passes the learner's credit on unchanged).
     pub link_window: u32,
-    /// The run's environment: [`shared::env::EnvId::code`].
+    /// The run's environment: [`shared::envs::EnvId::code`] of a built-in one, or
+    /// [`ENV_CUSTOM`] for an env known only by its spec (`--env-spec`).
     pub env: u32,
-    /// Always 0.
-    pub _reserved: u32,
+    /// Floats in one observation ([`shared::env::EnvSpec::obs_dim`]).
+    pub obs_dim: u32,
+    /// The env's discrete actions.
+    pub num_actions: u32,
+    /// The env's time limit, in steps.
+    pub time_limit: u32,
+    /// The env's name, UTF-8, padded with zeros ([`shared::env::MAX_ENV_NAME`] bytes at most).
+    pub env_name: [u8; shared::env::MAX_ENV_NAME],
 }
 
+/// [`WireConfig::env`] of an env that is in no registry (`learner train --env-spec`).
+pub const ENV_CUSTOM: u32 = u32::MAX;
+
 impl WireConfig {
-    /// The run's environment, or `None` if the code is not one this build knows.
-    pub fn env(&self) -> Option<shared::env::EnvId> {
-        shared::env::EnvId::from_code(self.env)
+    /// The run's built-in environment, or `None` if the code is not one this build
+    /// knows (or the run's env is known only by its spec, [`ENV_CUSTOM`]).
+    pub fn env(&self) -> Option<shared::envs::EnvId> {
+        shared::envs::EnvId::from_code(self.env)
+    }
+
+    /// This config with its env fields from `spec` ([`Self::set_env`]).
+    pub fn with_env(mut self, spec: &shared::env::EnvSpec, code: u32) -> Self {
+        self.set_env(spec, code);
+        self
+    }
+
+    /// Sets the env fields from `spec`, with wire code `code` ([`ENV_CUSTOM`] for an
+    /// env of no registry). The name is cut at [`shared::env::MAX_ENV_NAME`] bytes
+    /// (specs are validated to fit).
+    pub fn set_env(&mut self, spec: &shared::env::EnvSpec, code: u32) {
+        self.env = code;
+        self.obs_dim = spec.obs_dim as u32;
+        self.num_actions = spec.num_actions as u32;
+        self.time_limit = spec.time_limit;
+        self.env_name = [0; shared::env::MAX_ENV_NAME];
+        let n = spec.name.len().min(shared::env::MAX_ENV_NAME);
+        self.env_name[..n].copy_from_slice(&spec.name.as_bytes()[..n]);
+    }
+
+    /// The env's name (what is UTF-8 of it, up to the first zero).
+    pub fn env_name(&self) -> String {
+        let n = self.env_name.iter().position(|&b| b == 0).unwrap_or(self.env_name.len());
+        String::from_utf8_lossy(&self.env_name[..n]).into_owned()
+    }
+
+    /// Whether `spec` is the run's env: the first field that differs as (what, ours
+    /// from `spec`, the run's), or `Ok`.
+    pub fn check_env(&self, spec: &shared::env::EnvSpec) -> Result<(), (&'static str, String, String)> {
+        let theirs = self.env_name();
+        if spec.name != theirs {
+            return Err(("env", spec.name.to_string(), theirs));
+        }
+        let fields = [
+            ("observation size", spec.obs_dim as u64, u64::from(self.obs_dim)),
+            ("actions", spec.num_actions as u64, u64::from(self.num_actions)),
+            ("time limit", u64::from(spec.time_limit), u64::from(self.time_limit)),
+        ];
+        match fields.into_iter().find(|(_, a, b)| a != b) {
+            Some((what, a, b)) => Err((what, format!("{a} ({})", spec.name), format!("{b} ({theirs})"))),
+            None => Ok(()),
+        }
     }
 
     /// The layout, or `None` if the sizes are malformed.
@@ -244,9 +405,9 @@ impl Default for Control {
     }
 }
 
-const _: () = assert!(std::mem::size_of::<TransitionBatch>() == 40 + 104 * MAX_SEND_BATCH);
+const _: () = assert!(std::mem::size_of::<BatchHeader>() == 48);
 const _: () = assert!(std::mem::size_of::<WeightsHeader>() == 40);
-const _: () = assert!(std::mem::size_of::<WireConfig>() == 168);
+const _: () = assert!(std::mem::size_of::<WireConfig>() == 240);
 const _: () = assert!(std::mem::size_of::<Control>() == 32 + 3 * 8 * MAX_ACTORS);
 
 /// A wire type whose bytes can be sent as they are to another process of the same
@@ -273,42 +434,14 @@ pub unsafe trait Plain: Copy + 'static {
     }
 }
 
-// SAFETY: `#[repr(C)]`, fixed-size, no pointers or handles: integer fields and an array of
-// `Transition`, itself `#[repr(C)]` with integer/float fields only (sizes asserted above).
-// Written by hand rather than derived because `Transition` lives in `shared`, which has no
-// iceoryx2 dependency; the type name is the one the derive gave it before (protocol 2).
-unsafe impl ZeroCopySend for TransitionBatch {
-    unsafe fn type_name() -> &'static str {
-        "zcdqn::TransitionBatch"
-    }
-}
-
 // SAFETY: for all four: `#[repr(C)]`, integer/float fields only, sizes asserted above.
-unsafe impl Plain for TransitionBatch {}
+unsafe impl Plain for BatchHeader {}
 unsafe impl Plain for WeightsHeader {}
 unsafe impl Plain for WireConfig {}
 unsafe impl Plain for Control {}
 
-/// Bytes of a batch's header (everything before `items`).
-pub const BATCH_HEADER_BYTES: usize = std::mem::offset_of!(TransitionBatch, items);
-
-impl TransitionBatch {
-    /// The bytes that matter: the header and the first `count` transitions (`None` if
-    /// `count` is beyond the payload).
-    pub fn used_bytes(&self) -> Option<&[u8]> {
-        let n = BATCH_HEADER_BYTES + std::mem::size_of_val(self.transitions()?);
-        Some(&self.as_bytes()[..n])
-    }
-
-    /// A batch from [`Self::used_bytes`] (the transitions not sent are zero), or `None`
-    /// if the bytes are not a header plus exactly `count` transitions.
-    pub fn from_used_bytes(bytes: &[u8]) -> Option<Self> {
-        let mut full = [0u8; std::mem::size_of::<TransitionBatch>()];
-        full.get_mut(..bytes.len())?.copy_from_slice(bytes);
-        let b = Self::read_from(&full)?;
-        (b.used_bytes()?.len() == bytes.len()).then_some(b)
-    }
-}
+/// Bytes of a batch's header.
+pub const BATCH_HEADER_BYTES: usize = std::mem::size_of::<BatchHeader>();
 
 #[cfg(test)]
 mod tests {
@@ -316,10 +449,11 @@ mod tests {
 
     #[test]
     fn batch_count_beyond_payload_is_rejected() {
-        let mut b = TransitionBatch { count: 3, ..Default::default() };
-        assert_eq!(b.transitions().map(<[_]>::len), Some(3));
-        b.count = MAX_SEND_BATCH as u32 + 1;
-        assert!(b.transitions().is_none());
+        let records = vec![0u64; MAX_SEND_BATCH * record_words(4) + 100];
+        let mut header = BatchHeader { count: 3, obs_dim: 4, ..Default::default() };
+        assert_eq!(Batch { header: &header, records: &records }.transitions().map(|t| t.len()), Some(3));
+        header.count = MAX_SEND_BATCH as u32 + 1;
+        assert!(Batch { header: &header, records: &records }.transitions().is_none());
     }
 
     #[test]
@@ -347,7 +481,10 @@ mod tests {
             envs: 1,
             link_window: 0,
             env: 0,
-            _reserved: 0,
+            obs_dim: 0,
+            num_actions: 0,
+            time_limit: 0,
+            env_name: [0; shared::env::MAX_ENV_NAME],
         };
         assert_eq!(cfg.layout(), Some(layout.clone()));
         assert_eq!(cfg.schedule_for(0), Some(EpsilonSchedule::Constant { epsilon: 0.4 }));
@@ -368,25 +505,49 @@ mod tests {
     }
 
     #[test]
-    fn batch_bytes_round_trip_trimmed_to_count() {
-        let t = Transition { policy_version: 7, step: 3, reward: 1.0, action: 1, ..Default::default() };
-        let mut b =
-            TransitionBatch { count: 2, seq: 5, sent_total: 9, incarnation: 11, actor: 1, ..Default::default() };
-        b.items[0] = t;
-        b.items[1] = Transition { step: 4, ..t };
-        let bytes = b.used_bytes().unwrap();
-        assert_eq!(bytes.len(), BATCH_HEADER_BYTES + 2 * std::mem::size_of::<Transition>());
-        let back = TransitionBatch::from_used_bytes(bytes).unwrap();
-        assert_eq!(back.transitions(), b.transitions());
-        assert_eq!((back.seq, back.sent_total, back.incarnation, back.actor), (5, 9, 11, 1));
-        // A count that does not match the length, or a count beyond the payload, is refused.
-        assert!(TransitionBatch::from_used_bytes(&bytes[..bytes.len() - 1]).is_none());
-        let mut lying = bytes.to_vec();
-        lying[8..12].copy_from_slice(&3u32.to_ne_bytes());
-        assert!(TransitionBatch::from_used_bytes(&lying).is_none());
-        lying[8..12].copy_from_slice(&1000u32.to_ne_bytes());
-        assert!(TransitionBatch::from_used_bytes(&lying).is_none());
-        let too_long = vec![0u8; std::mem::size_of::<TransitionBatch>() + 1];
-        assert!(TransitionBatch::from_used_bytes(&too_long).is_none());
+    fn batch_bytes_round_trip_trimmed_to_count_at_every_size_class() {
+        for d in [1usize, 4, 6, 128, 256] {
+            let obs: Vec<f32> = (0..d).map(|i| i as f32).collect();
+            let meta = TransitionMeta { policy_version: 7, step: 3, reward: 1.0, action: 1, ..Default::default() };
+            let header = BatchHeader { seq: 5, sent_total: 9, incarnation: 11, actor: 1, ..Default::default() };
+            let mut b = OwnedBatch::new(header, d);
+            b.push(&Transition { meta, state: &obs, next_state: &obs });
+            b.push(&Transition { meta: TransitionMeta { step: 4, ..meta }, state: &obs, next_state: &obs });
+            let bytes = b.view().used_bytes().unwrap();
+            assert_eq!(bytes.len(), BATCH_HEADER_BYTES + 2 * (40 + 8 * d), "no padding at obs_dim {d}");
+            let back = OwnedBatch::from_used_bytes(&bytes).unwrap();
+            assert_eq!(back, b);
+            let steps: Vec<_> = back.view().transitions().unwrap().map(|t| (t.step, t.state.len())).collect();
+            assert_eq!(steps, [(3, d), (4, d)]);
+            // A count that does not match the length, or a count beyond the payload, is refused.
+            assert!(OwnedBatch::from_used_bytes(&bytes[..bytes.len() - 1]).is_none());
+            let mut lying = bytes.to_vec();
+            lying[8..12].copy_from_slice(&3u32.to_ne_bytes());
+            assert!(OwnedBatch::from_used_bytes(&lying).is_none());
+            lying[8..12].copy_from_slice(&1000u32.to_ne_bytes());
+            assert!(OwnedBatch::from_used_bytes(&lying).is_none());
+            // A header that claims another observation size than the records have.
+            let mut other = bytes.to_vec();
+            other[40..44].copy_from_slice(&(d as u32 + 2).to_ne_bytes());
+            assert!(OwnedBatch::from_used_bytes(&other).is_none());
+            // In place, a payload shorter than `count` records reads as malformed.
+            let short = Batch { header: &b.header, records: &b.records[..b.records.len() - 1] };
+            assert!(short.transitions().is_none());
+        }
+        assert_eq!(record_words(4) * 8, 72, "a CartPole transition is 72 bytes, as in protocol 4");
+    }
+
+    #[test]
+    fn a_config_carries_the_envs_spec_and_names_what_differs() {
+        let mut cfg = WireConfig::read_from(&[0; std::mem::size_of::<WireConfig>()]).unwrap();
+        let acrobot = shared::acrobot::SPEC.clone();
+        cfg.set_env(&acrobot, 1);
+        assert_eq!((cfg.env_name(), cfg.obs_dim, cfg.num_actions, cfg.time_limit), ("Acrobot-v1".into(), 6, 3, 500));
+        assert_eq!(cfg.check_env(&acrobot), Ok(()));
+        let e = cfg.check_env(&shared::cartpole::SPEC).unwrap_err();
+        assert_eq!(e, ("env", "CartPole-v1".into(), "Acrobot-v1".into()));
+        let wider = shared::env::EnvSpec { obs_dim: 8, ..acrobot };
+        let e = cfg.check_env(&wider).unwrap_err();
+        assert_eq!(e, ("observation size", "8 (Acrobot-v1)".into(), "6 (Acrobot-v1)".into()));
     }
 }

@@ -2,7 +2,7 @@
 //! mean, and a running mean ± std band, as the original study's figures showed.
 //! Plotting reads only the files a run wrote; it never runs inside training.
 
-use shared::env::EnvId;
+use shared::envs::EnvId;
 use std::path::{Path, PathBuf};
 
 use plotters::prelude::*;

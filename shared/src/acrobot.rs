@@ -21,7 +21,11 @@
 
 use rand::{Rng, RngCore};
 
-use crate::env::{padded, Env, EnvId, EnvSpec, Obs, Step, StepError, TimeLimit};
+use std::borrow::Cow;
+
+use crate::env::{Env, EnvSpec, Step, StepError, TimeLimit};
+use crate::picture::{Picture, Shape};
+use crate::port::{port_methods, Port};
 
 use std::f64::consts::PI;
 
@@ -50,11 +54,8 @@ pub const MAX_EPISODE_STEPS: u32 = 500;
 
 /// Acrobot-v1 in Gymnasium's registry.
 pub const SPEC: EnvSpec = EnvSpec {
-    id: EnvId::Acrobot,
-    name: "Acrobot-v1",
+    name: Cow::Borrowed("Acrobot-v1"),
     obs_dim: 6,
-    state_dim: 4,
-    state_names: &["theta1", "theta2", "dtheta1", "dtheta2"],
     num_actions: 3,
     time_limit: MAX_EPISODE_STEPS,
     solved_return: -100.0,
@@ -66,15 +67,26 @@ pub const SPEC: EnvSpec = EnvSpec {
 pub struct Acrobot {
     /// θ1, θ2, θ̇1, θ̇2.
     state: [f64; 4],
+    obs: [f32; 6],
     limit: TimeLimit,
 }
 
 impl Acrobot {
     /// An environment in the all-zero state; call [`Env::reset`] before use.
     pub fn new() -> Self {
-        Self::default()
+        let mut env = Self::default();
+        env.refresh_obs();
+        env
+    }
+
+    /// The observation: `[cos θ1, sin θ1, cos θ2, sin θ2, θ̇1, θ̇2]` as `f32`.
+    fn refresh_obs(&mut self) {
+        let [t1, t2, d1, d2] = self.state;
+        self.obs = [t1.cos() as f32, t1.sin() as f32, t2.cos() as f32, t2.sin() as f32, d1 as f32, d2 as f32];
     }
 }
+
+port_methods!(port Acrobot);
 
 /// Python's `x**2` for a float: the C library's `pow(x, 2.0)`. The exponent goes
 /// through `black_box` so the compiler cannot turn the call into `x * x` (which it
@@ -149,19 +161,13 @@ fn bound(x: f64, m: f64, big: f64) -> f64 {
 }
 
 impl Env for Acrobot {
-    crate::env::state_methods!(SPEC);
+    port_methods!(env SPEC);
 
     /// Four doubles uniform in `(−0.1, 0.1)`, rounded to `f32`.
-    fn reset(&mut self, rng: &mut dyn RngCore) -> Obs {
+    fn reset(&mut self, rng: &mut dyn RngCore) -> &[f32] {
         let state: [f64; 4] = std::array::from_fn(|_| f64::from(rng.random_range(-0.1..0.1f64) as f32));
         self.set_state(&state);
-        self.obs()
-    }
-
-    /// `[cos θ1, sin θ1, cos θ2, sin θ2, θ̇1, θ̇2]` as `f32`.
-    fn obs(&self) -> Obs {
-        let [t1, t2, d1, d2] = self.state;
-        padded(&[t1.cos() as f32, t1.sin() as f32, t2.cos() as f32, t2.sin() as f32, d1 as f32, d2 as f32])
+        &self.obs
     }
 
     /// Applies torque −1 (action 0), 0 (1) or +1 (2) for 0.2 s.
@@ -175,10 +181,34 @@ impl Env for Acrobot {
             bound(ns[2], -MAX_VEL_1, MAX_VEL_1),
             bound(ns[3], -MAX_VEL_2, MAX_VEL_2),
         ];
+        self.refresh_obs();
         let [t1, t2, ..] = self.state;
         let terminated = -t1.cos() - (t2 + t1).cos() > 1.0;
         let truncated = self.limit.count(&SPEC, terminated);
-        Ok(Step { obs: self.obs(), reward: if terminated { 0.0 } else { -1.0 }, terminated, truncated })
+        Ok(Step { reward: if terminated { 0.0 } else { -1.0 }, terminated, truncated })
+    }
+
+    /// Gymnasium's rendering: the pivot in the middle, 2.2 m to each edge, the two
+    /// links (teal) hanging down at θ = 0 with their joints (yellow), and the line the
+    /// tip must rise above, one link length over the pivot.
+    fn picture(&self) -> Option<Picture> {
+        let (w, h) = (360u32, 360u32);
+        let [t1, t2, ..] = self.state;
+        let scale = f64::from(w.min(h)) / (2.0 * 2.2);
+        let (cx, cy) = (f64::from(w) / 2.0, f64::from(h) / 2.0);
+        // Physical (x right, y up) to pixels (y down).
+        let at = |(x, y): (f64, f64)| (cx + x * scale, cy - y * scale);
+        let p1 = (t1.sin(), -t1.cos());
+        let p2 = (p1.0 + (t1 + t2).sin(), p1.1 - (t1 + t2).cos());
+        let mut shapes =
+            vec![Shape::Line { points: vec![at((-2.2, 1.0)), at((2.2, 1.0))], color: [0, 0, 0], width: 1 }];
+        for (a, b) in [((0.0, 0.0), p1), (p1, p2)] {
+            shapes.push(Shape::Line { points: vec![at(a), at(b)], color: [0, 204, 204], width: (0.2 * scale) as u32 });
+        }
+        for j in [(0.0, 0.0), p1] {
+            shapes.push(Shape::Circle { center: at(j), radius: (0.1 * scale) as u32, color: [204, 204, 0] });
+        }
+        Some(Picture { size: (w, h), step_seconds: DT, shapes })
     }
 }
 
@@ -189,7 +219,7 @@ mod tests {
     #[test]
     fn reset_state_is_rounded_to_f32_and_within_bounds() {
         let mut env = Acrobot::new();
-        let obs = env.reset_with_seed(3);
+        let obs = env.reset_with_seed(3).to_vec();
         for &v in env.state() {
             assert!(v.abs() < 0.1);
             assert_eq!(f64::from(v as f32), v);
@@ -206,8 +236,9 @@ mod tests {
         // cos(−π/2) is 6e-17, not 0: the arm drifts by that much, as Gymnasium's does.
         assert!(env.state().iter().all(|v| v.abs() < 1e-15), "{:?}", env.state());
         assert_eq!((s.reward, s.terminated, s.truncated), (-1.0, false, false));
-        assert_eq!((s.obs[0], s.obs[2]), (1.0, 1.0));
-        assert!([s.obs[1], s.obs[3], s.obs[4], s.obs[5]].iter().all(|v| v.abs() < 1e-15));
+        let o = env.obs();
+        assert_eq!((o[0], o[2]), (1.0, 1.0));
+        assert!([o[1], o[3], o[4], o[5]].iter().all(|v| v.abs() < 1e-15));
     }
 
     #[test]

@@ -14,8 +14,12 @@
 
 use rand::{Rng, RngCore};
 
-use crate::env::{padded, Env, EnvId, EnvSpec, Obs, TimeLimit};
+use std::borrow::Cow;
+
+use crate::env::{Env, EnvSpec, TimeLimit};
 pub use crate::env::{Step, StepError};
+use crate::picture::{Picture, Shape};
+use crate::port::{port_methods, Port};
 
 /// Gravity, m/s².
 pub const GRAVITY: f64 = 9.8;
@@ -46,11 +50,8 @@ pub const NUM_ACTIONS: usize = 2;
 
 /// CartPole-v1 in Gymnasium's registry.
 pub const SPEC: EnvSpec = EnvSpec {
-    id: EnvId::CartPole,
-    name: "CartPole-v1",
+    name: Cow::Borrowed("CartPole-v1"),
     obs_dim: STATE_DIM,
-    state_dim: STATE_DIM,
-    state_names: &["x", "x_dot", "theta", "theta_dot"],
     num_actions: NUM_ACTIONS,
     time_limit: MAX_EPISODE_STEPS,
     solved_return: 475.0,
@@ -61,6 +62,7 @@ pub const SPEC: EnvSpec = EnvSpec {
 #[derive(Debug, Clone, Default)]
 pub struct CartPole {
     state: [f64; STATE_DIM],
+    obs: [f32; STATE_DIM],
     limit: TimeLimit,
 }
 
@@ -69,21 +71,23 @@ impl CartPole {
     pub fn new() -> Self {
         Self::default()
     }
+
+    /// The observation: the state cast to `f32`.
+    fn refresh_obs(&mut self) {
+        self.obs = self.state.map(|v| v as f32);
+    }
 }
 
+port_methods!(port CartPole);
+
 impl Env for CartPole {
-    crate::env::state_methods!(SPEC);
+    port_methods!(env SPEC);
 
     /// Starts an episode from a state drawn uniformly in `(-0.05, 0.05)`.
-    fn reset(&mut self, rng: &mut dyn RngCore) -> Obs {
+    fn reset(&mut self, rng: &mut dyn RngCore) -> &[f32] {
         let state: [f64; STATE_DIM] = std::array::from_fn(|_| rng.random_range(-0.05..0.05));
         self.set_state(&state);
-        self.obs()
-    }
-
-    /// The state cast to `f32`.
-    fn obs(&self) -> Obs {
-        padded(&self.state.map(|v| v as f32))
+        &self.obs
     }
 
     /// Applies `action` (0 = left, 1 = right) for one 20 ms tick.
@@ -106,13 +110,37 @@ impl Env for CartPole {
         let theta = theta + TAU * theta_dot;
         let theta_dot = theta_dot + TAU * thetaacc;
         self.state = [x, x_dot, theta, theta_dot];
+        self.refresh_obs();
 
         // Written as Gymnasium writes it, comparison by comparison.
         #[allow(clippy::manual_range_contains)]
         let terminated =
             x < -X_THRESHOLD || x > X_THRESHOLD || theta < -THETA_THRESHOLD_RADIANS || theta > THETA_THRESHOLD_RADIANS;
         let truncated = self.limit.count(&SPEC, terminated);
-        Ok(Step { obs: self.obs(), reward: 1.0, terminated, truncated })
+        Ok(Step { reward: 1.0, terminated, truncated })
+    }
+
+    /// Gymnasium's rendering: 4.8 m of track across 480 px, the cart, the pole 1 m
+    /// long from the axle, `theta` from upright, clockwise positive.
+    fn picture(&self) -> Option<Picture> {
+        let (w, h) = (480u32, 240u32);
+        let scale = f64::from(w) / 4.8;
+        let track_y = f64::from(h) * 0.7;
+        let (x, theta) = (self.state[0], self.state[2]);
+        let cart_x = x * scale + f64::from(w) / 2.0;
+        let (cw, ch) = (50.0, 30.0);
+        let axle = (cart_x, track_y - ch / 4.0);
+        let tip = (axle.0 + scale * theta.sin(), axle.1 - scale * theta.cos());
+        let shapes = vec![
+            Shape::Line { points: vec![(0.0, track_y), (f64::from(w), track_y)], color: [0, 0, 0], width: 1 },
+            Shape::Rect {
+                corners: [(cart_x - cw / 2.0, track_y - ch / 2.0), (cart_x + cw / 2.0, track_y + ch / 2.0)],
+                color: [0, 0, 0],
+            },
+            Shape::Line { points: vec![axle, tip], color: [202, 152, 101], width: 10 },
+            Shape::Circle { center: axle, radius: 5, color: [129, 132, 203] },
+        ];
+        Some(Picture { size: (w, h), step_seconds: TAU, shapes })
     }
 }
 
@@ -124,11 +152,11 @@ mod tests {
     #[test]
     fn reset_draws_within_bounds_and_is_seeded() {
         let mut env = CartPole::new();
-        let a = env.reset(&mut StdRng::seed_from_u64(3));
+        let a = env.reset(&mut StdRng::seed_from_u64(3)).to_vec();
         assert!(env.state().iter().all(|v| v.abs() < 0.05));
-        let b = CartPole::new().reset(&mut StdRng::seed_from_u64(3));
+        let b = CartPole::new().reset(&mut StdRng::seed_from_u64(3)).to_vec();
         assert_eq!(a, b);
-        let c = CartPole::new().reset(&mut StdRng::seed_from_u64(4));
+        let c = CartPole::new().reset(&mut StdRng::seed_from_u64(4)).to_vec();
         assert_ne!(a, c);
     }
 
@@ -180,6 +208,6 @@ mod tests {
     fn invalid_action_is_an_error() {
         let mut env = CartPole::new();
         env.set_state(&[0.0; 4]);
-        assert_eq!(env.step(2), Err(StepError::InvalidAction { action: 2, env: "CartPole-v1", actions: 2 }));
+        assert_eq!(env.step(2), Err(StepError::InvalidAction { action: 2, env: "CartPole-v1".into(), actions: 2 }));
     }
 }

@@ -8,7 +8,7 @@
 use serde::Serialize;
 use serde_json::Value;
 
-use crate::env::EnvId;
+use crate::envs::EnvId;
 
 /// One replayed trajectory: an entry per step taken.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -26,7 +26,7 @@ pub struct Trajectory {
 /// Parses one input line of `env` into the start state and the actions.
 pub fn parse_env_line(env: EnvId, line: &str) -> Result<(Vec<f64>, Vec<u32>), String> {
     let spec = env.spec();
-    let (n, names) = (spec.state_dim, spec.state_names.join(", "));
+    let (n, names) = (env.state_names().len(), env.state_names().join(", "));
     let v: Value = serde_json::from_str(line).map_err(|e| format!("invalid JSON: {e}"))?;
     let obj = v.as_object().ok_or("expected a JSON object with \"state\" and \"actions\"")?;
     let state = obj.get("state").ok_or(format!("missing field \"state\" ({n} numbers: {names})"))?;
@@ -60,7 +60,7 @@ pub fn parse_env_line(env: EnvId, line: &str) -> Result<(Vec<f64>, Vec<u32>), St
 /// # Panics
 /// If `state` does not have the env's `state_dim` entries ([`parse_env_line`] checks it).
 pub fn replay_env(env: EnvId, state: &[f64], actions: &[u32]) -> Trajectory {
-    let mut e = env.make();
+    let mut e = env.make_port();
     e.set_state(state);
     let mut t = Trajectory { states: vec![], rewards: vec![], terminated: vec![], truncated: vec![] };
     for &a in actions {

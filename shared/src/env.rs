@@ -1,39 +1,27 @@
-//! The environment interface every role steps through: [`Env`], the registry of the
-//! environments this crate ports ([`EnvId`], with each one's [`EnvSpec`]), and what a
-//! step returns.
+//! The environment interface every role steps through: [`Env`], what a run needs to
+//! know of an environment ([`EnvSpec`]), and what a step returns.
 //!
-//! An environment keeps its internal state in `f64`, as Gymnasium's classic-control
-//! environments do, and hands out `f32` observations padded to [`MAX_OBS_DIM`]
-//! ([`Obs`]): the first [`EnvSpec::obs_dim`] entries are the observation, the rest are
-//! 0. A fixed-size observation keeps [`crate::transition::Transition`] a plain
-//! fixed-size record that can be written in place into shared memory for any env.
-//! Each environment includes its Gymnasium `TimeLimit`: `truncated` is set on the step
-//! that reaches [`EnvSpec::time_limit`], reported apart from `terminated`.
+//! This module knows no particular environment: the ports this crate ships and their
+//! registry (`--env`) are in [`crate::envs`], and any other crate can implement [`Env`]
+//! for its own environment and run the whole system with it (`docs/envs.md`).
 //!
-//! To add an environment: write a type that implements [`Env`] (a port that keeps
-//! Gymnasium's operation order, see `docs/envs.md`), give it a variant of [`EnvId`]
-//! and an [`EnvSpec`], and a fixture from Gymnasium for the conformance test.
+//! An environment hands out its observation as a slice of exactly
+//! [`EnvSpec::obs_dim`] `f32`s ([`Env::obs`]), 1 to [`MAX_OBS_DIM`] of them; nothing
+//! is padded. Each environment includes its time limit (Gymnasium's `TimeLimit`):
+//! `truncated` is set on the step that reaches [`EnvSpec::time_limit`], reported apart
+//! from `terminated` ([`TimeLimit`] keeps that count for an env that wants it).
+
+use std::borrow::Cow;
 
 use rand::{RngCore, SeedableRng};
 use serde::{Deserialize, Serialize};
 
-use crate::acrobot::Acrobot;
-use crate::cartpole::CartPole;
-use crate::mountain_car::MountainCar;
+/// The largest observation a run may have, in floats (`EnvSpec::obs_dim`): room for
+/// Atari's 128-byte RAM and a robot's state.
+pub const MAX_OBS_DIM: usize = 256;
 
-/// The largest observation any environment here may have (Acrobot-v1 has 6; 8 leaves
-/// room for LunarLander's).
-pub const MAX_OBS_DIM: usize = 8;
-
-/// An observation padded with zeros to [`MAX_OBS_DIM`] floats.
-pub type Obs = [f32; MAX_OBS_DIM];
-
-/// The first `obs.len()` entries of an observation, the rest zero.
-pub fn padded(obs: &[f32]) -> Obs {
-    let mut out = [0.0; MAX_OBS_DIM];
-    out[..obs.len()].copy_from_slice(obs);
-    out
-}
+/// The most discrete actions an env may have (an action is one byte on the wire).
+pub const MAX_ACTIONS: usize = 256;
 
 /// What [`Env::step`] refuses.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -46,18 +34,16 @@ pub enum StepError {
     InvalidAction {
         /// The action given.
         action: u32,
-        /// The env's id.
-        env: &'static str,
+        /// The env's name.
+        env: Cow<'static, str>,
         /// How many actions it has.
         actions: usize,
     },
 }
 
-/// The outcome of one step.
+/// The outcome of one step; the observation after it is [`Env::obs`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Step {
-    /// Observation after the step (padded, see [`Obs`]).
-    pub obs: Obs,
     /// The step's reward.
     pub reward: f32,
     /// The episode reached a terminal state (no bootstrap).
@@ -66,198 +52,184 @@ pub struct Step {
     pub truncated: bool,
 }
 
-/// What a run needs to know about an environment.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// What a run needs to know about an environment. As JSON (`learner train --env-spec
+/// FILE`), one object with exactly these keys:
+/// `{"name": "MyEnv-v0", "obs_dim": 6, "num_actions": 3, "time_limit": 500,
+/// "solved_return": 100.0, "return_range": [0.0, 500.0]}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct EnvSpec {
-    /// Which one.
-    pub id: EnvId,
-    /// Gymnasium's id, e.g. `CartPole-v1`.
-    pub name: &'static str,
-    /// Floats in an observation.
+    /// Its name, e.g. Gymnasium's id `CartPole-v1` (at most [`MAX_ENV_NAME`] bytes).
+    pub name: Cow<'static, str>,
+    /// Floats in an observation, 1 to [`MAX_OBS_DIM`].
     pub obs_dim: usize,
-    /// Floats in the internal state (`f64`; what the conformance command reads and writes).
-    pub state_dim: usize,
-    /// Names of the internal state's entries, in order.
-    pub state_names: &'static [&'static str],
-    /// Discrete actions, `0..num_actions`.
+    /// Discrete actions, `0..num_actions` (1 to [`MAX_ACTIONS`]).
     pub num_actions: usize,
-    /// Gymnasium's `max_episode_steps`.
+    /// Steps after which an episode is truncated (Gymnasium's `max_episode_steps`).
     pub time_limit: u32,
-    /// Gymnasium's `reward_threshold`: the mean return that counts as solved.
+    /// The mean greedy return that counts as solved (Gymnasium's `reward_threshold`).
     pub solved_return: f64,
     /// The lowest and highest return an episode can have (for plots).
     pub return_range: (f64, f64),
 }
 
-/// One environment with its time limit.
+/// Longest env name a spec may have (it travels in the wire config).
+pub const MAX_ENV_NAME: usize = 64;
+
+/// Why a spec was refused: the field, what it held and what was expected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("env spec field `{field}` is {got}, expected {expected}")]
+pub struct SpecError {
+    /// The field's JSON name.
+    pub field: &'static str,
+    /// What it held.
+    pub got: String,
+    /// What it may hold.
+    pub expected: String,
+}
+
+impl EnvSpec {
+    /// Refuses a spec no run can use, naming the field.
+    pub fn validate(&self) -> Result<(), SpecError> {
+        let bad = |field, got: String, expected: String| Err(SpecError { field, got, expected });
+        if self.name.is_empty() || self.name.len() > MAX_ENV_NAME || self.name.chars().any(char::is_control) {
+            return bad("name", format!("{:?}", self.name), format!("1 to {MAX_ENV_NAME} bytes of printable text"));
+        }
+        if !(1..=MAX_OBS_DIM).contains(&self.obs_dim) {
+            return bad(
+                "obs_dim",
+                self.obs_dim.to_string(),
+                format!("an observation size of 1 to {MAX_OBS_DIM} floats"),
+            );
+        }
+        if !(1..=MAX_ACTIONS).contains(&self.num_actions) {
+            return bad("num_actions", self.num_actions.to_string(), format!("1 to {MAX_ACTIONS} discrete actions"));
+        }
+        if self.time_limit == 0 {
+            return bad("time_limit", "0".into(), "at least 1 step".into());
+        }
+        if !self.solved_return.is_finite() {
+            return bad("solved_return", self.solved_return.to_string(), "a finite number".into());
+        }
+        let (lo, hi) = self.return_range;
+        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            return bad(
+                "return_range",
+                format!("[{lo}, {hi}]"),
+                "two finite numbers [low, high] with low < high".into(),
+            );
+        }
+        Ok(())
+    }
+
+    /// A spec from JSON text (unknown keys refused), validated.
+    pub fn from_json(text: &str) -> Result<Self, String> {
+        let spec: Self = serde_json::from_str(text).map_err(|e| format!("not an env spec: {e}"))?;
+        spec.validate().map_err(|e| e.to_string())?;
+        Ok(spec)
+    }
+
+    /// [`Self::from_json`] of the file at `path`; the error names the file.
+    pub fn from_json_file(path: &std::path::Path) -> Result<Self, String> {
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        Self::from_json(&text).map_err(|e| format!("{}: {e}", path.display()))
+    }
+}
+
+/// One environment with its time limit, stepped with discrete actions.
+///
+/// To run your own environment, implement this (see `examples/gridworld` and
+/// `docs/envs.md`): [`Env::obs`] is the current observation, [`EnvSpec::obs_dim`]
+/// floats, valid after every [`Env::reset`] and [`Env::step`].
 pub trait Env: Send + std::fmt::Debug {
     /// What it is.
-    fn spec(&self) -> &'static EnvSpec;
-    /// Starts an episode from a start state drawn from `rng` (Gymnasium's reset
-    /// distribution, drawn from this crate's RNG rather than NumPy's, so seeds do not
-    /// map to Gymnasium's seeds) and returns its observation.
-    fn reset(&mut self, rng: &mut dyn RngCore) -> Obs;
-    /// Places the environment in `state` ([`EnvSpec::state_dim`] floats, the
-    /// internal `f64` state) with its step counter at 0.
-    ///
-    /// # Panics
-    /// If `state` has another length (callers check it first).
-    fn set_state(&mut self, state: &[f64]);
-    /// The full-precision internal state.
-    fn state(&self) -> &[f64];
-    /// The current observation.
-    fn obs(&self) -> Obs;
+    fn spec(&self) -> &EnvSpec;
+    /// Starts an episode from a start state drawn from `rng` and returns its
+    /// observation (the built-in ports draw Gymnasium's reset distribution from this
+    /// crate's RNG rather than NumPy's, so seeds do not map to Gymnasium's seeds).
+    fn reset(&mut self, rng: &mut dyn RngCore) -> &[f32];
+    /// The current observation ([`EnvSpec::obs_dim`] floats).
+    fn obs(&self) -> &[f32];
     /// Steps taken in this episode.
     fn elapsed_steps(&self) -> u32;
-    /// Applies `action` for one step.
+    /// Applies `action` for one step; the new observation is [`Env::obs`].
     fn step(&mut self, action: u32) -> Result<Step, StepError>;
 
     /// [`Env::reset`] from an RNG seeded with `seed`.
-    fn reset_with_seed(&mut self, seed: u64) -> Obs {
+    fn reset_with_seed(&mut self, seed: u64) -> &[f32] {
         self.reset(&mut rand::rngs::StdRng::seed_from_u64(seed))
+    }
+
+    /// A drawing of the current state (`learner record`), or `None` if this env is
+    /// not drawn.
+    fn picture(&self) -> Option<crate::picture::Picture> {
+        None
     }
 }
 
-/// The environments this crate ports (`--env`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, clap::ValueEnum, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum EnvId {
-    /// Gymnasium's CartPole-v1: balance a pole on a cart (2 actions, 4 observations, 500 steps).
-    #[default]
-    #[value(name = "cartpole", alias = "CartPole-v1")]
-    CartPole,
-    /// Gymnasium's Acrobot-v1: swing a two-link arm's tip above a line (3 actions, 6
-    /// observations, 500 steps).
-    #[value(name = "acrobot", alias = "Acrobot-v1")]
-    Acrobot,
-    /// Gymnasium's MountainCar-v0: drive an underpowered car up a hill (3 actions, 2
-    /// observations, 200 steps).
-    #[value(name = "mountaincar", alias = "MountainCar-v0")]
-    #[serde(rename = "mountaincar")]
-    MountainCar,
+/// Makes fresh environments of one kind: what every part that builds envs takes
+/// (actors, the in-process run, evaluators), so that any [`Env`] can run.
+#[derive(Clone)]
+pub struct EnvMaker {
+    spec: EnvSpec,
+    make: std::sync::Arc<dyn Fn() -> Box<dyn Env> + Send + Sync>,
 }
 
-impl EnvId {
-    /// Every environment, in wire-code order.
-    pub const ALL: [EnvId; 3] = [EnvId::CartPole, EnvId::Acrobot, EnvId::MountainCar];
+impl EnvMaker {
+    /// Envs made by `make`, all of `spec`.
+    pub fn new(spec: EnvSpec, make: impl Fn() -> Box<dyn Env> + Send + Sync + 'static) -> Self {
+        Self { spec, make: std::sync::Arc::new(make) }
+    }
 
-    /// Its spec.
-    pub fn spec(self) -> &'static EnvSpec {
-        match self {
-            EnvId::CartPole => &crate::cartpole::SPEC,
-            EnvId::Acrobot => &crate::acrobot::SPEC,
-            EnvId::MountainCar => &crate::mountain_car::SPEC,
-        }
+    /// The spec of what it makes.
+    pub fn spec(&self) -> &EnvSpec {
+        &self.spec
     }
 
     /// A fresh environment (call [`Env::reset`] before stepping).
-    pub fn make(self) -> Box<dyn Env> {
-        match self {
-            EnvId::CartPole => Box::new(CartPole::new()),
-            EnvId::Acrobot => Box::new(Acrobot::new()),
-            EnvId::MountainCar => Box::new(MountainCar::new()),
-        }
-    }
-
-    /// The `--env` name (`cartpole`, `acrobot`, `mountaincar`).
-    pub fn flag(self) -> &'static str {
-        match self {
-            EnvId::CartPole => "cartpole",
-            EnvId::Acrobot => "acrobot",
-            EnvId::MountainCar => "mountaincar",
-        }
-    }
-
-    /// Its number on the wire and in checkpoints.
-    pub fn code(self) -> u32 {
-        self as u32
-    }
-
-    /// The env with wire code `code`, if any.
-    pub fn from_code(code: u32) -> Option<Self> {
-        Self::ALL.into_iter().find(|e| e.code() == code)
-    }
-
-    /// The env of a run's `config.json` (its `train.env`; none: CartPole, the only
-    /// env of the runs from before there were others).
-    pub fn of_config(config: &serde_json::Value) -> Result<Self, String> {
-        match &config["train"]["env"] {
-            serde_json::Value::Null => Ok(EnvId::CartPole),
-            v => serde_json::from_value(v.clone()).map_err(|_| {
-                let names: Vec<_> = Self::ALL.iter().map(|e| e.flag()).collect();
-                format!("config names env {v}, expected one of {}", names.join(", "))
-            }),
-        }
-    }
-
-    /// The env with `--env` name or Gymnasium id `name`, if any.
-    pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|e| e.flag() == name || e.spec().name == name)
+    pub fn make(&self) -> Box<dyn Env> {
+        (self.make)()
     }
 }
 
-impl std::fmt::Display for EnvId {
+impl std::fmt::Debug for EnvMaker {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.spec().name)
+        write!(f, "EnvMaker({})", self.spec.name)
     }
 }
 
-/// The methods of [`Env`] that only read or place `self.state` (a `[f64; N]`) and
-/// `self.limit` (a [`TimeLimit`]), the same for every env here; `$spec` is its spec.
-macro_rules! state_methods {
-    ($spec:expr) => {
-        fn spec(&self) -> &'static EnvSpec {
-            &$spec
-        }
-
-        fn set_state(&mut self, state: &[f64]) {
-            self.state.copy_from_slice(state);
-            self.limit.restart();
-        }
-
-        fn state(&self) -> &[f64] {
-            &self.state
-        }
-
-        fn elapsed_steps(&self) -> u32 {
-            self.limit.elapsed()
-        }
-    };
-}
-pub(crate) use state_methods;
-
-/// The step counter and end-of-episode flag of Gymnasium's `TimeLimit` wrapper, shared
-/// by the environments here.
+/// The step counter and end-of-episode flag of Gymnasium's `TimeLimit` wrapper, for
+/// any env that wants them (the built-in ports use it).
 #[derive(Debug, Clone, Default)]
-pub(crate) struct TimeLimit {
+pub struct TimeLimit {
     elapsed: u32,
     done: bool,
 }
 
 impl TimeLimit {
     /// A fresh episode.
-    pub(crate) fn restart(&mut self) {
+    pub fn restart(&mut self) {
         *self = Self::default();
     }
 
     /// Steps taken.
-    pub(crate) fn elapsed(&self) -> u32 {
+    pub fn elapsed(&self) -> u32 {
         self.elapsed
     }
 
     /// Refuses a step after the end, or an action outside `0..spec.num_actions`.
-    pub(crate) fn check(&self, spec: &EnvSpec, action: u32) -> Result<(), StepError> {
+    pub fn check(&self, spec: &EnvSpec, action: u32) -> Result<(), StepError> {
         if self.done {
             return Err(StepError::EpisodeOver);
         }
         if action as usize >= spec.num_actions {
-            return Err(StepError::InvalidAction { action, env: spec.name, actions: spec.num_actions });
+            return Err(StepError::InvalidAction { action, env: spec.name.clone(), actions: spec.num_actions });
         }
         Ok(())
     }
 
     /// Counts a step that `terminated` (or not); returns whether it truncates.
-    pub(crate) fn count(&mut self, spec: &EnvSpec, terminated: bool) -> bool {
+    pub fn count(&mut self, spec: &EnvSpec, terminated: bool) -> bool {
         self.elapsed += 1;
         let truncated = self.elapsed >= spec.time_limit;
         self.done = terminated || truncated;
@@ -269,63 +241,56 @@ impl TimeLimit {
 mod tests {
     use super::*;
 
-    #[test]
-    fn every_env_is_found_by_its_names_and_code() {
-        for id in EnvId::ALL {
-            assert_eq!(EnvId::from_code(id.code()), Some(id));
-            assert_eq!(EnvId::from_name(id.flag()), Some(id));
-            assert_eq!(EnvId::from_name(id.spec().name), Some(id));
-            assert_eq!(id.spec().id, id);
-            assert_eq!(id.make().spec().id, id);
-            assert!(id.spec().obs_dim <= MAX_OBS_DIM);
-            assert_eq!(id.spec().state_names.len(), id.spec().state_dim);
+    fn spec_json(edit: &str) -> String {
+        let base = r#"{"name": "MyEnv-v0", "obs_dim": 6, "num_actions": 3, "time_limit": 500, "solved_return": 100.0, "return_range": [0.0, 500.0]}"#;
+        let mut v: serde_json::Value = serde_json::from_str(base).unwrap();
+        let e: serde_json::Value = serde_json::from_str(edit).unwrap();
+        for (k, x) in e.as_object().unwrap() {
+            v[k] = x.clone();
         }
-        assert_eq!(EnvId::from_code(3), None);
-        assert_eq!(EnvId::from_name("Pendulum-v1"), None);
-        assert_eq!(EnvId::Acrobot.to_string(), "Acrobot-v1");
+        v.to_string()
     }
 
     #[test]
-    fn a_config_names_its_env_or_is_cartpoles() {
-        let of = |text: &str| EnvId::of_config(&serde_json::from_str(text).unwrap());
-        assert_eq!(of(r#"{"train":{"seed":1}}"#), Ok(EnvId::CartPole));
-        assert_eq!(of(r#"{"train":{"env":"mountaincar"}}"#), Ok(EnvId::MountainCar));
-        let e = of(r#"{"train":{"env":"pong"}}"#).unwrap_err();
-        assert!(e.contains("\"pong\"") && e.contains("cartpole, acrobot, mountaincar"), "{e}");
+    fn a_spec_reads_from_json_with_exactly_its_keys() {
+        let s = EnvSpec::from_json(&spec_json("{}")).unwrap();
+        assert_eq!((s.name.as_ref(), s.obs_dim, s.num_actions, s.time_limit), ("MyEnv-v0", 6, 3, 500));
+        assert_eq!((s.solved_return, s.return_range), (100.0, (0.0, 500.0)));
+        let e = EnvSpec::from_json(&spec_json(r#"{"colour": 1}"#)).unwrap_err();
+        assert!(e.contains("unknown field `colour`"), "{e}");
+        let e = EnvSpec::from_json(r#"{"name": "x"}"#).unwrap_err();
+        assert!(e.contains("missing field"), "{e}");
     }
 
     #[test]
-    fn gymnasium_registry_values() {
-        let got: Vec<_> =
-            EnvId::ALL.iter().map(|e| (e.spec().name, e.spec().time_limit, e.spec().solved_return)).collect();
-        assert_eq!(got, [("CartPole-v1", 500, 475.0), ("Acrobot-v1", 500, -100.0), ("MountainCar-v0", 200, -110.0)]);
-    }
-
-    #[test]
-    fn observations_are_padded_with_zeros() {
-        for id in EnvId::ALL {
-            let mut env = id.make();
-            let obs = env.reset_with_seed(5);
-            assert!(obs[id.spec().obs_dim..].iter().all(|&v| v == 0.0), "{id}");
-            assert_eq!(obs, env.obs());
+    fn bad_specs_are_refused_with_the_field_named() {
+        for (edit, field) in [
+            (r#"{"num_actions": 0}"#, "`num_actions` is 0"),
+            (r#"{"num_actions": 257}"#, "`num_actions` is 257"),
+            (r#"{"obs_dim": 0}"#, "`obs_dim` is 0"),
+            (r#"{"obs_dim": 257}"#, "`obs_dim` is 257, expected an observation size of 1 to 256"),
+            (r#"{"time_limit": 0}"#, "`time_limit` is 0"),
+            (r#"{"return_range": [5.0, 1.0]}"#, "`return_range` is [5, 1]"),
+            (r#"{"name": ""}"#, "`name`"),
+        ] {
+            let e = EnvSpec::from_json(&spec_json(edit)).unwrap_err();
+            assert!(e.contains(field), "{edit}: {e}");
         }
+        // JSON has no infinity: a non-finite threshold comes from code.
+        let s = EnvSpec { solved_return: f64::INFINITY, ..EnvSpec::from_json(&spec_json("{}")).unwrap() };
+        assert!(s.validate().unwrap_err().to_string().contains("`solved_return` is inf, expected a finite number"));
     }
 
     #[test]
-    fn invalid_actions_and_finished_episodes_are_refused() {
-        for id in EnvId::ALL {
-            let mut env = id.make();
-            env.reset_with_seed(1);
-            let n = id.spec().num_actions as u32;
-            let e = env.step(n).unwrap_err();
-            assert_eq!(e, StepError::InvalidAction { action: n, env: id.spec().name, actions: n as usize });
-            assert!(e.to_string().contains(&format!("accepts 0 to {}", n - 1)), "{e}");
-            let mut steps = 0;
-            while !env.step(0).map(|s| s.terminated || s.truncated).unwrap() {
-                steps += 1;
-            }
-            assert!(steps < id.spec().time_limit);
-            assert_eq!(env.step(0), Err(StepError::EpisodeOver));
-        }
+    fn the_time_limit_truncates_and_refuses_steps_after_the_end() {
+        let spec = EnvSpec::from_json(&spec_json(r#"{"time_limit": 2}"#)).unwrap();
+        let mut t = TimeLimit::default();
+        assert!(t.check(&spec, 3).is_err());
+        assert!(!t.count(&spec, false));
+        assert!(t.count(&spec, false));
+        assert_eq!(t.check(&spec, 0), Err(StepError::EpisodeOver));
+        t.restart();
+        assert_eq!(t.elapsed(), 0);
+        assert!(t.check(&spec, 2).is_ok());
     }
 }

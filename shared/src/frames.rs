@@ -99,10 +99,10 @@ mod tests {
     }
 
     #[test]
-    fn only_the_first_d_floats_of_a_padded_observation_are_stacked() {
+    fn only_the_first_d_floats_of_an_observation_are_stacked() {
         let mut fs = FrameStack::new(2, 2);
-        fs.reset(&crate::env::padded(&[1.0, 2.0]));
-        fs.push(&crate::env::padded(&[3.0, 4.0]));
+        fs.reset(&[1.0, 2.0, 9.0]);
+        fs.push(&[3.0, 4.0, 9.0]);
         assert_eq!(fs.as_slice(), &[1.0, 2.0, 3.0, 4.0]);
     }
 

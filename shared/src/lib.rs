@@ -3,10 +3,13 @@
 //! What every role uses: the maths and the environment, nothing about transport (that
 //! is the `link` crate's):
 //!
-//! - [`env`]: the [`env::Env`] interface every role steps through and the registry of
-//!   environments ([`env::EnvId`]): [`cartpole::CartPole`], [`acrobot::Acrobot`] and
+//! - [`env`]: the [`env::Env`] interface every role steps through, open to any crate's
+//!   environment, with its run-time [`env::EnvSpec`] and [`env::EnvMaker`].
+//! - [`envs`]: the registry of the environments this crate ports ([`envs::EnvId`],
+//!   `--env`): [`cartpole::CartPole`], [`acrobot::Acrobot`] and
 //!   [`mountain_car::MountainCar`], faithful ports of Gymnasium's CartPole-v1, Acrobot-v1
-//!   and MountainCar-v0.
+//!   and MountainCar-v0, whose internal state [`port::Port`] exposes for conformance.
+//! - [`picture`]: how an env is drawn ([`picture::Picture`], for `learner record`).
 //! - [`frames`]: [`frames::FrameStack`], the last `k` states as one observation.
 //! - [`memory`]: what a configuration needs in memory, checked before allocating.
 //! - [`mlp`]: [`mlp::Mlp`], a ReLU MLP on nalgebra whose parameters are one flat `f32`
@@ -31,12 +34,15 @@ pub mod cartpole;
 pub mod config;
 pub mod conformance;
 pub mod env;
+pub mod envs;
 pub mod files;
 pub mod frames;
 pub mod memory;
 pub mod mlp;
 pub mod mountain_car;
 pub mod optim;
+pub mod picture;
+pub mod port;
 pub mod schedule;
 pub mod seeds;
 pub mod sys;

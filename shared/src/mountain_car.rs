@@ -13,7 +13,11 @@
 
 use rand::{Rng, RngCore};
 
-use crate::env::{padded, Env, EnvId, EnvSpec, Obs, Step, StepError, TimeLimit};
+use std::borrow::Cow;
+
+use crate::env::{Env, EnvSpec, Step, StepError, TimeLimit};
+use crate::picture::{Picture, Shape};
+use crate::port::{port_methods, Port};
 
 /// Leftmost position.
 pub const MIN_POSITION: f64 = -1.2;
@@ -34,11 +38,8 @@ pub const MAX_EPISODE_STEPS: u32 = 200;
 
 /// MountainCar-v0 in Gymnasium's registry.
 pub const SPEC: EnvSpec = EnvSpec {
-    id: EnvId::MountainCar,
-    name: "MountainCar-v0",
+    name: Cow::Borrowed("MountainCar-v0"),
     obs_dim: 2,
-    state_dim: 2,
-    state_names: &["position", "velocity"],
     num_actions: 3,
     time_limit: MAX_EPISODE_STEPS,
     solved_return: -110.0,
@@ -50,6 +51,7 @@ pub const SPEC: EnvSpec = EnvSpec {
 pub struct MountainCar {
     /// Position, velocity.
     state: [f64; 2],
+    obs: [f32; 2],
     limit: TimeLimit,
 }
 
@@ -58,19 +60,22 @@ impl MountainCar {
     pub fn new() -> Self {
         Self::default()
     }
+
+    /// The observation: the state cast to `f32`.
+    fn refresh_obs(&mut self) {
+        self.obs = self.state.map(|v| v as f32);
+    }
 }
 
+port_methods!(port MountainCar);
+
 impl Env for MountainCar {
-    crate::env::state_methods!(SPEC);
+    port_methods!(env SPEC);
 
     /// Position uniform in `(−0.6, −0.4)`, velocity 0.
-    fn reset(&mut self, rng: &mut dyn RngCore) -> Obs {
+    fn reset(&mut self, rng: &mut dyn RngCore) -> &[f32] {
         self.set_state(&[rng.random_range(-0.6..-0.4), 0.0]);
-        self.obs()
-    }
-
-    fn obs(&self) -> Obs {
-        padded(&self.state.map(|v| v as f32))
+        &self.obs
     }
 
     /// Accelerates left (0), not at all (1) or right (2) for one step.
@@ -86,8 +91,44 @@ impl Env for MountainCar {
         }
         let terminated = position >= GOAL_POSITION && velocity >= GOAL_VELOCITY;
         self.state = [position, velocity];
+        self.refresh_obs();
         let truncated = self.limit.count(&SPEC, terminated);
-        Ok(Step { obs: self.obs(), reward: -1.0, terminated, truncated })
+        Ok(Step { reward: -1.0, terminated, truncated })
+    }
+
+    /// Gymnasium's rendering: the hill `sin(3x)·0.45 + 0.55` over `[−1.2, 0.6]`, the
+    /// car tilted with the slope, and the flag at the goal (0.5); played at 30 frames
+    /// a second.
+    fn picture(&self) -> Option<Picture> {
+        let (w, h) = (480u32, 320u32);
+        let scale = f64::from(w) / (MAX_POSITION - MIN_POSITION);
+        let height = |x: f64| (3.0 * x).sin() * 0.45 + 0.55;
+        // The hill top (height 1) 48 px below the frame leaves room for the flag.
+        let base = f64::from(h) - 6.0;
+        let at = |x: f64, y: f64| ((x - MIN_POSITION) * scale, base - y * scale);
+        let black = [0, 0, 0];
+        let hill = (0..=100).map(|i| MIN_POSITION + (MAX_POSITION - MIN_POSITION) * f64::from(i) / 100.0);
+        let mut shapes = vec![Shape::Line { points: hill.map(|x| at(x, height(x))).collect(), color: black, width: 2 }];
+        // The flag (pixel-rounded at its foot, as drawn before).
+        let (fx, fy) = at(GOAL_POSITION, height(GOAL_POSITION));
+        let (fx, fy) = (fx.round(), fy.round());
+        shapes.push(Shape::Line { points: vec![(fx, fy), (fx, fy - 40.0)], color: black, width: 1 });
+        let flag = vec![(fx, fy - 40.0), (fx, fy - 30.0), (fx + 20.0, fy - 35.0)];
+        shapes.push(Shape::Polygon { points: flag, color: [204, 204, 0] });
+        // The car: a body 40 × 16 px lifted off the hill by its wheels, turned by the slope.
+        let pos = self.state[0];
+        let angle = (3.0 * pos).cos();
+        let (x0, y0) = ((pos - MIN_POSITION) * scale, base - height(pos) * scale);
+        let turn = |dx: f64, dy: f64| {
+            let (c, s) = (angle.cos(), angle.sin());
+            (x0 + dx * c - dy * s, y0 - (dx * s + dy * c))
+        };
+        let body = vec![turn(-20.0, 6.0), turn(20.0, 6.0), turn(20.0, 22.0), turn(-20.0, 22.0)];
+        shapes.push(Shape::Polygon { points: body, color: black });
+        for dx in [-12.0, 12.0] {
+            shapes.push(Shape::Circle { center: turn(dx, 5.0), radius: 5, color: [128, 128, 128] });
+        }
+        Some(Picture { size: (w, h), step_seconds: 1.0 / 30.0, shapes })
     }
 }
 
@@ -98,7 +139,7 @@ mod tests {
     #[test]
     fn reset_is_in_the_valley_at_rest() {
         let mut env = MountainCar::new();
-        let obs = env.reset_with_seed(9);
+        let obs = env.reset_with_seed(9).to_vec();
         assert!((-0.6..-0.4).contains(&env.state()[0]) && env.state()[1] == 0.0);
         assert_eq!(obs[..2], [env.state()[0] as f32, 0.0]);
     }

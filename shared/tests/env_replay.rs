@@ -8,7 +8,7 @@ mod common;
 use std::process::Output;
 
 use serde_json::Value;
-use shared::env::{EnvId, MAX_OBS_DIM};
+use shared::envs::EnvId;
 
 fn replay(args: &[&str], input: &str) -> Output {
     common::run_with_input(env!("CARGO_BIN_EXE_env-replay"), args, input)
@@ -53,7 +53,7 @@ fn check_exact(env: EnvId, name: &str) -> Coverage {
         assert_eq!(gs.len(), es.len(), "{env} case {i}: number of steps");
         for (k, (a, b)) in gs.iter().zip(es).enumerate() {
             let (a, b) = (floats(a), floats(b));
-            assert_eq!(a.len(), env.spec().state_dim);
+            assert_eq!(a.len(), env.state_names().len());
             for j in 0..a.len() {
                 assert_eq!(a[j].to_bits(), b[j].to_bits(), "{env} case {i} step {k} var {j}: {:e} vs {:e}", a[j], b[j]);
             }
@@ -128,7 +128,7 @@ fn observations_match_gymnasium() {
         let (mut resets, mut off_by_one_ulp, mut steps) = (0, 0, 0);
         for (i, line) in fixture(env).lines().enumerate() {
             let case: Value = serde_json::from_str(line).unwrap();
-            let mut e = env.make();
+            let mut e = env.make_port();
             e.set_state(&floats(&case["state"]));
             if let Some(reset_obs) = case.get("reset_obs") {
                 resets += 1;
@@ -139,14 +139,13 @@ fn observations_match_gymnasium() {
                     assert!(ulps <= 1, "{env} case {i} reset obs {j}: {g:e} vs {w:e}");
                     off_by_one_ulp += usize::from(ulps == 1);
                 }
-                assert!(got[want.len()..].iter().all(|&v| v == 0.0));
+                assert_eq!(got.len(), want.len(), "{env}: an observation of exactly obs_dim floats");
             }
             let actions = case["actions"].as_array().unwrap();
             for (k, obs) in case["expected"]["obs"].as_array().unwrap().iter().enumerate() {
-                let step = e.step(actions[k].as_u64().unwrap() as u32).unwrap();
+                e.step(actions[k].as_u64().unwrap() as u32).unwrap();
                 let want: Vec<f32> = floats(obs).into_iter().map(|v| v as f32).collect();
-                assert_eq!(&step.obs[..want.len()], &want[..], "{env} case {i} step {k}");
-                assert!(step.obs[want.len()..MAX_OBS_DIM].iter().all(|&v| v == 0.0));
+                assert_eq!(e.obs(), &want[..], "{env} case {i} step {k}");
                 steps += 1;
             }
         }

@@ -4,7 +4,7 @@
 
 use proptest::prelude::*;
 use shared::conformance::{parse_env_line, parse_line, replay, replay_env};
-use shared::env::EnvId;
+use shared::envs::EnvId;
 
 /// JSON-ish lines: fragments of the real format glued at random, so the parser sees
 /// near misses (wrong lengths, wrong types, numbers out of range) and not only noise.
@@ -68,7 +68,7 @@ proptest! {
         state in prop::array::uniform4(prop_oneof![any::<f64>(), Just(f64::NAN), Just(f64::INFINITY), -30.0..30.0f64]),
         actions in prop::collection::vec(0u32..3, 0..600),
     ) {
-        let state = &state[..env.spec().state_dim];
+        let state = &state[..env.state_names().len()];
         let t = replay_env(env, state, &actions);
         prop_assert!(t.states.len() <= actions.len().min(env.spec().time_limit as usize));
         prop_assert!(t.states.iter().all(|s| s.len() == state.len()));
@@ -81,7 +81,7 @@ proptest! {
         for env in EnvId::ALL {
             match parse_env_line(env, &line) {
                 Ok((state, actions)) => {
-                    prop_assert_eq!(state.len(), env.spec().state_dim);
+                    prop_assert_eq!(state.len(), env.state_names().len());
                     prop_assert!(actions.iter().all(|&a| (a as usize) < env.spec().num_actions));
                     replay_env(env, &state, &actions);
                 }

@@ -350,8 +350,8 @@ fn soak_script_reports_exact_books_under_kills() {
 
 #[test]
 fn malformed_batches_on_the_wire_are_counted_and_dropped() {
-    use link::{ActorPorts, BatchHeader, Names};
-    use shared::transition::Transition;
+    use link::{ActorPorts, Names, SendHeader};
+    use shared::transition::{Transition, TransitionMeta};
     let _one = serial();
     let dir = TempDir::new("malformed");
     let run_id = unique_run_id("malformed");
@@ -365,10 +365,10 @@ fn malformed_batches_on_the_wire_are_counted_and_dropped() {
     let names = Names::new(&run_id).unwrap();
     let (ports, _) = ActorPorts::open(&names, 1, Duration::from_secs(30)).unwrap();
     let mut link = ports.link;
-    let t = Transition { step: 0, ..Default::default() };
+    let t = Transition { meta: TransitionMeta::default(), state: &[0.0; 4], next_state: &[0.0; 4] };
     for (actor, incarnation) in [(1, 0), (40, 7)] {
         link.push(&t).unwrap();
-        assert!(link.send(BatchHeader { actor, incarnation, seq: 0, sent_total: 1, flags: 0 }).unwrap());
+        assert!(link.send(SendHeader { actor, incarnation, seq: 0, sent_total: 1, flags: 0 }).unwrap());
     }
     let actor = Proc::spawn("actor", &["--run-id", &run_id, "--index", "0"]);
     let (status, _) = learner.wait(Duration::from_secs(90));

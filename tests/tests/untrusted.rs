@@ -7,42 +7,38 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use integration_tests::{bin, read_json, stderr_of, unique_run_id, wait_exit, Proc, TempDir};
-use link::wire::{TransitionBatch, BATCH_FINAL};
+use link::wire::{BatchHeader, OwnedBatch, BATCH_FINAL};
 use link::{BridgeSlot, Names};
-use shared::env::padded;
-use shared::transition::Transition;
+use shared::transition::{OwnedTransition, TransitionMeta};
 
 /// Transition `step` of episode 0 of actor 2, whose states chain step to step.
-fn step(k: u32) -> Transition {
+fn step(k: u32) -> OwnedTransition {
     let x = k as f32;
-    Transition {
-        actor: 2,
-        step: k,
-        state: padded(&[x, 0.0, x, 0.0]),
-        next_state: padded(&[x + 1.0, 0.0, x + 1.0, 0.0]),
-        reward: 1.0,
-        epsilon: 0.5,
-        action: 1,
-        ..Default::default()
+    OwnedTransition {
+        meta: TransitionMeta { actor: 2, step: k, reward: 1.0, epsilon: 0.5, action: 1, ..Default::default() },
+        state: vec![x, 0.0, x, 0.0],
+        next_state: vec![x + 1.0, 0.0, x + 1.0, 0.0],
     }
 }
 
-fn batch(seq: u64, sent_total: u64, items: &[Transition]) -> TransitionBatch {
-    let mut b = TransitionBatch {
-        actor: 2,
-        incarnation: 0xbad,
-        seq,
-        sent_total,
-        count: items.len() as u32,
-        ..Default::default()
-    };
-    b.items[..items.len()].copy_from_slice(items);
+fn batch(seq: u64, sent_total: u64, items: &[OwnedTransition]) -> OwnedBatch {
+    let header = BatchHeader { actor: 2, incarnation: 0xbad, seq, sent_total, ..Default::default() };
+    let mut b = OwnedBatch::new(header, items.first().map_or(4, |t| t.state.len()));
+    for t in items {
+        b.push(&t.view());
+    }
+    b
+}
+
+/// `b` with its header changed by `f`.
+fn with(mut b: OwnedBatch, f: impl FnOnce(&mut BatchHeader)) -> OwnedBatch {
+    f(&mut b.header);
     b
 }
 
 /// The rogue's batches, and what the learner must book for them.
 struct Crafted {
-    batches: Vec<TransitionBatch>,
+    batches: Vec<OwnedBatch>,
     malformed_batches: u64,
     malformed_transitions: u64,
     lost: u64,
@@ -51,14 +47,15 @@ struct Crafted {
 }
 
 fn crafted() -> Crafted {
-    let seven = Transition { action: 7, ..step(1) };
-    let nan = Transition { state: padded(&[0.0, f32::NAN, 0.0, 0.0]), ..step(3) };
+    let seven = OwnedTransition { meta: TransitionMeta { action: 7, ..step(1).meta }, ..step(1) };
+    let nan = OwnedTransition { state: vec![0.0, f32::NAN, 0.0, 0.0], ..step(3) };
+    let six = |k| OwnedTransition { state: vec![0.5; 6], next_state: vec![0.5; 6], ..step(k) };
     let batches = vec![
         // Refused whole: an actor index of 4 000 000 000 on slot 2, another protocol,
         // a count beyond the payload.
-        TransitionBatch { actor: 4_000_000_000, ..batch(0, 1, &[step(0)]) },
-        TransitionBatch { protocol: 1, ..batch(0, 1, &[step(0)]) },
-        TransitionBatch { count: 1000, ..batch(0, 1, &[step(0)]) },
+        with(batch(0, 1, &[step(0)]), |h| h.actor = 4_000_000_000),
+        with(batch(0, 1, &[step(0)]), |h| h.protocol = 1),
+        with(batch(0, 1, &[step(0)]), |h| h.count = 1000),
         // seq 0: step 0 is taken, action 7 and a NaN state are refused, step 2 is
         // taken (after the hole, a later step of the same episode).
         batch(0, 4, &[step(0), seven, step(2), nan]),
@@ -66,10 +63,15 @@ fn crafted() -> Crafted {
         batch(2, 12, &[step(9), step(10), step(11)]),
         // seq 2 again: a replay, refused whole.
         batch(2, 12, &[step(9), step(10), step(11)]),
+        // Refused whole: observations of another size than the run's, and six-float
+        // records under a header that claims the run's four (past the five refusals
+        // the learner prints; they are counted).
+        batch(3, 14, &[six(12), six(13)]),
+        with(batch(3, 14, &[six(12), six(13)]), |h| h.obs_dim = 4),
         // The rogue's final batch: it ends like an actor that stops, not one that dies.
-        TransitionBatch { flags: BATCH_FINAL, ..batch(3, 12, &[]) },
+        with(batch(3, 12, &[]), |h| h.flags = BATCH_FINAL),
     ];
-    Crafted { batches, malformed_batches: 4, malformed_transitions: 2, lost: 5, sent: 12, received: 5 }
+    Crafted { batches, malformed_batches: 6, malformed_transitions: 2, lost: 5, sent: 12, received: 5 }
 }
 
 #[test]
@@ -93,7 +95,7 @@ fn a_rogue_publisher_cannot_crash_or_poison_a_live_run_and_the_books_stay_exact(
     let names = Names::new(&run_id).unwrap();
     let start = Instant::now();
     let rogue = loop {
-        match BridgeSlot::open(&names, 2) {
+        match BridgeSlot::open(&names, 2, 4) {
             Ok(slot) => break slot,
             Err(e) if start.elapsed() > Duration::from_secs(30) => panic!("no learner: {e}"),
             Err(_) => std::thread::sleep(Duration::from_millis(50)),
@@ -106,7 +108,7 @@ fn a_rogue_publisher_cannot_crash_or_poison_a_live_run_and_the_books_stay_exact(
     }
     let c = crafted();
     for b in &c.batches {
-        assert!(rogue.forward(b).unwrap(), "the learner's queue took the batch");
+        assert!(rogue.forward(b.view()).unwrap(), "the learner's queue took the batch");
         rogue.wake_learner().unwrap();
     }
 

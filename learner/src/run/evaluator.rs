@@ -10,7 +10,7 @@
 
 use actor::evaluate;
 use crossbeam::channel::{self, Receiver, Sender};
-use shared::env::EnvId;
+use shared::env::EnvMaker;
 use shared::mlp::{Layout, Mlp};
 use shared::seeds::{seed_for, Stream};
 
@@ -29,7 +29,7 @@ pub struct EvalResult {
 #[derive(Debug)]
 struct Job {
     layout: Layout,
-    env: EnvId,
+    env: EnvMaker,
     frames: usize,
     episodes: u32,
     seed: u64,
@@ -38,7 +38,7 @@ struct Job {
 impl Job {
     fn run(&self, k: u64, env_steps: u64, params: Vec<f32>) -> Option<EvalResult> {
         let net = Mlp::from_params(self.layout.clone(), params).ok()?;
-        let ev = evaluate(&net, self.env, self.frames, self.episodes, seed_for(self.seed, Stream::Evaluation(k)));
+        let ev = evaluate(&net, &self.env, self.frames, self.episodes, seed_for(self.seed, Stream::Evaluation(k)));
         Some(EvalResult { env_steps, params: net.params().to_vec(), returns: ev.returns })
     }
 }
@@ -54,12 +54,16 @@ enum Mode {
         rx: Receiver<EvalResult>,
         handle: Option<std::thread::JoinHandle<()>>,
     },
+    /// This process cannot step the run's env (`--env-spec` without the env's maker).
+    Off,
 }
 
 /// Greedy evaluations, one at a time.
 #[derive(Debug)]
 pub struct Evaluator {
     mode: Mode,
+    /// The env evaluations play (`None`: no evaluations here).
+    env: Option<EnvMaker>,
     busy: bool,
     /// Evaluations finished over the whole run (the next one's seed stream follows).
     done: u64,
@@ -68,14 +72,25 @@ pub struct Evaluator {
 impl Evaluator {
     /// Evaluations of `episodes` episodes of `env` by networks of `layout` over
     /// `frames` frames, run at once on `submit`; `done` were made before (a resumed run).
-    pub fn inline(layout: Layout, env: EnvId, frames: usize, episodes: u32, seed: u64, done: u64) -> Self {
-        let job = Job { layout, env, frames, episodes, seed };
-        Self { mode: Mode::Inline { job, ready: None }, busy: false, done }
+    pub fn inline(layout: Layout, env: EnvMaker, frames: usize, episodes: u32, seed: u64, done: u64) -> Self {
+        let job = Job { layout, env: env.clone(), frames, episodes, seed };
+        Self { mode: Mode::Inline { job, ready: None }, env: Some(env), busy: false, done }
+    }
+
+    /// No evaluations: this process cannot step the run's env. `submit` does nothing
+    /// and nothing is ever ready.
+    pub fn off(done: u64) -> Self {
+        Self { mode: Mode::Off, env: None, busy: false, done }
+    }
+
+    /// The env evaluations play, if this process can step it.
+    pub fn env(&self) -> Option<&EnvMaker> {
+        self.env.as_ref()
     }
 
     /// The same, run on a thread of their own.
-    pub fn threaded(layout: Layout, env: EnvId, frames: usize, episodes: u32, seed: u64, done: u64) -> Self {
-        let job = Job { layout, env, frames, episodes, seed };
+    pub fn threaded(layout: Layout, env: EnvMaker, frames: usize, episodes: u32, seed: u64, done: u64) -> Self {
+        let job = Job { layout, env: env.clone(), frames, episodes, seed };
         let (tx, job_rx) = channel::bounded::<(u64, Vec<f32>)>(1);
         let (res_tx, rx) = channel::bounded::<EvalResult>(1);
         let handle = std::thread::spawn(move || {
@@ -88,7 +103,7 @@ impl Evaluator {
                 }
             }
         });
-        Self { mode: Mode::Threaded { tx: Some(tx), rx, handle: Some(handle) }, busy: false, done }
+        Self { mode: Mode::Threaded { tx: Some(tx), rx, handle: Some(handle) }, env: Some(env), busy: false, done }
     }
 
     /// Whether an evaluation is running (a new one is not taken then).
@@ -113,6 +128,7 @@ impl Evaluator {
                 ready.is_some()
             }
             Mode::Threaded { tx, .. } => tx.as_ref().is_some_and(|tx| tx.send((env_steps, params.to_vec())).is_ok()),
+            Mode::Off => false,
         };
     }
 
@@ -121,6 +137,7 @@ impl Evaluator {
         let r = match &mut self.mode {
             Mode::Inline { ready, .. } => ready.take(),
             Mode::Threaded { rx, .. } => rx.try_recv().ok(),
+            Mode::Off => None,
         }?;
         self.busy = false;
         self.done += 1;
@@ -151,13 +168,14 @@ mod tests {
     use super::*;
     use rand::rngs::StdRng;
     use rand::SeedableRng;
+    use shared::envs::EnvId;
 
     #[test]
     fn inline_and_threaded_evaluations_agree() {
         let layout = Layout::new(8, &[16], 2).unwrap();
         let net = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(3));
-        let mut a = Evaluator::inline(layout.clone(), EnvId::CartPole, 2, 3, 11, 0);
-        let mut b = Evaluator::threaded(layout, EnvId::CartPole, 2, 3, 11, 0);
+        let mut a = Evaluator::inline(layout.clone(), EnvId::CartPole.maker(), 2, 3, 11, 0);
+        let mut b = Evaluator::threaded(layout, EnvId::CartPole.maker(), 2, 3, 11, 0);
         for step in [100, 200] {
             a.submit(step, net.params());
             b.submit(step, net.params());

@@ -9,7 +9,6 @@
 //! `TransitionSink` / `WeightSource` interfaces, as in the actor process. Evaluations
 //! run synchronously, so with a fixed `--seed` two runs are identical episode by episode.
 
-use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -17,10 +16,11 @@ use actor::memory::Latest;
 use actor::{Actor, EpisodeEnd};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
-use shared::config::TrainConfig;
+use shared::config::{invalid, TrainConfig};
+use shared::env::EnvMaker;
 use shared::mlp::Mlp;
 use shared::seeds::{seed_for, Stream};
-use shared::transition::Transition;
+use shared::transition::Transitions;
 
 use super::evaluator::Evaluator;
 use super::experience::{Experience, Part};
@@ -34,7 +34,7 @@ use crate::tensorboard::EventWriter;
 #[derive(Debug)]
 pub struct InProcess {
     actor: Actor,
-    queue: VecDeque<Transition>,
+    queue: Transitions,
     log: EpisodeLog,
     /// The episodes that ended this round, logged after the round's updates.
     ended: Vec<EpisodeEnd>,
@@ -43,7 +43,8 @@ pub struct InProcess {
 impl InProcess {
     /// `actor` feeding the learner, logging its episodes to `metrics`.
     pub fn new(actor: Actor, log: EpisodeLog) -> Self {
-        Self { actor, queue: VecDeque::with_capacity(1), log, ended: Vec::new() }
+        let queue = Transitions::new(actor.env_spec().obs_dim);
+        Self { actor, queue, log, ended: Vec::new() }
     }
 }
 
@@ -51,9 +52,10 @@ impl Experience for InProcess {
     fn collect(&mut self, learner: &mut DqnLearner, _wall: f64, _collect_only: bool) -> Result<bool, RunError> {
         let mut latest = Latest { version: learner.updates(), params: learner.online().params() };
         self.actor.act::<_, _, RunError>(&mut self.queue, &mut latest, &mut self.ended)?;
-        while let Some(t) = self.queue.pop_front() {
+        for t in self.queue.iter() {
             learner.observe(&t);
         }
+        self.queue.clear();
         Ok(true)
     }
 
@@ -130,12 +132,26 @@ impl Experience for InProcess {
 pub fn default_out_dir(cfg: &TrainConfig) -> PathBuf {
     let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
     let algo = cfg.dqn.algo.name();
-    PathBuf::from("runs").join(format!("{}__{algo}__{}__{t}", cfg.env.flag(), cfg.run.seed))
+    let env = match cfg.builtin_env() {
+        Some(e) => e.flag().to_string(),
+        None => cfg.spec().name.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '_' }).collect(),
+    };
+    PathBuf::from("runs").join(format!("{env}__{algo}__{}__{t}", cfg.run.seed))
 }
 
 /// Runs inline training into `out` (created if missing) and returns the summary.
-pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<Summary, RunError> {
+/// `own_env`: the env's maker in the env's own learner binary (`None`: the built-in `--env`).
+pub fn run_inline(
+    cfg: &TrainConfig,
+    out: &Path,
+    show_progress: bool,
+    own_env: Option<&EnvMaker>,
+) -> Result<Summary, RunError> {
     cfg.validate()?;
+    let Some(env) = super::shared_memory::run_env(cfg, own_env)? else {
+        let name = &cfg.spec().name;
+        return Err(RunError::Config(invalid("--inline", name, "an env this process can step (not --env-spec's)")));
+    };
     let layout = cfg.layout()?;
     let schedule = cfg.exploration.schedule()?;
     let (frames, seed) = (cfg.network.frames, cfg.run.seed);
@@ -149,11 +165,11 @@ pub fn run_inline(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<
     let evals = EvalLog::create(&evals_path, cfg.solve_return()).map_err(io_err(&evals_path))?;
 
     let online = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(seed_for(seed, Stream::LearnerInit)));
-    let mut actor = Actor::new(0, seed, cfg.env, frames, online.clone(), schedule);
+    let mut actor = Actor::new(0, seed, &env, frames, online.clone(), schedule);
     actor.set_priorities(cfg.dqn.priority.actor_priorities().then_some(cfg.dqn.gamma));
     let learner = DqnLearner::new(&cfg.dqn, frames, online, seed_for(seed, Stream::ReplaySampling))
         .with_beta_budget(cfg.run.env_step_limit().unwrap_or(100_000));
-    let evaluator = Evaluator::inline(layout, cfg.env, frames, cfg.run.eval_episodes, seed, 0);
+    let evaluator = Evaluator::inline(layout, env, frames, cfg.run.eval_episodes, seed, 0);
     let start = Start { learner, evals, evaluator, prior: RunProgress::default() };
     let opts = Options { show_progress, collect_only: false };
     let events = EventWriter::create(out).map_err(io_err(out))?;

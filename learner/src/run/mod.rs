@@ -31,6 +31,6 @@ pub mod train;
 pub use evaluator::Evaluator;
 pub use experience::{Experience, Part};
 pub use in_process::{default_out_dir, run_inline, InProcess};
-pub use shared_memory::{run_id, run_learner, wire_config, SharedMemory};
+pub use shared_memory::{run_env, run_id, run_learner, wire_config, SharedMemory};
 pub use summary::{io_err, Faults, RunError, RunProgress, StopReason, Summary};
 pub use train::{train, Options, Start};

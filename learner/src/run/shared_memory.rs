@@ -22,6 +22,8 @@ use link::{random_run_id, ActorStatus, Capacity, DistributedConfig, LearnerPorts
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use shared::config::{TrainConfig, APEX_ALPHA, APEX_BASE};
+use shared::env::EnvMaker;
+use shared::envs::EnvId;
 use shared::frames::StackRecord;
 use shared::mlp::{Layout, Mlp};
 use shared::schedule::EpsilonSchedule;
@@ -97,9 +99,56 @@ pub fn wire_config(cfg: &TrainConfig, dist: &DistributedConfig, layout: &Layout)
         gamma: f64::from(cfg.dqn.gamma),
         envs: dist.envs_per_actor,
         link_window: dist.link_window,
-        env: cfg.env.code(),
-        _reserved: 0,
-    })
+        env: 0,
+        obs_dim: 0,
+        num_actions: 0,
+        time_limit: 0,
+        env_name: [0; shared::env::MAX_ENV_NAME],
+    }
+    .with_env(cfg.spec(), cfg.builtin_env().map_or(link::wire::ENV_CUSTOM, EnvId::code)))
+}
+
+/// The maker of the run's env in this process: `own` (the env's own learner binary,
+/// whose spec must be the run's), the built-in `--env`'s, or `None` for an
+/// `--env-spec` env this process cannot step (refused with `--until-solved`, which
+/// needs evaluations).
+pub fn run_env(cfg: &TrainConfig, own: Option<&EnvMaker>) -> Result<Option<EnvMaker>, RunError> {
+    if let Some(m) = own {
+        if m.spec() != cfg.spec() {
+            let (ours, run) = (&m.spec().name, &cfg.spec().name);
+            return Err(RunError::Config(shared::config::invalid(
+                "--env-spec",
+                run,
+                format!("the spec of {ours}, the env this learner steps"),
+            )));
+        }
+        return Ok(Some(m.clone()));
+    }
+    let maker = cfg.builtin_env().map(EnvId::maker);
+    if maker.is_none() && cfg.run.until_solved {
+        return Err(RunError::Config(shared::config::invalid(
+            "--until-solved",
+            &cfg.spec().name,
+            "evaluations, and this learner cannot step an --env-spec env: run the env's own learner binary (docs/envs.md)",
+        )));
+    }
+    Ok(maker)
+}
+
+/// The run's evaluator on its own thread, or none (said once) where this process
+/// cannot step the env.
+fn evaluator_of(cfg: &TrainConfig, maker: Option<EnvMaker>, layout: &Layout, done: u64) -> Evaluator {
+    let (frames, seed, episodes) = (cfg.network.frames, cfg.run.seed, cfg.run.eval_episodes);
+    match maker {
+        Some(env) => Evaluator::threaded(layout.clone(), env, frames, episodes, seed, done),
+        None => {
+            eprintln!(
+                "learner: this process cannot step {} (--env-spec): no evaluations (the env's own learner binary makes them, docs/envs.md)",
+                cfg.spec().name
+            );
+            Evaluator::off(done)
+        }
+    }
 }
 
 /// Reports the actors of this run among processes found dead (the books count a death
@@ -345,9 +394,11 @@ pub fn run_learner(
     out: &Path,
     show_progress: bool,
     resume: Option<Checkpoint>,
+    own_env: Option<&EnvMaker>,
 ) -> Result<Summary, RunError> {
     cfg.validate()?;
     dist.validate()?;
+    let maker = run_env(cfg, own_env)?;
     let layout = cfg.layout()?;
     let (frames, seed) = (cfg.network.frames, cfg.run.seed);
     let wire = wire_config(cfg, dist, &layout)?;
@@ -377,12 +428,12 @@ pub fn run_learner(
         *d = *s;
     }
     ports.publish_control(&control)?;
-    let evaluator = Evaluator::threaded(layout.clone(), cfg.env, frames, cfg.run.eval_episodes, seed, prior.evals_done);
+    let evaluator = evaluator_of(cfg, maker, &layout, prior.evals_done);
     let mut intake = Intake::new(
         capacity.slots(),
         dist.books_window(),
         &prior.actor_steps,
-        Rules::of(cfg.env.spec()).with_envs(dist.envs_per_actor as usize),
+        Rules::of(cfg.spec()).with_envs(dist.envs_per_actor as usize),
         metrics,
     )
     .with_events(events);

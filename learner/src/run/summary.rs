@@ -67,7 +67,7 @@ pub struct Summary {
     /// `inline` or `multiprocess`.
     pub mode: &'static str,
     /// The env's Gymnasium id (`CartPole-v1`, `Acrobot-v1`, `MountainCar-v0`).
-    pub env: &'static str,
+    pub env: String,
     /// The mean greedy return that counts as solved (`--solve-return`, or the env's
     /// threshold).
     pub solve_return: f64,

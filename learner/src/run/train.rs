@@ -373,19 +373,17 @@ impl<E: Experience> Loop<'_, E> {
             None => online.clone(),
         };
         let (frames, seed) = (self.cfg.network.frames, self.cfg.run.seed);
-        let final_eval = evaluate(
-            &policy,
-            self.cfg.env,
-            frames,
-            self.cfg.run.eval_episodes,
-            seed_for(seed, Stream::FinalEvaluation),
-        );
+        // No env in this process (`--env-spec`): no final evaluation (NaN, `null` in summary.json).
+        let final_eval = self.evaluator.env().map(|env| {
+            evaluate(&policy, env, frames, self.cfg.run.eval_episodes, seed_for(seed, Stream::FinalEvaluation))
+        });
+        let final_eval = final_eval.map_or(f64::NAN, |e| e.mean());
         self.publish_status(true)?;
-        let mut summary = self.summary(&run, stop, wall_s, train_cpu, final_eval.mean());
+        let mut summary = self.summary(&run, stop, wall_s, train_cpu, final_eval);
         summary.checkpoint_written = self.checkpoints.write_final(&self.learner, policy.params(), frames, run);
         let summary_path = out.join("summary.json");
         write_json(&summary_path, &summary).map_err(io_err(&summary_path))?;
-        let status = Status { last_eval: Some(final_eval.mean()), ..self.status_now() };
+        let status = Status { last_eval: Some(final_eval).filter(|e| e.is_finite()), ..self.status_now() };
         if let Some(p) = self.progress.as_mut() {
             p.finish(&status);
         }
@@ -399,7 +397,7 @@ impl<E: Experience> Loop<'_, E> {
         let per_s = |n: u64| n as f64 / wall_s.max(1e-9);
         Summary {
             mode: part.mode,
-            env: self.cfg.env.spec().name,
+            env: self.cfg.spec().name.to_string(),
             solve_return: self.cfg.solve_return(),
             algo: self.cfg.dqn.algo,
             per: self.cfg.dqn.priority.per,

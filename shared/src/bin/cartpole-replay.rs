@@ -13,7 +13,7 @@
 
 use std::process::ExitCode;
 
-use shared::env::EnvId;
+use shared::envs::EnvId;
 
 fn main() -> ExitCode {
     match shared::conformance::run(EnvId::CartPole, std::io::stdin().lock(), std::io::stdout().lock()) {

@@ -17,7 +17,7 @@
 use std::process::ExitCode;
 
 use clap::Parser;
-use shared::env::EnvId;
+use shared::envs::EnvId;
 
 /// Replays action sequences from given states (JSON lines on stdin, trajectories on stdout).
 #[derive(Parser)]

@@ -24,7 +24,14 @@ pub use network::NetworkConfig;
 pub use priority::{PerInit, PriorityConfig};
 pub use run::RunConfig;
 
-use crate::env::EnvId;
+use crate::env::EnvSpec;
+use crate::envs::EnvId;
+
+/// `--env-spec FILE`: the spec in the file, validated (the error names the file and
+/// the field).
+fn parse_env_spec(path: &str) -> Result<EnvSpec, String> {
+    EnvSpec::from_json_file(std::path::Path::new(path))
+}
 use clap::parser::ValueSource;
 use clap::{ArgMatches, Args, ValueEnum};
 use serde::{Deserialize, Serialize};
@@ -85,6 +92,13 @@ pub struct TrainConfig {
     #[arg(long, value_enum, default_value_t = EnvId::CartPole)]
     #[serde(default)]
     pub env: EnvId,
+    /// An environment in no registry, known by its spec: a JSON file of one object
+    /// with exactly `name`, `obs_dim`, `num_actions`, `time_limit`, `solved_return` and
+    /// `return_range` (docs/envs.md). Actors that bring the env serve it; this learner
+    /// cannot step it, so it makes no evaluations. Replaces `--env`.
+    #[arg(long = "env-spec", value_name = "FILE", value_parser = parse_env_spec, conflicts_with = "env")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub env_spec: Option<EnvSpec>,
     /// Start from a named set of hyperparameters; flags given explicitly still win.
     #[arg(long, value_enum)]
     pub preset: Option<Preset>,
@@ -170,19 +184,32 @@ impl TrainConfig {
         }
     }
 
+    /// The run's env's spec: `--env-spec`'s, or the built-in `--env`'s.
+    pub fn spec(&self) -> &EnvSpec {
+        self.env_spec.as_ref().unwrap_or(self.env.spec())
+    }
+
+    /// The built-in env of the run, or `None` for an env known only by its spec.
+    pub fn builtin_env(&self) -> Option<EnvId> {
+        self.env_spec.is_none().then_some(self.env)
+    }
+
     /// The network's layout on this run's env.
     pub fn layout(&self) -> Result<crate::mlp::Layout, ConfigError> {
-        self.network.layout(self.env.spec())
+        self.network.layout(self.spec())
     }
 
     /// The mean greedy return that counts as solved: `--solve-return`, or the env's
-    /// threshold in Gymnasium's registry.
+    /// threshold (Gymnasium's `reward_threshold` for the built-in ones).
     pub fn solve_return(&self) -> f64 {
-        self.run.solve_return.unwrap_or(self.env.spec().solved_return)
+        self.run.solve_return.unwrap_or(self.spec().solved_return)
     }
 
     /// Checks every value before anything starts.
     pub fn validate(&self) -> Result<(), ConfigError> {
+        if let Some(spec) = &self.env_spec {
+            spec.validate().map_err(|e| invalid("--env-spec", &spec.name, e.to_string()))?;
+        }
         if self.network.frames == 0 {
             return Err(invalid("--frames", 0, "K >= 1 stacked states"));
         }
