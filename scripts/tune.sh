@@ -17,6 +17,8 @@
 #   ablation  the defaults: one-step uniform baseline, +n-step, +PER, +dueling,
 #             n-step+dueling (the defaults), all
 #   actors    1, 2, 4 and 8 actors with the defaults
+#   evaluator the defaults with the evaluations on the learner's thread and in an
+#             evaluator process (`--evaluator process`)
 # A candidate named inline* runs `learner train --inline` instead of the launcher.
 #
 # Candidates add flags to the defaults (each run's config.json records them all); the
@@ -97,7 +99,8 @@ case "$group" in
     "n-step+dueling|"
     "all|--per") ;;
   actors) candidates=("1-actor|--actors 1" "2-actors|--actors 2" "4-actors|--actors 4" "8-actors|--actors 8") ;;
-  *) die "unknown group '$group': diagnose, screen, knobs, knobs2, ablation or actors" ;;
+  evaluator) candidates=("in-learner|--evaluator learner" "process|--evaluator process") ;;
+  *) die "unknown group '$group': diagnose, screen, knobs, knobs2, ablation, actors or evaluator" ;;
 esac
 
 out=${out:-runs/tune-$group-$(date +%Y%m%d-%H%M%S)}

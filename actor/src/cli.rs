@@ -6,6 +6,7 @@
 //! actor --run-id ID --index I        # act for the learner of run ID (config comes from it)
 //! actor --local [--env-steps N | --seconds S]  # no learner: env + policy steps/s, transport off
 //! actor --cleanup                    # remove iceoryx2 files left by killed processes
+//! actor --run-id ID --evaluate       # the run's evaluator process (`--evaluator process`)
 //! ```
 
 use std::process::ExitCode;
@@ -70,6 +71,10 @@ struct Cli {
     /// Local mode: no learner, no transport; measures env + policy steps/s.
     #[arg(long)]
     local: bool,
+    /// Be the run's evaluator process instead of an actor: play the learner's greedy
+    /// evaluations in this process's env (`learner train --evaluator process`).
+    #[arg(long, conflicts_with_all = ["local", "cleanup"])]
+    evaluate: bool,
     /// Local mode: env steps to take.
     #[arg(long, default_value_t = 100_000, conflicts_with = "seconds")]
     env_steps: u64,
@@ -134,9 +139,15 @@ fn run(maker: Option<EnvMaker>) -> Result<ExitCode> {
     let run_id = cli.run_id.clone().unwrap_or_default();
     // A layout is only checked when both --frames and --hidden were given (the input width needs frames).
     let expect = Expect { env: cli.env, maker, frames: cli.frames, hidden: cli.hidden.clone(), envs: cli.envs };
-    match run_remote(&run_id, cli.index, &expect, &opts) {
+    let who = if cli.evaluate { "evaluator".to_string() } else { format!("actor {}", cli.index) };
+    let report = if cli.evaluate {
+        crate::evaluator::serve(&run_id, &expect, &opts).and_then(|r| Ok(serde_json::to_string(&r)?))
+    } else {
+        run_remote(&run_id, cli.index, &expect, &opts).and_then(|r| Ok(serde_json::to_string(&r)?))
+    };
+    match report {
         Ok(report) => {
-            println!("{}", serde_json::to_string(&report).context("report")?);
+            println!("{report}");
             Ok(ExitCode::SUCCESS)
         }
         // Refusals (another configuration or protocol): exit 3, so a supervisor does
@@ -146,11 +157,11 @@ fn run(maker: Option<EnvMaker>) -> Result<ExitCode> {
             | ActorError::UnknownEnv(_)
             | ActorError::Transport(TransportError::Protocol { .. } | TransportError::WireTypes { .. })),
         ) => {
-            eprintln!("actor {}: error: {e}", cli.index);
+            eprintln!("{who}: error: {e}");
             Ok(ExitCode::from(3))
         }
         Err(e) => {
-            eprintln!("actor {}: error: {e}", cli.index);
+            eprintln!("{who}: error: {e}");
             Ok(ExitCode::FAILURE)
         }
     }

@@ -19,6 +19,7 @@
 #![forbid(unsafe_code)]
 
 pub mod cli;
+pub mod evaluator;
 pub mod remote;
 
 use rand::rngs::StdRng;

@@ -55,6 +55,9 @@ pub enum ActorError {
     /// The environment refused a step (a bug if it happens).
     #[error("environment: {0}")]
     Env(#[from] shared::env::StepError),
+    /// A report could not be written.
+    #[error("report: {0}")]
+    Report(#[from] serde_json::Error),
     /// The stack record could not be written.
     #[error("cannot write the stack record {path}: {source}", path = .0.display(), source = .1)]
     Record(std::path::PathBuf, std::io::Error),
@@ -154,7 +157,7 @@ fn env_of(cfg: &WireConfig, expect: &Expect) -> Result<EnvMaker, ActorError> {
     Ok(env.maker())
 }
 
-fn check(cfg: &WireConfig, expect: &Expect) -> Result<(Layout, EnvMaker), ActorError> {
+pub(crate) fn check(cfg: &WireConfig, expect: &Expect) -> Result<(Layout, EnvMaker), ActorError> {
     let layout = cfg.layout().ok_or_else(|| ActorError::Malformed(format!("layout sizes {:?}", cfg.sizes)))?;
     if layout.fingerprint() != cfg.fingerprint {
         return Err(ActorError::Malformed("layout fingerprint does not match its sizes".into()));

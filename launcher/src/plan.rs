@@ -34,6 +34,15 @@ pub struct Plan {
     /// `--pin`: the learner on the first CPU this process may use, actor `i` on the
     /// `(i + 1)`-th (modulo their count), through `taskset`.
     pub pin: bool,
+    /// The learner plays its evaluations in an evaluator process (`--evaluator
+    /// process`): the launcher starts `actor --evaluate` and restarts it when it dies.
+    pub evaluator: bool,
+}
+
+/// Whether `args` (learner flags) say `--evaluator process`.
+fn evaluator_process(args: &[String]) -> bool {
+    args.iter().any(|a| a == "--evaluator=process")
+        || args.windows(2).any(|w| w[0] == "--evaluator" && w[1] == "process")
 }
 
 /// The launcher's flags as given, before they are checked.
@@ -99,8 +108,9 @@ fn whole(flag: &str, v: &str, least: u32) -> Result<u32, UsageError> {
         .ok_or_else(|| usage(format!("invalid value '{v}' for {flag}: a whole number >= {least}")))
 }
 
-/// The run id and actor count of the run in `dir`, from its `config.json`.
-fn resumed(dir: &Path) -> Result<(String, u32), UsageError> {
+/// The run id, actor count and whether it has an evaluator process, of the run in
+/// `dir`, from its `config.json`.
+fn resumed(dir: &Path) -> Result<(String, u32, bool), UsageError> {
     let bad = |what: &str| usage(format!("invalid value '{}' for --resume: {what}", dir.display()));
     if !dir.join("checkpoint.bin").is_file() {
         return Err(bad("no checkpoint.bin in it (expected the directory of a run that wrote one)"));
@@ -109,7 +119,7 @@ fn resumed(dir: &Path) -> Result<(String, u32), UsageError> {
     let config: serde_json::Value = serde_json::from_str(&text).map_err(|_| bad("its config.json is not JSON"))?;
     let run_id = config["run_id"].as_str().ok_or_else(|| bad("its config.json names no run id"))?;
     let actors = config["distributed"]["actors"].as_u64().unwrap_or(2) as u32;
-    Ok((run_id.to_string(), actors))
+    Ok((run_id.to_string(), actors, config["distributed"]["evaluator"] == "process"))
 }
 
 impl Plan {
@@ -133,11 +143,13 @@ impl Plan {
         let actors = g.actors.as_deref().map(|a| whole("--actors", a, least)).transpose()?;
         let max_restarts = g.max_restarts.as_deref().map_or(Ok(5), |m| whole("--max-restarts", m, 0))?;
         let mut learner_args = Vec::new();
+        let mut evaluator = evaluator_process(&g.rest);
         let (run_id, out, actors) = if let Some(dir) = &g.resume {
             if g.run_id.is_some() || g.out.is_some() {
                 return Err(usage("--run-id and --out cannot be given with --resume (the run directory fixes them)"));
             }
-            let (run_id, saved) = resumed(Path::new(dir))?;
+            let (run_id, saved, process) = resumed(Path::new(dir))?;
+            evaluator |= process;
             if let Some(n) = actors {
                 learner_args.extend(["--actors".to_string(), n.to_string()]);
             }
@@ -167,7 +179,12 @@ impl Plan {
         let quiet = rest.iter().any(|a| a == "--quiet");
         learner_args.extend(rest);
         let (wait_for_learner, pin) = (g.wait_for_learner, g.pin);
-        Ok(Self { actors, max_restarts, wait_for_learner, remote, run_id, out, learner_args, quiet, pin })
+        Ok(Self { actors, max_restarts, wait_for_learner, remote, run_id, out, learner_args, quiet, pin, evaluator })
+    }
+
+    /// Arguments of the evaluator process.
+    pub fn evaluator_args(&self) -> Vec<String> {
+        vec!["--run-id".to_string(), self.run_id.clone(), "--evaluate".into()]
     }
 
     /// Arguments of local actor `index`.

@@ -59,18 +59,24 @@ impl Restarts {
     /// The verdict on actor `index`, which exited with `status` after running for
     /// `ran`, under at most `max` restarts in a row.
     pub fn actor(&mut self, index: u32, status: i32, ran: Duration, max: u32) -> Verdict {
+        self.process(&format!("actor {index}"), status, ran, max)
+    }
+
+    /// The same for any supervised process but the learner (an actor, the evaluator),
+    /// named `who` in the messages.
+    pub fn process(&mut self, who: &str, status: i32, ran: Duration, max: u32) -> Verdict {
         if ran >= STABLE {
             self.in_row = 0;
         }
         match status {
             0 => Verdict::Done,
             2 | 3 => Verdict::Fatal {
-                reason: format!("actor {index} refused to run (exit {status}); see its message above"),
+                reason: format!("{who} refused to run (exit {status}); see its message above"),
                 status,
             },
             _ if self.in_row >= max => Verdict::Fatal {
                 reason: format!(
-                    "actor {index} died again (exit {status}) after {} restart(s) in a row, the --max-restarts limit",
+                    "{who} died again (exit {status}) after {} restart(s) in a row, the --max-restarts limit",
                     self.in_row
                 ),
                 status: 1,

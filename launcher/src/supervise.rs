@@ -125,6 +125,24 @@ impl Proc {
     }
 }
 
+/// What to do about process `p` (named `who`), which exited with `status`: schedule
+/// its restart after its backoff (saying so), or `Some` reason to stop the run.
+fn after_exit(env: &Env, p: &mut Proc, who: &str, status: ExitStatus, max: u32) -> Option<(String, i32)> {
+    let s = shell_status(status);
+    match p.restarts.process(who, s, p.started.elapsed(), max) {
+        Verdict::Done => None,
+        Verdict::Fatal { reason, status } => Some((reason, status)),
+        Verdict::Restart { after, n } => {
+            env.say(format!(
+                "{who} exited with status {s}; restarting it in {} (restart {n} in a row of at most {max})",
+                in_s(after)
+            ));
+            p.due = Some(Instant::now() + after);
+            None
+        }
+    }
+}
+
 /// Asks `child` to stop (an exited one that was not waited for yet is a harmless error).
 fn signal(child: &Child, sig: i32) {
     let _ = shared::sys::send_signal(child.id(), sig);
@@ -138,7 +156,10 @@ struct Run<'a> {
     learner: Proc,
     bridge: Option<Proc>,
     actors: Vec<Proc>,
+    /// The evaluator process (`--evaluator process`).
+    evaluator: Option<Proc>,
     actor_restarts: u64,
+    evaluator_restarts: u64,
     learner_resumes: u64,
 }
 
@@ -148,8 +169,18 @@ pub fn train(env: &Env, plan: &Plan) -> std::io::Result<i32> {
     let cpus = allowed_cpus();
     let learner = env.command_on("learner", cpu_of(plan, &cpus, 0)).arg("train").args(&plan.learner_args).spawn()?;
     let learner = Proc::new(learner);
-    let mut run =
-        Run { env, plan, cpus, learner, bridge: None, actors: Vec::new(), actor_restarts: 0, learner_resumes: 0 };
+    let mut run = Run {
+        env,
+        plan,
+        cpus,
+        learner,
+        bridge: None,
+        actors: Vec::new(),
+        evaluator: None,
+        actor_restarts: 0,
+        evaluator_restarts: 0,
+        learner_resumes: 0,
+    };
     if let Some((remote, listen)) = &plan.remote {
         let report = plan.out.join("bridge.json");
         let args = ["--listen", listen, "--run-id", &plan.run_id, "--first-index", &plan.actors.to_string()];
@@ -166,6 +197,9 @@ pub fn train(env: &Env, plan: &Plan) -> std::io::Result<i32> {
         let log = actor_log(&plan.out, i, fresh)?;
         run.actors.push(Proc::new(spawn_actor(env, plan, &run.cpus, i, log)?));
     }
+    if plan.evaluator {
+        run.evaluator = Some(Proc::new(spawn_evaluator(env, plan, fresh)?));
+    }
     let status = run.supervise()?;
     Ok(run.wind_down(status))
 }
@@ -175,6 +209,13 @@ pub fn train(env: &Env, plan: &Plan) -> std::io::Result<i32> {
 fn actor_log(out: &Path, i: u32, fresh: bool) -> std::io::Result<std::fs::File> {
     let path = out.join(format!("actor-{i}.json"));
     std::fs::OpenOptions::new().create(true).append(!fresh).write(true).truncate(fresh).open(path)
+}
+
+/// The evaluator process, its reports appended to `DIR/evaluator.json` (emptied on a fresh run).
+fn spawn_evaluator(env: &Env, plan: &Plan, fresh: bool) -> std::io::Result<Child> {
+    let path = plan.out.join("evaluator.json");
+    let log = std::fs::OpenOptions::new().create(true).append(!fresh).write(true).truncate(fresh).open(path)?;
+    env.command("actor").args(plan.evaluator_args()).stdout(log).spawn()
 }
 
 fn spawn_actor(env: &Env, plan: &Plan, cpus: &[u32], i: u32, log: std::fs::File) -> std::io::Result<Child> {
@@ -192,7 +233,11 @@ impl Run<'_> {
             if let Some(done) = self.look_after_learner()? {
                 return Ok(Some(done));
             }
-            if let Some((reason, status)) = self.look_after_bridge().or(self.look_after_actors()?) {
+            let trouble = match self.look_after_bridge() {
+                Some(t) => Some(t),
+                None => self.look_after_actors()?.or(self.look_after_evaluator()?),
+            };
+            if let Some((reason, status)) = trouble {
                 self.env.say(format!("{reason}; stopping the run"));
                 self.learner.terminate();
                 if let Some(learner) = self.learner.wait().filter(|s| *s != 0) {
@@ -250,18 +295,8 @@ impl Run<'_> {
             let index = i as u32;
             let a = &mut self.actors[i];
             if let Some(status) = a.exited() {
-                let s = shell_status(status);
-                match a.restarts.actor(index, s, a.started.elapsed(), self.plan.max_restarts) {
-                    Verdict::Done => {}
-                    Verdict::Fatal { reason, status } => return Ok(Some((reason, status))),
-                    Verdict::Restart { after, n } => {
-                        let max = self.plan.max_restarts;
-                        self.env.say(format!(
-                            "actor {i} exited with status {s}; restarting it in {} (restart {n} in a row of at most {max})",
-                            in_s(after)
-                        ));
-                        a.due = Some(Instant::now() + after);
-                    }
+                if let Some(stop) = after_exit(self.env, a, &format!("actor {i}"), status, self.plan.max_restarts) {
+                    return Ok(Some(stop));
                 }
             } else if a.restart_due() {
                 self.actor_restarts += 1;
@@ -273,12 +308,24 @@ impl Run<'_> {
         Ok(None)
     }
 
+    /// The evaluator: restarted with backoff as an actor is; `Some` when it cannot be kept running.
+    fn look_after_evaluator(&mut self) -> std::io::Result<Option<(String, i32)>> {
+        let Some(e) = self.evaluator.as_mut() else { return Ok(None) };
+        if let Some(status) = e.exited() {
+            return Ok(after_exit(self.env, e, "the evaluator", status, self.plan.max_restarts));
+        } else if e.restart_due() {
+            self.evaluator_restarts += 1;
+            e.started(spawn_evaluator(self.env, self.plan, false)?);
+        }
+        Ok(None)
+    }
+
     fn all(&self) -> impl Iterator<Item = &Proc> {
-        std::iter::once(&self.learner).chain(&self.bridge).chain(&self.actors)
+        std::iter::once(&self.learner).chain(&self.bridge).chain(&self.actors).chain(&self.evaluator)
     }
 
     fn all_mut(&mut self) -> impl Iterator<Item = &mut Proc> {
-        std::iter::once(&mut self.learner).chain(&mut self.bridge).chain(&mut self.actors)
+        std::iter::once(&mut self.learner).chain(&mut self.bridge).chain(&mut self.actors).chain(&mut self.evaluator)
     }
 
     fn alive(&mut self) -> usize {
@@ -316,6 +363,9 @@ impl Run<'_> {
         self.stop_all();
         if self.actor_restarts > 0 {
             self.env.say(format!("restarted actors {} time(s)", self.actor_restarts));
+        }
+        if self.evaluator_restarts > 0 {
+            self.env.say(format!("restarted the evaluator {} time(s)", self.evaluator_restarts));
         }
         if self.learner_resumes > 0 {
             self.env.say(format!("resumed the learner {} time(s)", self.learner_resumes));

@@ -23,7 +23,7 @@ use crate::checkpoint::Checkpoint;
 use crate::run::{default_out_dir, run_id, run_inline, run_learner};
 use anyhow::{Context, Result};
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
-use link::DistributedConfig;
+use link::{DistributedConfig, EvaluatorKind};
 use shared::config::{Threads, TrainConfig};
 use shared::env::EnvMaker;
 use shared::envs::EnvId;
@@ -169,14 +169,26 @@ fn own_env_config(args: &mut TrainArgs, sub: &clap::ArgMatches, own: Option<&Env
 /// by actors that bring it (no evaluations here then; --inline and --until-solved are
 /// refused).
 fn check_env(args: &TrainArgs, own: Option<&EnvMaker>) -> Result<(), String> {
-    match crate::run::run_env(&args.config, own) {
-        Ok(None) if args.inline => {
-            let name = &args.config.spec().name;
-            Err(format!("--inline: this process cannot step {name} (--env-spec); drop --inline"))
+    let name = &args.config.spec().name;
+    let here = crate::run::run_env(&args.config, own).map_err(|e| e.to_string())?.is_some();
+    let process = match args.distributed.evaluator {
+        Some(EvaluatorKind::Learner) if !here => {
+            return Err(format!(
+                "invalid value 'learner' for --evaluator: this learner cannot step {name}; use process"
+            ));
         }
-        Ok(_) => Ok(()),
-        Err(e) => Err(e.to_string()),
+        Some(kind) => kind == EvaluatorKind::Process,
+        None => !here,
+    };
+    if args.inline && !here {
+        return Err(format!("--inline: this process cannot step {name} (--env-spec); drop --inline"));
     }
+    let max = link::wire::MAX_EVAL_EPISODES as u32;
+    if process && args.config.run.eval_episodes > max {
+        let n = args.config.run.eval_episodes;
+        return Err(format!("invalid value '{n}' for --eval-episodes: at most {max} with an evaluator process"));
+    }
+    Ok(())
 }
 
 /// Prints `error: <e>` and returns the usage-error exit code (2).

@@ -46,6 +46,13 @@ pub struct DistributedConfig {
     pub window: u64,
     /// Benchmark mode: take transitions into the replay buffer but never train (and so
     /// never publish new weights or evaluate); measures the transport alone.
+    /// Where the greedy evaluations are played: `learner` (on a thread of the learner,
+    /// which must be able to step the env) or `process` (an evaluator process that
+    /// holds the env, `actor --run-id ID --evaluate`, which `launch train` starts and
+    /// restarts). Default: `learner`, or `process` for an `--env-spec` env.
+    #[arg(long, value_enum, value_name = "WHERE")]
+    #[serde(default)]
+    pub evaluator: Option<EvaluatorKind>,
     #[arg(long)]
     #[serde(default)]
     pub collect_only: bool,
@@ -58,6 +65,16 @@ pub struct DistributedConfig {
 
 fn one() -> u32 {
     1
+}
+
+/// Where a multi-process run's evaluations are played (`--evaluator`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EvaluatorKind {
+    /// On a thread of the learner process.
+    Learner,
+    /// In an evaluator process (`actor --evaluate`).
+    Process,
 }
 
 impl DistributedConfig {

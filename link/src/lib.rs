@@ -11,6 +11,8 @@
 //! - [`names`]: a run's service names (`zcdqn/<run id>/…`).
 //! - [`learner_ports`], [`actor_ports`], [`bridge_ports`]: the iceoryx2 ports of each
 //!   role; role code sees their small methods, never iceoryx2 types.
+//! - [`eval_ports`]: evaluation outside the learner: [`EvalClient`] asks, an evaluator
+//!   process's [`EvalServer`] answers.
 //! - [`status`]: the run's status service ([`status::RunStatus`]) that `learner top` reads.
 //! - [`node`]: what the ports share (node, termination flag, dead-process cleanup, QoS).
 //! - [`error`]: [`TransportError`], keeping iceoryx2's error as its source.
@@ -28,6 +30,7 @@ pub mod bridge_ports;
 pub mod config;
 pub mod credit;
 pub mod error;
+pub mod eval_ports;
 pub mod learner_ports;
 pub mod names;
 pub mod node;
@@ -37,8 +40,9 @@ pub mod wire;
 
 pub use actor_ports::{ActorLink, ActorPorts, SendHeader, WeightPorts, WeightsSample, WEIGHTS_MAX_BORROWED};
 pub use bridge_ports::{BridgeSlot, LearnerView};
-pub use config::{DistributedConfig, MIN_WINDOW_BATCHES};
+pub use config::{DistributedConfig, EvaluatorKind, MIN_WINDOW_BATCHES};
 pub use error::TransportError;
+pub use eval_ports::{EvalClient, EvalServer};
 pub use learner_ports::{Capacity, LearnerPorts};
 pub use names::{leaf, random_run_id, Names};
 pub use node::{cleanup_dead_processes, DeadProcess};

@@ -25,6 +25,10 @@ pub mod leaf {
     /// The learner wakes a blocked actor: `control-ev/<actor index>`, one per actor,
     /// so handing one actor credit does not wake them all.
     pub const CONTROL_EV: &str = "control-ev";
+    /// Evaluation requests (the policy's parameters), learner → evaluator process.
+    pub const EVAL_REQUESTS: &str = "eval-requests";
+    /// Evaluation returns, evaluator process → learner.
+    pub const EVAL_RESULTS: &str = "eval-results";
 }
 
 impl Names {

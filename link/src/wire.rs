@@ -8,6 +8,9 @@
 //! | `config` | [`WireConfig`] | learner → actors (history 1: late joiners get it) |
 //! | `control` | [`Control`] | learner → actors (credits, stop, heartbeat) |
 //!
+//! | `eval-requests` | `[f32]` parameters with an [`EvalRequest`] user header | learner → evaluator process |
+//! | `eval-results` | [`EvalReturns`] | evaluator process → learner |
+//!
 //! plus the event services `transitions-ev` (actors wake the learner) and
 //! `control-ev` (the learner wakes blocked actors).
 
@@ -204,6 +207,67 @@ pub struct WeightsHeader {
     pub len: u64,
     /// CLOCK_MONOTONIC nanoseconds at publish (for latency measurements).
     pub publish_ns: u64,
+}
+
+/// Most episodes one external evaluation plays (`--eval-episodes` with `--evaluator process`).
+pub const MAX_EVAL_EPISODES: usize = 256;
+
+/// [`EvalRequest::id`] of the final evaluation (the periodic ones count from 0).
+pub const FINAL_EVAL: u64 = u64::MAX;
+
+/// User header of an evaluation request (learner → evaluator process); the payload is
+/// the policy's flat parameters, so the evaluator plays exactly the weights asked for.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("zcdqn::EvalRequest")]
+pub struct EvalRequest {
+    /// [`PROTOCOL_VERSION`] of the learner.
+    pub protocol: u32,
+    /// Greedy episodes to play (1 to [`MAX_EVAL_EPISODES`]).
+    pub episodes: u32,
+    /// The evaluation's number over the run (its seed stream), or [`FINAL_EVAL`].
+    pub id: u64,
+    /// The weights' version (the learner's update count when it asked).
+    pub version: u64,
+    /// Env steps of the run when it asked (the evaluation's point on the curves).
+    pub env_steps: u64,
+    /// Seed of the episodes' resets (`Stream::Evaluation(id)` of the run seed).
+    pub seed: u64,
+    /// [`Layout::fingerprint`] of the network the parameters are for.
+    pub fingerprint: u64,
+    /// Random id of the learner process that asked (answers name it back).
+    pub learner: u64,
+}
+
+/// An evaluator process's answer to an [`EvalRequest`]: one return per episode.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("zcdqn::EvalReturns")]
+pub struct EvalReturns {
+    /// [`PROTOCOL_VERSION`] of the evaluator.
+    pub protocol: u32,
+    /// Valid entries of `returns`.
+    pub count: u32,
+    /// The request's `id`.
+    pub id: u64,
+    /// The request's `learner`.
+    pub learner: u64,
+    /// The returns, episode by episode.
+    pub returns: [f32; MAX_EVAL_EPISODES],
+}
+
+impl Default for EvalReturns {
+    fn default() -> Self {
+        Self { protocol: PROTOCOL_VERSION, count: 0, id: 0, learner: 0, returns: [0.0; MAX_EVAL_EPISODES] }
+    }
+}
+
+impl EvalReturns {
+    /// The valid returns, or `None` if `count` is beyond the array, or a return is not
+    /// finite (an answer is untrusted input too).
+    pub fn returns(&self) -> Option<&[f32]> {
+        self.returns.get(..self.count as usize).filter(|r| r.iter().all(|v| v.is_finite()))
+    }
 }
 
 /// ε schedule kinds in [`WireConfig::schedule_kind`].
@@ -406,6 +470,8 @@ impl Default for Control {
 }
 
 const _: () = assert!(std::mem::size_of::<BatchHeader>() == 48);
+const _: () = assert!(std::mem::size_of::<EvalRequest>() == 56);
+const _: () = assert!(std::mem::size_of::<EvalReturns>() == 24 + 4 * MAX_EVAL_EPISODES);
 const _: () = assert!(std::mem::size_of::<WeightsHeader>() == 40);
 const _: () = assert!(std::mem::size_of::<WireConfig>() == 240);
 const _: () = assert!(std::mem::size_of::<Control>() == 32 + 3 * 8 * MAX_ACTORS);
@@ -439,6 +505,8 @@ unsafe impl Plain for BatchHeader {}
 unsafe impl Plain for WeightsHeader {}
 unsafe impl Plain for WireConfig {}
 unsafe impl Plain for Control {}
+// SAFETY: `#[repr(C)]`, two `u32` then six `u64` fields, no padding (size asserted above).
+unsafe impl Plain for EvalRequest {}
 
 /// Bytes of a batch's header.
 pub const BATCH_HEADER_BYTES: usize = std::mem::size_of::<BatchHeader>();

@@ -90,9 +90,10 @@ fn the_example_env_is_solved_through_real_processes_with_exact_books() {
 
 /// `learner train --env-spec FILE` runs a learner for an env in no registry, at 128
 /// observation floats: actors that bring the env (the 8 × 16 grid) train through it
-/// with exact books, and the learner, which cannot step the env, makes no evaluations
-/// (`eval_mean_return` null). An actor with no such env (the built-in `actor`), or of
-/// the same name with another observation size, is refused with exit 3.
+/// with exact books, and an evaluator process that brings it (`gridworld-actor
+/// --evaluate`) plays the evaluations the learner cannot. An actor with no such env
+/// (the built-in `actor`), or of the same name with another observation size, is
+/// refused with exit 3.
 #[test]
 fn a_learner_serves_an_env_known_only_by_its_spec() {
     let dir = TempDir::new("envspec");
@@ -119,6 +120,13 @@ fn a_learner_serves_an_env_known_only_by_its_spec() {
         ],
     );
     let actors: Vec<Proc> = (0..2).map(|i| grid_actor("8x16", &run_id, i)).collect();
+    let evaluator = Command::new(bin("gridworld-actor"))
+        .args(["--run-id", &run_id, "--evaluate"])
+        .env("GRIDWORLD", "8x16")
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("spawn the evaluator");
+    let evaluator = Proc { child: evaluator };
     // Index 2 and 3 do not belong to the run's two actors, but the learner keeps spare
     // slots: an actor of another env is refused before it sends anything.
     let builtin = run("actor", &["--run-id", &run_id, "--index", "2"]);
@@ -130,10 +138,20 @@ fn a_learner_serves_an_env_known_only_by_its_spec() {
     for a in actors {
         assert!(a.wait(Duration::from_secs(20)).0.success());
     }
+    let (status, report) = evaluator.wait(Duration::from_secs(30));
+    assert!(status.success(), "{report}");
+    let report: serde_json::Value = serde_json::from_str(report.trim()).unwrap();
     let s = read_json(&Path::new(&out).join("summary.json"));
     assert_eq!(s["env"], "GridWorld-8x16-v0");
     assert!(s["env_steps"].as_u64().unwrap() >= 4000 && s["updates"].as_u64().unwrap() > 0, "{s}");
-    assert!(s["eval_mean_return"].is_null(), "{s}");
+    let evals = std::fs::read_to_string(Path::new(&out).join("evals.csv")).unwrap();
+    let rows = evals.lines().count() - 1;
+    assert!(rows >= 1, "{evals}");
+    // Each periodic evaluation and the final one, played by the evaluator process.
+    // (one more if a periodic request was still in flight when the run stopped)
+    let played = report["evaluations"].as_u64().unwrap();
+    assert!((rows as u64 + 1..=rows as u64 + 2).contains(&played), "{report} {evals}");
+    assert!(s["eval_mean_return"].as_f64().is_some_and(|m| (-0.96..=1.0).contains(&m)), "{s}");
     assert_books_exact(&s);
 
     // Same name, another observation size: the 5 × 5 actor (25 floats) under a spec of 30.
@@ -165,7 +183,7 @@ fn a_learner_serves_an_env_known_only_by_its_spec() {
 /// Bad specs are refused before anything starts, exit 2, naming the field: no
 /// actions, an observation of 0 floats or above the maximum (both sizes named), a
 /// non-finite threshold, an unknown key; and `--env-spec` with `--inline` or
-/// `--until-solved`, which need this process to step the env.
+/// `--evaluator learner`, which need this process to step the env.
 #[test]
 fn bad_env_specs_are_refused_naming_the_field() {
     let dir = TempDir::new("badspec");
@@ -191,7 +209,7 @@ fn bad_env_specs_are_refused_naming_the_field() {
     }
     let path = dir.join("good.json");
     std::fs::write(&path, format!("{{{good}}}")).unwrap();
-    for (flag, needle) in [("--inline", "cannot step MyEnv-v0"), ("--until-solved", "--until-solved")] {
+    for (flag, needle) in [("--inline", "cannot step MyEnv-v0"), ("--evaluator=learner", "for --evaluator")] {
         let o = run("learner", &["train", "--env-spec", &path, flag, "--env-steps", "100", "--out", &dir.join("x")]);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{flag}: {err}");

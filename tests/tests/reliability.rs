@@ -562,3 +562,48 @@ fn learner_top_shows_a_live_run_and_the_restart_of_a_killed_actor() {
     eprintln!("status publishing: {status_s:.6} s of {wall_s:.1} s");
     assert!(status_s > 0.0, "{summary}");
 }
+
+/// Evaluations in an evaluator process (`--evaluator process`): the launcher starts
+/// it and, when it is killed, restarts it; the restarted one plays the request in
+/// flight, so evals.csv goes on and the run ends with its final evaluation.
+#[test]
+fn a_killed_evaluator_is_restarted_and_the_run_ends_with_its_evaluations() {
+    let _one = serial();
+    let dir = TempDir::new("evaluator");
+    let out = dir.join("run");
+    let mut run = launch_train(&[
+        "--actors",
+        "1",
+        "--evaluator",
+        "process",
+        "--env-steps",
+        "30000",
+        "--eval-every",
+        "1000",
+        "--quiet",
+        "--out",
+        &out,
+    ]);
+    let err = stderr_of(&mut run);
+    let evals = Path::new(&out).join("evals.csv");
+    let rows = || std::fs::read_to_string(&evals).map_or(0, |t| t.lines().count().saturating_sub(1));
+    let start = Instant::now();
+    while rows() < 2 {
+        assert!(start.elapsed() < Duration::from_secs(60), "no evaluations came");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let first = children(run.id(), "actor", "--evaluate");
+    assert_eq!(first.len(), 1, "{first:?}");
+    sigkill(first[0]);
+    let at_kill = rows();
+    let status = wait_exit(&mut run, Duration::from_secs(120));
+    let err = err.join().unwrap();
+    assert!(status.success(), "{err}");
+    assert!(err.contains("launch: the evaluator exited with status 137; restarting it"), "{err}");
+    assert!(err.contains("restarted the evaluator 1 time(s)"), "{err}");
+    assert!(rows() > at_kill, "no evaluation after the kill ({at_kill} rows)");
+    let summary = read_json(&Path::new(&out).join("summary.json"));
+    assert!(summary["eval_mean_return"].as_f64().is_some_and(f64::is_finite), "{summary}");
+    assert_books_exact(&summary);
+    assert!(children(run.id(), "actor", "--evaluate").is_empty(), "the evaluator was left running");
+}

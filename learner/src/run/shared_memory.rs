@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 use link::credit::credit_due;
 use link::validate::Rules;
 use link::wire::{schedule_kind, Control, WireConfig, MAX_ACTORS, MAX_LAYER_SIZES, PROTOCOL_VERSION};
-use link::{random_run_id, ActorStatus, Capacity, DistributedConfig, LearnerPorts, Names, RunStatus};
+use link::{random_run_id, ActorStatus, Capacity, DistributedConfig, EvaluatorKind, LearnerPorts, Names, RunStatus};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use shared::config::{TrainConfig, APEX_ALPHA, APEX_BASE};
@@ -110,8 +110,8 @@ pub fn wire_config(cfg: &TrainConfig, dist: &DistributedConfig, layout: &Layout)
 
 /// The maker of the run's env in this process: `own` (the env's own learner binary,
 /// whose spec must be the run's), the built-in `--env`'s, or `None` for an
-/// `--env-spec` env this process cannot step (refused with `--until-solved`, which
-/// needs evaluations).
+/// `--env-spec` env this process cannot step (its evaluations are an evaluator
+/// process's).
 pub fn run_env(cfg: &TrainConfig, own: Option<&EnvMaker>) -> Result<Option<EnvMaker>, RunError> {
     if let Some(m) = own {
         if m.spec() != cfg.spec() {
@@ -124,29 +124,33 @@ pub fn run_env(cfg: &TrainConfig, own: Option<&EnvMaker>) -> Result<Option<EnvMa
         }
         return Ok(Some(m.clone()));
     }
-    let maker = cfg.builtin_env().map(EnvId::maker);
-    if maker.is_none() && cfg.run.until_solved {
-        return Err(RunError::Config(shared::config::invalid(
-            "--until-solved",
-            &cfg.spec().name,
-            "evaluations, and this learner cannot step an --env-spec env: run the env's own learner binary (docs/envs.md)",
-        )));
-    }
-    Ok(maker)
+    Ok(cfg.builtin_env().map(EnvId::maker))
 }
 
-/// The run's evaluator on its own thread, or none (said once) where this process
-/// cannot step the env.
-fn evaluator_of(cfg: &TrainConfig, maker: Option<EnvMaker>, layout: &Layout, done: u64) -> Evaluator {
+/// The run's evaluator: on a thread of its own here, or in an evaluator process
+/// (`--evaluator process`, the default where this process cannot step the env).
+fn evaluator_of(
+    cfg: &TrainConfig,
+    dist: &DistributedConfig,
+    maker: Option<EnvMaker>,
+    names: &Names,
+    layout: &Layout,
+    learner: u64,
+    done: u64,
+) -> Result<Evaluator, RunError> {
     let (frames, seed, episodes) = (cfg.network.frames, cfg.run.seed, cfg.run.eval_episodes);
-    match maker {
-        Some(env) => Evaluator::threaded(layout.clone(), env, frames, episodes, seed, done),
-        None => {
-            eprintln!(
-                "learner: this process cannot step {} (--env-spec): no evaluations (the env's own learner binary makes them, docs/envs.md)",
-                cfg.spec().name
-            );
-            Evaluator::off(done)
+    match (dist.evaluator, maker) {
+        (Some(EvaluatorKind::Learner) | None, Some(env)) => {
+            Ok(Evaluator::threaded(layout.clone(), env, frames, episodes, seed, done))
+        }
+        (Some(EvaluatorKind::Learner), None) => Err(RunError::Config(shared::config::invalid(
+            "--evaluator",
+            "learner",
+            format!("process: this learner cannot step {}", cfg.spec().name),
+        ))),
+        (Some(EvaluatorKind::Process), _) | (None, None) => {
+            let client = link::EvalClient::create(names, layout.num_params())?;
+            Ok(Evaluator::external(client, layout.fingerprint(), learner, episodes, seed, done))
         }
     }
 }
@@ -428,7 +432,7 @@ pub fn run_learner(
         *d = *s;
     }
     ports.publish_control(&control)?;
-    let evaluator = evaluator_of(cfg, maker, &layout, prior.evals_done);
+    let evaluator = evaluator_of(cfg, dist, maker, &names, &layout, control.learner, prior.evals_done)?;
     let mut intake = Intake::new(
         capacity.slots(),
         dist.books_window(),

@@ -4,10 +4,8 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use actor::evaluate;
 use shared::config::TrainConfig;
 use shared::mlp::Mlp;
-use shared::seeds::{seed_for, Stream};
 use shared::sys::process_cpu_seconds;
 
 use crate::checkpoint::Periodic;
@@ -166,7 +164,7 @@ impl<E: Experience> Loop<'_, E> {
         let env_steps = self.exp.env_steps(&self.learner);
         let every = self.cfg.run.eval_every;
         if !self.opts.collect_only && every > 0 && env_steps >= self.next_eval && !self.evaluator.busy() {
-            self.evaluator.submit(env_steps, self.learner.online().params());
+            self.evaluator.submit(env_steps, self.learner.updates(), self.learner.online().params());
             self.next_eval = env_steps + every;
         }
         let Some(r) = self.evaluator.poll() else { return Ok(false) };
@@ -372,12 +370,12 @@ impl<E: Experience> Loop<'_, E> {
             Some(p) => Mlp::from_params(online.layout().clone(), p).unwrap_or_else(|_| online.clone()),
             None => online.clone(),
         };
-        let (frames, seed) = (self.cfg.network.frames, self.cfg.run.seed);
-        // No env in this process (`--env-spec`): no final evaluation (NaN, `null` in summary.json).
-        let final_eval = self.evaluator.env().map(|env| {
-            evaluate(&policy, env, frames, self.cfg.run.eval_episodes, seed_for(seed, Stream::FinalEvaluation))
-        });
-        let final_eval = final_eval.map_or(f64::NAN, |e| e.mean());
+        let frames = self.cfg.network.frames;
+        // Played here or by the evaluator process; none at all: NaN (`null` in summary.json).
+        let final_eval = self
+            .evaluator
+            .final_returns(&policy, self.learner.updates())
+            .map_or(f64::NAN, |r| actor::Evaluation { returns: r }.mean());
         self.publish_status(true)?;
         let mut summary = self.summary(&run, stop, wall_s, train_cpu, final_eval);
         summary.checkpoint_written = self.checkpoints.write_final(&self.learner, policy.params(), frames, run);
