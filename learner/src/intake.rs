@@ -31,7 +31,7 @@ use link::books::{Admit, Books};
 use link::validate::{check_batch, check_transition, Malformed, Rules};
 use link::wire::Batch;
 use shared::frames::StackRecord;
-use shared::transition::{Transition, Transitions};
+use shared::transition::Transition;
 
 use crate::dqn::DqnLearner;
 use crate::output::{CsvLog, EpisodeLog, EpisodeRow};
@@ -60,9 +60,10 @@ pub struct Intake {
     echo: bool,
     /// Debugging: the stack of every stored transition.
     stack_record: Option<(PathBuf, StackRecord)>,
-    /// The checked transitions of the batch being taken in, handed to the learner
-    /// together at its end (one batch insert into the replay).
-    staged: Transitions,
+    /// The checked transitions of the batch being taken in, by their index in it,
+    /// handed to the learner together at its end (one batch insert into the replay),
+    /// read where they lie in the sample: nothing is copied to stage them.
+    staged: Vec<u32>,
     /// Episodes that end among `staged`.
     staged_episodes: u64,
     /// Per slot: processes that took it over, and the ε and policy version of its
@@ -105,7 +106,7 @@ impl Intake {
             log: EpisodeLog::new(metrics),
             echo: true,
             stack_record: None,
-            staged: Transitions::new(rules.obs_dim),
+            staged: Vec::with_capacity(link::wire::MAX_SEND_BATCH),
             staged_episodes: 0,
             slot_info: vec![SlotInfo::default(); slots],
         }
@@ -223,8 +224,8 @@ impl Intake {
             Err(why) => return self.refuse_batch(slot, why),
         };
         let mut taken = 0;
-        for t in items {
-            match self.take(slot, at, &t, learner, wall) {
+        for (i, t) in items.enumerate() {
+            match self.take(slot, at, (i as u32, &t), &b, learner, wall) {
                 Ok(()) => taken += 1,
                 Err(why) => {
                     self.books.refuse(slot, at);
@@ -233,7 +234,7 @@ impl Intake {
                 }
             }
         }
-        self.observe_staged(learner);
+        self.observe_staged(learner, &b);
         self.books.receive(slot, at, taken);
         self.steps[slot] += taken;
         Taken { transitions: taken, booked: true }
@@ -252,12 +253,13 @@ impl Intake {
         }
     }
 
-    /// Checks one transition against its process's stream and takes it in.
+    /// Checks transition `i` of batch `b` against its process's stream and takes it in.
     fn take(
         &mut self,
         slot: usize,
         at: usize,
-        t: &Transition<'_>,
+        (i, t): (u32, &Transition<'_>),
+        b: &Batch<'_>,
         learner: &mut DqnLearner,
         wall: f64,
     ) -> Result<(), Malformed> {
@@ -267,7 +269,7 @@ impl Intake {
         // check_transition refused an env beyond the run's.
         let Some(book) = book.env_mut(usize::from(t.env)) else { unreachable!("env checked") };
         book.stream.admit(t)?;
-        self.staged.push_transition(t);
+        self.staged.push(i);
         (self.slot_info[slot].epsilon, self.slot_info[slot].policy_version) = (t.epsilon, t.policy_version);
         if t.is_last() {
             self.staged_episodes += 1;
@@ -275,7 +277,7 @@ impl Intake {
         if self.stack_record.is_some() {
             // The stack recorded is the learner's right after this transition: one at a time.
             let skipped = learner.skipped();
-            self.observe_staged(learner);
+            self.observe_staged(learner, b);
             if let Some((path, r)) = self.stack_record.as_mut().filter(|_| learner.skipped() == skipped) {
                 if let Err(e) = r.write(incarnation, t.episode, t.step, learner.last_stacked_obs()) {
                     self.log.fail(path.clone(), e);
@@ -303,9 +305,10 @@ impl Intake {
         Ok(())
     }
 
-    /// Hands the staged transitions to the learner.
-    fn observe_staged(&mut self, learner: &mut DqnLearner) {
-        learner.observe_all(self.staged.iter());
+    /// Hands the staged transitions of `b` to the learner.
+    fn observe_staged(&mut self, learner: &mut DqnLearner, b: &Batch<'_>) {
+        // Staged indices were read from `b` by check_batch, so each is within it.
+        learner.observe_all(self.staged.iter().filter_map(|&i| b.record(i as usize)));
         self.staged.clear();
         self.staged_episodes = 0;
     }

@@ -272,7 +272,21 @@ pub fn check_batch<'a>(
 /// runs twice for every transition taken in; loops that stop at the first bad value
 /// cost the collect rate 6%).
 fn all_finite(obs: &[f32]) -> bool {
-    !obs.iter().fold(false, |bad, v| bad | (v.to_bits() & 0x7f80_0000 == 0x7f80_0000))
+    fn pass(obs: &[f32]) -> bool {
+        !obs.iter().fold(false, |bad, v| bad | (v.to_bits() & 0x7f80_0000 == 0x7f80_0000))
+    }
+    fn fixed<const N: usize>(obs: &[f32]) -> bool {
+        <&[f32; N]>::try_from(obs)
+            .is_ok_and(|o| !o.iter().fold(false, |b, v| b | (v.to_bits() & 0x7f80_0000 == 0x7f80_0000)))
+    }
+    // The built-in envs' sizes as fixed-size passes (unrolled, as protocol 5's 8-float
+    // pass was); any other size in one loop.
+    match obs.len() {
+        2 => fixed::<2>(obs),
+        4 => fixed::<4>(obs),
+        6 => fixed::<6>(obs),
+        _ => pass(obs),
+    }
 }
 
 /// Checks one transition of a batch of actor `actor` on its own.
@@ -331,6 +345,40 @@ struct Last {
     ended: bool,
 }
 
+/// An observation kept between transitions: up to [`LastObs::INLINE`] floats (every
+/// built-in env's) in place, larger ones in a buffer allocated once and reused.
+#[derive(Debug, Clone, Default, PartialEq)]
+struct LastObs {
+    inline: [f32; LastObs::INLINE],
+    len: usize,
+    heap: Vec<f32>,
+}
+
+impl LastObs {
+    const INLINE: usize = 8;
+
+    fn set(&mut self, obs: &[f32]) {
+        self.len = obs.len();
+        if obs.len() <= Self::INLINE {
+            // A short loop, no call: this runs for every transition taken in.
+            for (d, s) in self.inline.iter_mut().zip(obs) {
+                *d = *s;
+            }
+        } else {
+            self.heap.clear();
+            self.heap.extend_from_slice(obs);
+        }
+    }
+
+    fn get(&self) -> &[f32] {
+        if self.len <= Self::INLINE {
+            &self.inline[..self.len]
+        } else {
+            &self.heap
+        }
+    }
+}
+
 /// One actor process's transition stream: whether each transition follows the last
 /// one taken in. Its one buffer (the last `next_state`) is allocated at the first
 /// transition and reused after.
@@ -338,7 +386,7 @@ struct Last {
 pub struct Stream {
     last: Option<Last>,
     /// The last transition's `next_state`.
-    next_state: Vec<f32>,
+    next_state: LastObs,
     /// Something between `last` and the next transition is missing (a lost batch, a
     /// refused transition): only monotonicity can be checked across it.
     gap: bool,
@@ -357,8 +405,7 @@ impl Stream {
         match verdict {
             Ok(()) => {
                 self.last = Some(Last { episode: t.episode, step: t.step, ended: t.is_last() });
-                self.next_state.clear();
-                self.next_state.extend_from_slice(t.next_state);
+                self.next_state.set(t.next_state);
                 self.gap = false;
             }
             Err(_) => self.gap = true,
@@ -395,7 +442,7 @@ impl Stream {
         if t.episode != last.episode || t.step != last.step + 1 {
             return Err(continuity(format!("episode {} step {}", last.episode, last.step + 1)));
         }
-        if t.state != self.next_state.as_slice() {
+        if t.state != self.next_state.get() {
             return Err(Malformed::StateJump { episode: t.episode, step: t.step });
         }
         Ok(())

@@ -122,6 +122,13 @@ impl<'a> Batch<'a> {
         )
     }
 
+    /// Transition `i` of the payload, in place (`None` past the payload's end).
+    pub fn record(&self, i: usize) -> Option<Transition<'a>> {
+        let d = self.header.obs_dim as usize;
+        let w = record_words(d);
+        read_record(self.records.get(i * w..(i + 1) * w)?, d)
+    }
+
     /// A copy that owns its records (the first `count` only).
     pub fn to_owned(&self) -> OwnedBatch {
         let records = self.used_words().unwrap_or_default().to_vec();
