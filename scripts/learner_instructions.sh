@@ -39,7 +39,7 @@ for side in "${sides[@]}"; do
   done
   wait "$learner" || die "the $side learner failed (see $out/$side.log)"
   wait
-  total=$(callgrind_annotate "$out/$side.callgrind" 2>/dev/null | awk '/PROGRAM TOTALS/ { gsub(",", "", $1); print $1; exit }')
+  total=$(callgrind_annotate "$out/$side.callgrind" 2>/dev/null | awk '/PROGRAM TOTALS/ && !done { gsub(",", "", $1); print $1; done = 1 }')
   taken=$(grep -o '"transitions_received": *[0-9]*' "$out/$side-run/summary.json" | grep -o '[0-9]*$')
   echo "$side: $total instructions for $taken transitions"
 done
