@@ -44,6 +44,11 @@ launch train --remote-actors R --listen tcp/0.0.0.0:PORT [--actors L] [...]
   crashed) is resumed from its last checkpoint the same way (same backoff and limit)
   while the actors wait for it. Exits non-zero if the learner failed or an actor
   could not be kept running; 130 after Ctrl-C.
+  --actor-bin PATH runs that binary for the actors (and the evaluator) instead of
+  the stock `actor`: an env's own actor binary (actor::cli::main with its maker,
+  e.g. target/release/gridworld-actor) for a learner of --env-spec. With
+  --evaluator process (the default with --env-spec) it also starts
+  `actor --run-id ID --evaluate` (DIR/evaluator.json) and restarts it when it dies.
   Remote actors: --remote-actors R --listen ENDPOINT runs L local actors (--actors,
   default 0 then) and expects R more on other hosts: the learner serves L + R, and
   `bridge --listen ENDPOINT` hands actor hosts the indices from L up.

@@ -35,14 +35,24 @@ pub struct Plan {
     /// `(i + 1)`-th (modulo their count), through `taskset`.
     pub pin: bool,
     /// The learner plays its evaluations in an evaluator process (`--evaluator
-    /// process`): the launcher starts `actor --evaluate` and restarts it when it dies.
+    /// process`, or by default with `--env-spec`): the launcher starts `actor
+    /// --evaluate` and restarts it when it dies.
     pub evaluator: bool,
+    /// `--actor-bin PATH`: the actor binary to run for the actors and the evaluator
+    /// (an env's own, `actor::cli::main` with its maker) instead of the stock `actor`.
+    pub actor_bin: Option<PathBuf>,
 }
 
-/// Whether `args` (learner flags) say `--evaluator process`.
+/// Whether `args` (learner flags) give `--flag value` or `--flag=value`.
+fn has_value(args: &[String], flag: &str, value: &str) -> bool {
+    args.iter().any(|a| *a == format!("{flag}={value}")) || args.windows(2).any(|w| w[0] == flag && w[1] == value)
+}
+
+/// Whether `args` (learner flags) make the evaluations an evaluator process's:
+/// `--evaluator process`, or `--env-spec` without `--evaluator learner`.
 fn evaluator_process(args: &[String]) -> bool {
-    args.iter().any(|a| a == "--evaluator=process")
-        || args.windows(2).any(|w| w[0] == "--evaluator" && w[1] == "process")
+    let spec = args.iter().any(|a| a == "--env-spec" || a.starts_with("--env-spec="));
+    has_value(args, "--evaluator", "process") || (spec && !has_value(args, "--evaluator", "learner"))
 }
 
 /// The launcher's flags as given, before they are checked.
@@ -56,6 +66,7 @@ struct Given {
     resume: Option<String>,
     run_id: Option<String>,
     out: Option<String>,
+    actor_bin: Option<String>,
     stop_given: bool,
     pin: bool,
     rest: Vec<String>,
@@ -83,6 +94,7 @@ fn given(args: &[String]) -> Result<Given, UsageError> {
             "--resume" => &mut g.resume,
             "--run-id" => &mut g.run_id,
             "--out" => &mut g.out,
+            "--actor-bin" => &mut g.actor_bin,
             _ => {
                 g.stop_given |= ["--episodes", "--env-steps", "--max-seconds", "--until-solved"].contains(&flag);
                 g.rest.push(a.clone());
@@ -179,7 +191,23 @@ impl Plan {
         let quiet = rest.iter().any(|a| a == "--quiet");
         learner_args.extend(rest);
         let (wait_for_learner, pin) = (g.wait_for_learner, g.pin);
-        Ok(Self { actors, max_restarts, wait_for_learner, remote, run_id, out, learner_args, quiet, pin, evaluator })
+        let actor_bin = g.actor_bin.map(PathBuf::from);
+        if let Some(bin) = actor_bin.as_ref().filter(|b| !b.is_file()) {
+            return Err(usage(format!("invalid value '{}' for --actor-bin: no such file", bin.display())));
+        }
+        Ok(Self {
+            actors,
+            max_restarts,
+            wait_for_learner,
+            remote,
+            run_id,
+            out,
+            learner_args,
+            quiet,
+            pin,
+            evaluator,
+            actor_bin,
+        })
     }
 
     /// Arguments of the evaluator process.
@@ -216,6 +244,23 @@ mod tests {
             ["--run-id", "fresh", "--out", "runs/fresh", "--actors", "3", "--lr=0.001", "--episodes", "50", "--quiet"];
         assert_eq!(p.learner_args, expected);
         assert_eq!(p.actor_args(1), ["--run-id", "fresh", "--index", "1"]);
+    }
+
+    /// The evaluator process is the launcher's to start with `--evaluator process`, and
+    /// by default with `--env-spec`; `--actor-bin` names the actors' binary (and must exist).
+    #[test]
+    fn an_evaluator_process_and_another_actor_binary_are_planned() {
+        assert!(!plan(&[]).unwrap().evaluator);
+        assert!(plan(&["--evaluator", "process"]).unwrap().evaluator);
+        assert!(plan(&["--evaluator=process"]).unwrap().evaluator);
+        assert!(plan(&["--env-spec", "s.json"]).unwrap().evaluator);
+        assert!(!plan(&["--env-spec=s.json", "--evaluator", "learner"]).unwrap().evaluator);
+        let p = plan(&["--evaluator", "process", "--actor-bin", "/bin/sh"]).unwrap();
+        assert_eq!(p.actor_bin.as_deref(), Some(Path::new("/bin/sh")));
+        assert_eq!(p.evaluator_args(), ["--run-id", "fresh", "--evaluate"]);
+        assert!(!p.learner_args.iter().any(|a| a == "--actor-bin" || a == "/bin/sh"), "{:?}", p.learner_args);
+        let e = plan(&["--actor-bin", "/no/such/actor"]).unwrap_err();
+        assert!(e.to_string().contains("invalid value '/no/such/actor' for --actor-bin"), "{e}");
     }
 
     #[test]

@@ -41,14 +41,7 @@ impl Env {
 
     /// The same, on CPU `cpu` (through `taskset`) when given one.
     fn command_on(&self, name: &str, cpu: Option<u32>) -> Command {
-        match cpu {
-            Some(cpu) => {
-                let mut c = Command::new("taskset");
-                c.arg("-c").arg(cpu.to_string()).arg(self.bin.join(name));
-                c
-            }
-            None => self.command(name),
-        }
+        path_on(&self.bin.join(name), cpu)
     }
 
     /// Removes what processes that died without cleaning up (SIGKILL, OOM) left in
@@ -56,6 +49,23 @@ impl Env {
     pub fn cleanup_shm(&self) {
         let _ = self.command("actor").arg("--cleanup").stdout(Stdio::null()).stderr(Stdio::null()).status();
     }
+}
+
+/// A command running the binary at `path`, on CPU `cpu` (through `taskset`) when given one.
+fn path_on(path: &Path, cpu: Option<u32>) -> Command {
+    match cpu {
+        Some(cpu) => {
+            let mut c = Command::new("taskset");
+            c.arg("-c").arg(cpu.to_string()).arg(path);
+            c
+        }
+        None => Command::new(path),
+    }
+}
+
+/// The actor binary of `plan` (`--actor-bin`, else the stock `actor` beside the launcher).
+fn actor_bin(env: &Env, plan: &Plan) -> PathBuf {
+    plan.actor_bin.clone().unwrap_or_else(|| env.bin.join("actor"))
 }
 
 /// The CPUs this process may run on, from `/proc/self/status` (`Cpus_allowed_list`).
@@ -215,11 +225,11 @@ fn actor_log(out: &Path, i: u32, fresh: bool) -> std::io::Result<std::fs::File> 
 fn spawn_evaluator(env: &Env, plan: &Plan, fresh: bool) -> std::io::Result<Child> {
     let path = plan.out.join("evaluator.json");
     let log = std::fs::OpenOptions::new().create(true).append(!fresh).write(true).truncate(fresh).open(path)?;
-    env.command("actor").args(plan.evaluator_args()).stdout(log).spawn()
+    Command::new(actor_bin(env, plan)).args(plan.evaluator_args()).stdout(log).spawn()
 }
 
 fn spawn_actor(env: &Env, plan: &Plan, cpus: &[u32], i: u32, log: std::fs::File) -> std::io::Result<Child> {
-    env.command_on("actor", cpu_of(plan, cpus, i + 1)).args(plan.actor_args(i)).stdout(log).spawn()
+    path_on(&actor_bin(env, plan), cpu_of(plan, cpus, i + 1)).args(plan.actor_args(i)).stdout(log).spawn()
 }
 
 impl Run<'_> {

@@ -218,3 +218,31 @@ fn bad_env_specs_are_refused_naming_the_field() {
     let missing = run("learner", &["train", "--env-spec", &dir.join("none.json")]);
     assert_eq!(missing.status.code(), Some(2));
 }
+
+/// The launcher supervises a run of an env it has no code for: the stock learner with
+/// the env's spec (`--env-spec`), and the env's own actor binary (`--actor-bin`) for
+/// the two actors and the evaluator process it starts by default: solved, with exact
+/// books and the evaluator's report.
+#[test]
+fn the_launcher_runs_an_env_of_its_own_actor_binary() {
+    let dir = TempDir::new("launch-own");
+    let spec = dir.join("spec.json");
+    let text = r#"{"name": "GridWorld-5x5-v0", "obs_dim": 25, "num_actions": 4, "time_limit": 40, "solved_return": 0.9, "return_range": [-0.4, 1.0]}"#;
+    std::fs::write(&spec, text).unwrap();
+    let out = dir.join("run");
+    let actor = bin("gridworld-actor");
+    let o = Command::new(bin("launch"))
+        .args(["train", "--actor-bin", actor.to_str().unwrap(), "--env-spec", &spec, "--actors", "2"])
+        .args(["--until-solved", "--env-steps", "60000", "--quiet", "--out", &out])
+        .output()
+        .expect("spawn launch");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let s = read_json(&Path::new(&out).join("summary.json"));
+    assert_eq!((s["env"].as_str(), s["stop_reason"].as_str()), (Some("GridWorld-5x5-v0"), Some("solved")), "{s}");
+    assert!(s["eval_mean_return"].as_f64().is_some_and(|m| m >= 0.5), "{s}");
+    assert_books_exact(&s);
+    let report = std::fs::read_to_string(Path::new(&out).join("evaluator.json")).unwrap();
+    let report: serde_json::Value = serde_json::from_str(report.lines().last().unwrap()).unwrap();
+    assert!(report["evaluations"].as_u64().is_some_and(|n| n >= 2), "{report}");
+}
