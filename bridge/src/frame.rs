@@ -213,9 +213,11 @@ pub fn encode_as(host: u64, protocol: u32, message: &Message) -> Vec<u8> {
         Message::Batch(b) => {
             // A batch whose count is beyond the payload goes out as its header only, and
             // the receiver refuses it as malformed, as the learner would.
-            let bytes = b.view().used_bytes().unwrap_or_else(|| b.header.as_bytes().to_vec());
-            let mut v = header(Kind::Batch, host, protocol, bytes.len());
-            v.extend_from_slice(&bytes);
+            let view = b.view();
+            let (head, records) = view.used_parts().unwrap_or((b.header.as_bytes(), &[]));
+            let mut v = header(Kind::Batch, host, protocol, head.len() + records.len());
+            v.extend_from_slice(head);
+            v.extend_from_slice(records);
             v
         }
         Message::Weights(h, params) => encode_weights_as(host, protocol, h, params),

@@ -251,9 +251,10 @@ impl Checkpoint {
     /// binary that brings `own` (an env's own learner binary): a policy of one env
     /// cannot act in another, and an `--env-spec` env only where its maker is.
     pub fn maker_for(&self, asked: Option<EnvId>, own: Option<&EnvMaker>, path: &Path) -> Result<EnvMaker, String> {
-        let Some(spec) = &self.custom else { return self.env_for(asked, path).map(EnvId::maker) };
+        self.check_env(asked, path)?;
+        let Some(spec) = &self.custom else { return Ok(self.env.maker()) };
         match own {
-            Some(m) if m.spec() == spec && asked.is_none() => Ok(m.clone()),
+            Some(m) if m.spec() == spec => Ok(m.clone()),
             _ => Err(format!(
                 "checkpoint {} holds a policy for {}, an env in no registry (--env-spec): this binary cannot \
                  step it; run the command with that env's own learner binary (docs/envs.md)",
@@ -263,8 +264,24 @@ impl Checkpoint {
         }
     }
 
-    /// The checkpoint's env, checked against the one a command was asked for (`--env`):
-    /// a policy of one env cannot act in another.
+    /// The checkpoint's env checked against the built-in one a command was asked for
+    /// (`--env`): a policy of one env cannot act in another (an `--env-spec` env's in
+    /// no built-in one).
+    pub fn check_env(&self, asked: Option<EnvId>, path: &Path) -> Result<(), String> {
+        match (&self.custom, asked) {
+            (Some(spec), Some(e)) => Err(format!(
+                "invalid value '{}' for --env: checkpoint {} holds a policy for {}, an env in no registry (expected no --env)",
+                e.flag(),
+                path.display(),
+                spec.name
+            )),
+            (Some(_), None) => Ok(()),
+            (None, _) => self.env_for(asked, path).map(|_| ()),
+        }
+    }
+
+    /// The checkpoint's built-in env, checked against the one a command was asked for
+    /// (`--env`): a policy of one env cannot act in another.
     pub fn env_for(&self, asked: Option<EnvId>, path: &Path) -> Result<EnvId, String> {
         match asked {
             Some(e) if e != self.env => Err(format!(

@@ -278,17 +278,31 @@ fn train(mut args: Box<TrainArgs>, sub: &clap::ArgMatches, own: Option<&EnvMaker
     Ok(ExitCode::SUCCESS)
 }
 
+/// A checkpoint, a maker of its env, and its policy network.
+type Loaded = (Checkpoint, EnvMaker, shared::mlp::Mlp);
+
+/// The checkpoint at `path`, a maker of its env for a command asked for `asked`
+/// (`--env`) in a binary that brings `own`, and its policy network; the inner `Err`
+/// is a refusal to print (exit 2).
+fn policy_of(path: &Path, asked: Option<EnvId>, own: Option<&EnvMaker>) -> Result<Result<Loaded, String>> {
+    let ck = Checkpoint::load(path)?;
+    let env = match ck.maker_for(asked, own, path) {
+        Ok(env) => env,
+        Err(e) => return Ok(Err(e)),
+    };
+    let net = ck.policy_net().with_context(|| format!("checkpoint {}", path.display()))?;
+    Ok(Ok((ck, env, net)))
+}
+
 /// `learner eval`: the greedy mean return of a checkpoint's policy, as one JSON line.
 fn eval(args: &EvalArgs, own: Option<&EnvMaker>) -> Result<ExitCode> {
     if args.episodes == 0 {
         return usage_error("invalid value 0 for --episodes: N >= 1");
     }
-    let ck = Checkpoint::load(&args.checkpoint)?;
-    let env = match ck.maker_for(args.env, own, &args.checkpoint) {
-        Ok(env) => env,
+    let (ck, env, net) = match policy_of(&args.checkpoint, args.env, own)? {
+        Ok(loaded) => loaded,
         Err(e) => return usage_error(e),
     };
-    let net = ck.policy_net().with_context(|| format!("checkpoint {}", args.checkpoint.display()))?;
     let ev = actor::evaluate(&net, &env, ck.frames, args.episodes, args.seed);
     println!(
         "{{\"checkpoint\":{:?},\"env\":\"{}\",\"episodes\":{},\"mean_return\":{:.2},\"updates\":{}}}",
@@ -307,12 +321,10 @@ fn record(args: &RecordArgs, own: Option<&EnvMaker>) -> Result<ExitCode> {
     if args.every == 0 {
         return usage_error("invalid value 0 for --every: N >= 1");
     }
-    let ck = Checkpoint::load(&args.checkpoint)?;
-    let env = match ck.maker_for(args.env, own, &args.checkpoint) {
-        Ok(env) => env,
+    let (ck, env, net) = match policy_of(&args.checkpoint, args.env, own)? {
+        Ok(loaded) => loaded,
         Err(e) => return usage_error(e),
     };
-    let net = ck.policy_net().with_context(|| format!("checkpoint {}", args.checkpoint.display()))?;
     let rec = match report::record::play(&net, &env, ck.frames, args.seed) {
         Ok(rec) => rec,
         Err(e) => return usage_error(e),
@@ -363,14 +375,7 @@ fn export(args: &ExportArgs) -> Result<ExitCode> {
     use crate::export::{export, format_of, Format};
     let ck = Checkpoint::load(&args.checkpoint)?;
     // An --env-spec env's policy exports from its spec alone (nothing is stepped).
-    let asked = if ck.custom.is_some() { args.env.map(|e| (e, ck.spec().name.to_string())) } else { None };
-    if let Some((e, name)) = asked {
-        return usage_error(format!(
-            "invalid value '{}' for --env: the checkpoint holds a policy for {name}",
-            e.flag()
-        ));
-    }
-    if let Err(e) = ck.env_for(args.env, &args.checkpoint) {
+    if let Err(e) = ck.check_env(args.env, &args.checkpoint) {
         return usage_error(e);
     }
     let format = args.format.unwrap_or_else(|| format_of(&args.out));

@@ -274,13 +274,18 @@ pub(crate) fn open_readers(
     .subscriber_builder()
     .create()
     .map_err(ipc("create weights subscriber"))?;
-    let control = latest_qos(node.service_builder(&names.service(leaf::CONTROL)?).publish_subscribe::<Control>(), 1)
+    Ok((WeightPorts { weights }, open_control(node, names)?))
+}
+
+/// A reader's subscriber of the learner's control messages (an actor's, a bridge's,
+/// an evaluator's).
+pub(crate) fn open_control(node: &Node<Svc>, names: &Names) -> Result<Subscriber<Svc, Control, ()>, TransportError> {
+    latest_qos(node.service_builder(&names.service(leaf::CONTROL)?).publish_subscribe::<Control>(), 1)
         .open()
         .map_err(ipc("open control service"))?
         .subscriber_builder()
         .create()
-        .map_err(ipc("create control subscriber"))?;
-    Ok((WeightPorts { weights }, control))
+        .map_err(ipc("create control subscriber"))
 }
 
 #[cfg(test)]

@@ -153,13 +153,7 @@ impl EvalServer {
             .publisher_builder()
             .create()
             .map_err(ipc("create eval-results publisher"))?;
-        let control =
-            latest_qos(node.service_builder(&names.service(leaf::CONTROL)?).publish_subscribe::<Control>(), 1)
-                .open()
-                .map_err(ipc("open control service"))?
-                .subscriber_builder()
-                .create()
-                .map_err(ipc("create control subscriber"))?;
+        let control = crate::actor_ports::open_control(&node, names)?;
         drop(config_sub);
         Ok((Self { _node: node, term, requests, results, control, last_control: None }, config))
     }

@@ -135,16 +135,17 @@ impl<'a> Batch<'a> {
         OwnedBatch { header: *self.header, records }
     }
 
-    /// The bytes that matter: the header, then the words of the first `count` records
-    /// (`None` as [`Self::used_words`]).
-    pub fn used_bytes(&self) -> Option<Vec<u8>> {
+    /// The bytes that matter, in place: the header's, then those of the first `count`
+    /// records (`None` as [`Self::used_words`]).
+    pub fn used_parts(&self) -> Option<(&'a [u8], &'a [u8])> {
         let words = self.used_words()?;
-        let mut v = Vec::with_capacity(BATCH_HEADER_BYTES + 8 * words.len());
-        v.extend_from_slice(self.header.as_bytes());
-        for w in words {
-            v.extend_from_slice(&w.to_ne_bytes());
-        }
-        Some(v)
+        Some((self.header.as_bytes(), bytemuck::cast_slice(words)))
+    }
+
+    /// [`Self::used_parts`] as one buffer.
+    pub fn used_bytes(&self) -> Option<Vec<u8>> {
+        let (header, records) = self.used_parts()?;
+        Some([header, records].concat())
     }
 }
 

@@ -228,13 +228,6 @@ impl Transitions {
         self.metas.clear();
         self.obs.clear();
     }
-
-    /// Removes the first `n` (all if fewer).
-    pub fn drain_front(&mut self, n: usize) {
-        let n = n.min(self.len());
-        self.metas.drain(..n);
-        self.obs.drain(..2 * self.obs_dim * n);
-    }
 }
 
 #[cfg(test)]
@@ -270,7 +263,7 @@ mod tests {
     }
 
     #[test]
-    fn an_owned_list_keeps_order_and_drains_from_the_front() {
+    fn an_owned_list_keeps_order_and_copies_exactly() {
         let mut ts = Transitions::new(2);
         for k in 0..5u32 {
             ts.push(meta(k), &[k as f32, 0.0], &[k as f32 + 1.0, 1.0]);
@@ -279,11 +272,13 @@ mod tests {
         assert_eq!(ts.get(3).state, &[3.0, 0.0]);
         assert_eq!(ts.get(3).next_state, &[4.0, 1.0]);
         assert_eq!(ts.get(3).step, 3);
-        ts.drain_front(2);
-        assert_eq!(ts.iter().map(|t| t.step).collect::<Vec<_>>(), [2, 3, 4]);
-        assert_eq!(ts.get(0).state, &[2.0, 0.0]);
+        assert_eq!(ts.iter().map(|t| t.step).collect::<Vec<_>>(), [0, 1, 2, 3, 4]);
+        ts.clear();
+        assert!(ts.is_empty());
+        ts.push(meta(7), &[7.0, 0.0], &[8.0, 1.0]);
+        assert_eq!(ts.get(0).state, &[7.0, 0.0]);
         let mut copy = Transitions::new(2);
-        copy.push_transition(&ts.get(2));
-        assert_eq!(copy.get(0), ts.get(2));
+        copy.push_transition(&ts.get(0));
+        assert_eq!(copy.get(0), ts.get(0));
     }
 }

@@ -12,7 +12,6 @@
 //!   the evaluator plays the same `actor::evaluate` and sends the returns back. While
 //!   none is connected the learner trains on and says so once; the request waits for
 //!   one (it is the requests service's history).
-//! - [`Evaluator::off`]: none (an `--env-spec` env with no evaluator process).
 
 use std::time::{Duration, Instant};
 
@@ -129,8 +128,6 @@ enum Mode {
         handle: Option<std::thread::JoinHandle<()>>,
     },
     External(Box<External>),
-    /// This process cannot step the run's env and no evaluator process serves it.
-    Off,
 }
 
 /// Greedy evaluations, one at a time.
@@ -185,12 +182,6 @@ impl Evaluator {
         Self::with_mode(Mode::External(Box::new(x)), None, 0, episodes, seed, done)
     }
 
-    /// No evaluations: this process cannot step the run's env. `submit` does nothing
-    /// and nothing is ever ready.
-    pub fn off(done: u64) -> Self {
-        Self::with_mode(Mode::Off, None, 0, 0, 0, done)
-    }
-
     /// The env evaluations play in this process, if they do.
     pub fn env(&self) -> Option<&EnvMaker> {
         self.env.as_ref()
@@ -225,7 +216,6 @@ impl Evaluator {
                 x.pending = asked.then(|| (k, env_steps, params.to_vec()));
                 asked
             }
-            Mode::Off => false,
         };
     }
 
@@ -240,7 +230,6 @@ impl Evaluator {
                 let (_, env_steps, params) = x.pending.take()?;
                 Some(EvalResult { env_steps, params, returns })
             }
-            Mode::Off => None,
         }?;
         self.busy = false;
         self.done += 1;
