@@ -317,3 +317,26 @@ fn shared_has_no_ipc_and_reports_and_launcher_reach_into_no_loop() {
         }
     }
 }
+
+/// `cargo test --workspace` builds a package's binaries (not just their unit-test
+/// harnesses) only for that package's integration tests, and the end-to-end tests
+/// here run those binaries: every member with a binary must carry a test of its own,
+/// or a fresh clone's test run finds the binary missing.
+#[test]
+fn every_member_with_a_binary_has_an_integration_test() {
+    let root = workspace();
+    let manifest = std::fs::read_to_string(root.join("Cargo.toml")).unwrap();
+    let members = manifest.lines().find(|l| l.starts_with("members")).expect("members line");
+    let members: Vec<&str> = members.split('"').skip(1).step_by(2).collect();
+    assert!(members.contains(&"examples/gridworld"), "{members:?}");
+    for member in members {
+        let dir = root.join(member);
+        let has_bin = dir.join("src/main.rs").exists() || dir.join("src/bin").is_dir();
+        if !has_bin || member == "tests" {
+            continue;
+        }
+        let tests = std::fs::read_dir(dir.join("tests"))
+            .map(|d| d.filter_map(Result::ok).filter(|e| e.path().extension().is_some_and(|x| x == "rs")).count());
+        assert!(tests.unwrap_or(0) > 0, "{member} has binaries but no tests/*.rs: cargo test would not build them");
+    }
+}
