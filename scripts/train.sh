@@ -7,6 +7,10 @@
 #   scripts/train.sh --remote-actors R --listen tcp/0.0.0.0:PORT [--actors L] [...]
 #   scripts/train.sh --top [...]   (the same run, watched live in `learner top`)
 #   scripts/train.sh --env acrobot [...]   (or mountaincar; default cartpole: docs/envs.md)
+#   scripts/train.sh --gym ENV_ID [--actors N] [--envs-per-actor M] [--time-limit T] [...]
+#     (Python actors of any Gymnasium env with Discrete actions and a flat Box
+#     observation, e.g. CartPole-v1 or LunarLander-v3, and a Python evaluator: needs the
+#     venv of scripts/python_env.sh, whose zcdqn package this script rebuilds; docs/gym.md)
 #   (--no-build, or ZCDQN_NO_BUILD=1 set: use the binaries in target/release as they are)
 #
 # Builds the release binaries, then runs `launch train` with these flags: it starts
@@ -24,12 +28,13 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 build=1; [[ -z "${ZCDQN_NO_BUILD:-}" ]] || build=0
 packages=(-p learner -p actor -p launcher)
-args=() top=0 run_id="" prev=""
+args=() top=0 run_id="" prev="" gym=0
 for a in "$@"; do
   [[ "$prev" == --run-id ]] && run_id=$a
   prev=$a
   case "$a" in
     --no-build) build=0 ;;
+    --gym|--gym=*) gym=1; args+=("$a") ;;
     --top) top=1 ;;
     --run-id=*) run_id=${a#--run-id=}; args+=("$a") ;;
     --remote-actors|--remote-actors=*) packages+=(-p bridge --features bridge/remote); args+=("$a") ;;
@@ -38,6 +43,15 @@ for a in "$@"; do
   esac
 done
 (( ! build )) || cargo build --release -q "${packages[@]}"
+if (( gym )) && [[ -z "${ZCDQN_PYTHON:-}" ]]; then
+  # The venv's python, if scripts/python_env.sh made it (the launcher says how otherwise).
+  py=$(scripts/python_env.sh --path)
+  if [[ -x "$py" ]]; then
+    export ZCDQN_PYTHON=$py
+    # Rebuild the zcdqn package from these sources (quick when nothing changed).
+    (( ! build )) || scripts/python_env.sh >/dev/null
+  fi
+fi
 [[ -x target/release/launch ]] || { echo "train.sh: target/release/launch is missing (build without --no-build)" >&2; exit 1; }
 if (( ! top )); then
   exec -a train.sh target/release/launch train "${args[@]}"

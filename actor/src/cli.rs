@@ -138,7 +138,8 @@ fn run(maker: Option<EnvMaker>) -> Result<ExitCode> {
     };
     let run_id = cli.run_id.clone().unwrap_or_default();
     // A layout is only checked when both --frames and --hidden were given (the input width needs frames).
-    let expect = Expect { env: cli.env, maker, frames: cli.frames, hidden: cli.hidden.clone(), envs: cli.envs };
+    let expect =
+        Expect { env: cli.env, maker, outside: None, frames: cli.frames, hidden: cli.hidden.clone(), envs: cli.envs };
     let who = if cli.evaluate { "evaluator".to_string() } else { format!("actor {}", cli.index) };
     let report = if cli.evaluate {
         crate::evaluator::serve(&run_id, &expect, &opts).and_then(|r| Ok(serde_json::to_string(&r)?))

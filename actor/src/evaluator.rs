@@ -48,6 +48,7 @@ pub fn serve(run_id: &str, expect: &Expect, opts: &RemoteOptions) -> Result<Eval
     let names = Names::new(run_id)?;
     let (mut server, cfg) = EvalServer::open(&names, opts.connect_timeout)?;
     let (layout, env) = check(&cfg, expect)?;
+    let env = env.maker()?;
     let (frames, start) = (cfg.frames as usize, Instant::now());
     let mut report = EvalReport::default();
     let mut answered = None;

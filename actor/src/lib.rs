@@ -20,6 +20,7 @@
 
 pub mod cli;
 pub mod evaluator;
+pub mod outside;
 pub mod remote;
 
 use rand::rngs::StdRng;
@@ -144,7 +145,10 @@ pub const MAX_ENVS: usize = 256;
 /// stream, ε schedule and counters.
 #[derive(Debug)]
 struct EnvStream {
-    env: Box<dyn Env>,
+    /// The env, or `None` for one stepped outside the actor ([`Actor::outside`]).
+    env: Option<Box<dyn Env>>,
+    /// Stepped outside: the next observation given starts a fresh episode.
+    fresh: bool,
     frames: FrameStack,
     rng: StdRng,
     /// Seed of this stream's RNG.
@@ -166,7 +170,8 @@ impl EnvStream {
         let mut stack = FrameStack::new(frames, env.spec().obs_dim);
         stack.reset(&state);
         Self {
-            env,
+            env: Some(env),
+            fresh: false,
             frames: stack,
             rng,
             stream_seed,
@@ -179,6 +184,23 @@ impl EnvStream {
         }
     }
 
+    /// A stream whose env is stepped outside: it waits for its first observation.
+    fn outside(obs_dim: usize, stream_seed: u64, frames: usize, schedule: EpsilonSchedule) -> Self {
+        Self {
+            env: None,
+            fresh: true,
+            frames: FrameStack::new(frames, obs_dim),
+            rng: StdRng::seed_from_u64(stream_seed),
+            stream_seed,
+            schedule,
+            steps: 0,
+            episode: 0,
+            step_in_episode: 0,
+            ret: 0.0,
+            state: vec![0.0; obs_dim],
+        }
+    }
+
     fn rejoin(&mut self, steps: u64) {
         self.steps = steps;
         self.rng = StdRng::seed_from_u64(derive_seed(self.stream_seed, steps));
@@ -186,16 +208,62 @@ impl EnvStream {
         self.episode += u64::from(self.step_in_episode > 0);
         self.step_in_episode = 0;
         self.ret = 0.0;
-        self.restart();
+        self.restart(None);
     }
 
-    /// A fresh episode's observation into `state` and the frame stack.
-    fn restart(&mut self) {
-        let obs = self.env.reset(&mut self.rng);
+    /// A fresh episode's observation into `state` and the frame stack: the env's
+    /// reset, or for an env stepped outside, `start` if given (else the next
+    /// observation the actor is given).
+    fn restart(&mut self, start: Option<&[f32]>) {
+        let obs = match (&mut self.env, start) {
+            (Some(env), _) => env.reset(&mut self.rng),
+            (None, Some(start)) => start,
+            (None, None) => {
+                self.fresh = true;
+                return;
+            }
+        };
         self.state.clear();
         self.state.extend_from_slice(obs);
         self.frames.reset(&self.state);
     }
+}
+
+/// Why an actor whose envs are stepped outside it refused a step's data.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OutsideError {
+    /// The step's outcome came before its actions were asked for.
+    #[error("observe() without act(): ask for the step's actions first")]
+    NoActions,
+    /// Actions were asked for twice without the step's outcome between.
+    #[error("act() twice without observe(): give the outcome of the actions it returned first")]
+    Unobserved,
+    /// An env's observation is not the one its last step reached.
+    #[error("env {env}: the observation is not the one its last step reached (observe()'s next_obs, the reset observation after an episode's end)")]
+    NotTheLastObservation {
+        /// The env.
+        env: usize,
+    },
+    /// The actions stepped are not those the actor chose.
+    #[error("env {env}: action {got} was stepped, the actor chose {chose}")]
+    OtherAction {
+        /// The env.
+        env: usize,
+        /// The action given.
+        got: u32,
+        /// The action chosen.
+        chose: u32,
+    },
+    /// A step went past the env's time limit without a truncation.
+    #[error("env {env}: step {step} of an episode passes the run's time limit of {limit} steps without truncating")]
+    PastTimeLimit {
+        /// The env.
+        env: usize,
+        /// The episode's step (1-based).
+        step: u32,
+        /// The run's time limit.
+        limit: u32,
+    },
 }
 
 /// One lockstep step's output: a transition per environment (env order) and, for
@@ -233,6 +301,7 @@ impl Lockstep {
 #[derive(Debug)]
 pub struct Actor {
     index: u32,
+    spec: shared::env::EnvSpec,
     streams: Vec<EnvStream>,
     layout: Layout,
     weights: Weights,
@@ -243,6 +312,10 @@ pub struct Actor {
     // Scratch for one lockstep step, reused.
     obs: Vec<f32>,
     next_obs: Vec<f32>,
+    /// Each env's observation after this step (`M · obs_dim`).
+    reached: Vec<f32>,
+    /// Stepped outside: actions were chosen and their outcome is awaited.
+    pending: bool,
     picks: Vec<Pick>,
     actions: Vec<u32>,
     q_sa: Vec<f32>,
@@ -295,9 +368,47 @@ impl Actor {
                 EnvStream::new(env, seed_for(seed, Stream::ActorEnv(index, e as u8)), frames, schedule)
             })
             .collect();
+        Self::of_streams(index, spec.clone(), streams, policy)
+    }
+
+    /// An actor of `schedules.len()` envs that someone else steps (a Python process's
+    /// Gymnasium envs, `zcdqn`): each step is [`Actor::choose_for`] on the envs'
+    /// observations, then [`Actor::record`] of what the envs did. Streams, ε
+    /// schedules, the policy and its forward pass are those of [`Actor::with_envs`].
+    ///
+    /// # Panics
+    /// As [`Actor::with_envs`].
+    pub fn outside(
+        index: u32,
+        seed: u64,
+        spec: shared::env::EnvSpec,
+        frames: usize,
+        policy: Mlp,
+        schedules: Vec<EpsilonSchedule>,
+    ) -> Self {
+        assert!((1..=MAX_ENVS).contains(&schedules.len()), "an actor steps 1 to {MAX_ENVS} environments");
+        assert!(
+            policy.layout().input() == spec.obs_dim * frames && policy.layout().output() == spec.num_actions,
+            "policy {} does not fit {} with {frames} frames",
+            policy.layout(),
+            spec.name
+        );
+        let streams = schedules
+            .into_iter()
+            .enumerate()
+            .map(|(e, schedule)| {
+                EnvStream::outside(spec.obs_dim, seed_for(seed, Stream::ActorEnv(index, e as u8)), frames, schedule)
+            })
+            .collect();
+        Self::of_streams(index, spec, streams, policy)
+    }
+
+    fn of_streams(index: u32, spec: shared::env::EnvSpec, streams: Vec<EnvStream>, policy: Mlp) -> Self {
         let (layout, params) = policy.into_parts();
+        let obs_dim = spec.obs_dim;
         Self {
             index,
+            spec,
             streams,
             layout,
             weights: Weights::Own(params),
@@ -306,12 +417,14 @@ impl Actor {
             priority_gamma: None,
             obs: Vec::new(),
             next_obs: Vec::new(),
+            reached: Vec::new(),
+            pending: false,
             picks: Vec::new(),
             actions: Vec::new(),
             q_sa: Vec::new(),
             bootstrap: Vec::new(),
             outs: Vec::new(),
-            lockstep: Lockstep { transitions: Transitions::new(spec.obs_dim), ends: Vec::new() },
+            lockstep: Lockstep { transitions: Transitions::new(obs_dim), ends: Vec::new() },
         }
     }
 
@@ -386,7 +499,7 @@ impl Actor {
 
     /// The spec of the envs it steps.
     pub fn env_spec(&self) -> &shared::env::EnvSpec {
-        self.streams[0].env.spec()
+        &self.spec
     }
 
     /// The stacked observation the policy acts on at env 0's next step.
@@ -449,23 +562,105 @@ impl Actor {
     /// order), each with its episode summary if it ended one (that env starts the next).
     /// `out` may start as `Lockstep::default()`: it takes the env's observation size.
     pub fn step_all(&mut self, out: &mut Lockstep) -> Result<(), StepError> {
-        let obs_dim = self.streams[0].env.spec().obs_dim;
-        if out.transitions.obs_dim() != obs_dim {
-            out.transitions = Transitions::new(obs_dim);
+        self.choose();
+        self.outs.clear();
+        self.reached.clear();
+        for (s, &a) in self.streams.iter_mut().zip(&self.actions) {
+            let env = s.env.as_mut().expect("Actor::step_all on an actor whose envs are stepped outside");
+            self.outs.push(env.step(a)?);
+            self.reached.extend_from_slice(env.obs());
+        }
+        self.finish(out, None);
+        Ok(())
+    }
+
+    /// Stepped outside, the first half of a step: the ε-greedy actions for the envs'
+    /// observations `obs` (`M · obs_dim` floats, env by env). An env's observation is
+    /// the one its last step reached ([`Actor::record`]), or after an episode's end
+    /// the next episode's first one; an env fresh to the actor (its first step, or
+    /// after [`Actor::rejoin`]) starts an episode from it.
+    ///
+    /// # Panics
+    /// If `obs` is not `M · obs_dim` floats long.
+    pub fn choose_for(&mut self, obs: &[f32]) -> Result<&[u32], OutsideError> {
+        let d = self.spec.obs_dim;
+        assert_eq!(obs.len(), self.streams.len() * d, "M · obs_dim observation floats");
+        if self.pending {
+            return Err(OutsideError::Unobserved);
+        }
+        for (e, (s, o)) in self.streams.iter_mut().zip(obs.chunks_exact(d)).enumerate() {
+            if std::mem::take(&mut s.fresh) {
+                s.state.copy_from_slice(o);
+                s.frames.reset(o);
+            } else if s.state.iter().zip(o).any(|(a, b)| a.to_bits() != b.to_bits()) {
+                return Err(OutsideError::NotTheLastObservation { env: e });
+            }
+        }
+        self.choose();
+        self.pending = true;
+        Ok(&self.actions)
+    }
+
+    /// Stepped outside, the second half of a step: what each env did with the
+    /// actions [`Actor::choose_for`] returned (`actions`, checked against them):
+    /// its step's reward and flags, the observation it reached (`reached`, `M ·
+    /// obs_dim`: Gymnasium's final observation where the episode ended), and where an
+    /// episode ended, the next one's first observation in `starts` (`M · obs_dim`,
+    /// read only for those envs). `out` gets the transitions and episode ends as from
+    /// [`Actor::step_all`].
+    ///
+    /// # Panics
+    /// If a slice is not of the envs' count (times `obs_dim`).
+    pub fn record(
+        &mut self,
+        actions: &[u32],
+        steps: &[Step],
+        reached: &[f32],
+        starts: &[f32],
+        out: &mut Lockstep,
+    ) -> Result<(), OutsideError> {
+        let (m, d) = (self.streams.len(), self.spec.obs_dim);
+        assert!(actions.len() == m && steps.len() == m && reached.len() == m * d && starts.len() == m * d);
+        if !self.pending {
+            return Err(OutsideError::NoActions);
+        }
+        if let Some(e) = (0..m).find(|&e| actions[e] != self.actions[e]) {
+            return Err(OutsideError::OtherAction { env: e, got: actions[e], chose: self.actions[e] });
+        }
+        let limit = self.spec.time_limit;
+        for (e, (s, st)) in self.streams.iter().zip(steps).enumerate() {
+            let step = s.step_in_episode + 1;
+            if step > limit || (step == limit && !st.terminated && !st.truncated) {
+                return Err(OutsideError::PastTimeLimit { env: e, step, limit });
+            }
+        }
+        self.pending = false;
+        self.outs.clear();
+        self.outs.extend_from_slice(steps);
+        self.reached.clear();
+        self.reached.extend_from_slice(reached);
+        self.finish(out, Some(starts));
+        Ok(())
+    }
+
+    /// The rest of a step once every env stepped (`outs`, `reached`): priorities,
+    /// then each env's transition into `out` and, where an episode ended, its summary
+    /// (that env starts the next: its reset, or from `starts` when stepped outside).
+    fn finish(&mut self, out: &mut Lockstep, starts: Option<&[f32]>) {
+        let d = self.spec.obs_dim;
+        if out.transitions.obs_dim() != d {
+            out.transitions = Transitions::new(d);
         }
         out.transitions.clear();
         out.ends.clear();
-        self.choose();
-        self.outs.clear();
-        for (s, &a) in self.streams.iter_mut().zip(&self.actions) {
-            self.outs.push(s.env.step(a)?);
-        }
         self.bootstraps();
         for e in 0..self.streams.len() {
             let end = self.emit(e, &mut out.transitions);
+            if end.is_some() {
+                self.streams[e].restart(starts.map(|s| &s[e * d..(e + 1) * d]));
+            }
             out.ends.push(end);
         }
-        Ok(())
     }
 
     /// Each stream's ε-greedy draw, then one forward pass of all stacked observations
@@ -513,11 +708,12 @@ impl Actor {
         let Some(gamma) = self.priority_gamma else { return };
         let (d, na) = (self.layout.input(), self.layout.output());
         self.next_obs.clear();
-        for (s, _) in self.streams.iter().zip(&self.outs).filter(|(_, o)| !o.terminated) {
+        let obs_dim = self.spec.obs_dim;
+        let live = self.streams.iter().zip(&self.outs).zip(self.reached.chunks_exact(obs_dim));
+        for ((s, _), reached) in live.filter(|((_, o), _)| !o.terminated) {
             // The next stack: this one shifted by a frame, the new observation last.
-            let obs_dim = s.env.spec().obs_dim;
             self.next_obs.extend_from_slice(&s.frames.as_slice()[obs_dim..]);
-            self.next_obs.extend_from_slice(s.env.obs());
+            self.next_obs.extend_from_slice(reached);
         }
         let k = self.next_obs.len() / d.max(1);
         if k == 0 {
@@ -532,7 +728,7 @@ impl Actor {
     }
 
     /// Appends env `e`'s transition of this step to `out`, moves its counters on, and
-    /// returns its episode summary if the step ended one (the env resets).
+    /// returns its episode summary if the step ended one (the caller restarts the env).
     fn emit(&mut self, e: usize, out: &mut Transitions) -> Option<EpisodeEnd> {
         let o = self.outs[e];
         let priority = match self.priority_gamma {
@@ -548,6 +744,8 @@ impl Actor {
             None => 0.0,
         };
         let epsilon = self.picks[e].epsilon;
+        let d = self.spec.obs_dim;
+        let reached = &self.reached[e * d..(e + 1) * d];
         let s = &mut self.streams[e];
         let t = TransitionMeta {
             policy_version: self.policy_version,
@@ -562,12 +760,12 @@ impl Actor {
             env: e as u8,
             priority,
         };
-        out.push(t, &s.state, s.env.obs());
+        out.push(t, &s.state, reached);
         s.steps += 1;
         s.ret += o.reward;
         s.step_in_episode += 1;
         if !t.is_last() {
-            s.state.copy_from_slice(s.env.obs());
+            s.state.copy_from_slice(reached);
             s.frames.push(&s.state);
             return None;
         }
@@ -581,7 +779,6 @@ impl Actor {
         s.episode += 1;
         s.step_in_episode = 0;
         s.ret = 0.0;
-        s.restart();
         Some(end)
     }
 }
@@ -868,6 +1065,66 @@ mod tests {
             let ev = evaluate_view(a.policy(), &env.maker(), 2, 2, 3);
             assert!(ev.returns.iter().all(|&r| r <= 0.0 && r >= -(spec.time_limit as f32)), "{env}: {:?}", ev.returns);
         }
+    }
+
+    /// An actor whose envs are stepped outside it (here by the test, on CartPole):
+    /// the transitions chain within episodes and restart at step 0 from the next
+    /// episode's first observation, the actions recorded are the ones it chose, and
+    /// misuse is refused before anything changes.
+    #[test]
+    fn an_actor_stepped_outside_records_what_its_envs_did() {
+        let maker = EnvId::CartPole.maker();
+        let spec = maker.spec().clone();
+        let net = Mlp::new(Layout::new(8, &[8], 2).unwrap(), &mut StdRng::seed_from_u64(0));
+        let schedule = EpsilonSchedule::Constant { epsilon: 0.5 };
+        let mut a = Actor::outside(1, 3, spec, 2, net, vec![schedule; 2]);
+        let mut envs: Vec<_> = (0..2).map(|_| maker.make()).collect();
+        let mut rng = StdRng::seed_from_u64(5);
+        let mut obs: Vec<f32> = envs.iter_mut().flat_map(|e| e.reset(&mut rng).to_vec()).collect();
+        let mut out = Lockstep::default();
+        assert_eq!(
+            a.record(&[0, 0], &[Step { reward: 0.0, terminated: false, truncated: false }; 2], &obs, &obs, &mut out),
+            Err(OutsideError::NoActions)
+        );
+        let (mut prev, mut ends): (Vec<Option<OwnedTransition>>, u32) = (vec![None, None], 0);
+        for i in 0..600 {
+            let actions = a.choose_for(&obs).unwrap().to_vec();
+            if i == 0 {
+                assert_eq!(a.choose_for(&obs), Err(OutsideError::Unobserved));
+            }
+            let steps: Vec<Step> = envs.iter_mut().zip(&actions).map(|(e, &x)| e.step(x).unwrap()).collect();
+            let reached: Vec<f32> = envs.iter().flat_map(|e| e.obs().to_vec()).collect();
+            let other: Vec<u32> = actions.iter().map(|x| 1 - x).collect();
+            let refused = a.record(&other, &steps, &reached, &reached, &mut out);
+            assert!(matches!(refused, Err(OutsideError::OtherAction { env: 0, .. })), "{refused:?}");
+            let starts: Vec<f32> = envs
+                .iter_mut()
+                .zip(&steps)
+                .flat_map(
+                    |(e, s)| if s.terminated || s.truncated { e.reset(&mut rng).to_vec() } else { e.obs().to_vec() },
+                )
+                .collect();
+            a.record(&actions, &steps, &reached, &starts, &mut out).unwrap();
+            for e in 0..2 {
+                let (t, end) = out.get(e);
+                assert_eq!((u32::from(t.action), t.next_state), (actions[e], &reached[e * 4..(e + 1) * 4]));
+                assert_eq!(t.state, &obs[e * 4..(e + 1) * 4]);
+                if let Some(p) = &prev[e] {
+                    if p.is_last() {
+                        assert_eq!((t.step, t.episode), (0, p.episode + 1));
+                    } else {
+                        assert_eq!((t.step, t.episode, t.state), (p.step + 1, p.episode, &p.next_state[..]));
+                    }
+                }
+                ends += u32::from(end.is_some());
+                prev[e] = Some(t.into());
+            }
+            obs = starts;
+        }
+        assert!(ends > 10, "{ends} episodes ended");
+        assert_eq!(a.steps(), 1200);
+        let moved: Vec<f32> = obs.iter().map(|x| x + 1.0).collect();
+        assert_eq!(a.choose_for(&moved), Err(OutsideError::NotTheLastObservation { env: 0 }));
     }
 
     #[test]

@@ -58,6 +58,9 @@ pub enum ActorError {
     /// A report could not be written.
     #[error("report: {0}")]
     Report(#[from] serde_json::Error),
+    /// An outside step's data was refused (nothing was sent for it).
+    #[error(transparent)]
+    Outside(#[from] crate::OutsideError),
     /// The stack record could not be written.
     #[error("cannot write the stack record {path}: {source}", path = .0.display(), source = .1)]
     Record(std::path::PathBuf, std::io::Error),
@@ -72,6 +75,9 @@ pub struct Expect {
     /// env must have its spec, and the actor steps envs of this maker. `None`: the
     /// built-in env the learner names.
     pub maker: Option<EnvMaker>,
+    /// The envs are stepped outside the actor (a Python process's Gymnasium envs
+    /// through [`Driven`]), of this spec, which must be the run's.
+    pub outside: Option<shared::env::EnvSpec>,
     /// Frames this actor expects.
     pub frames: Option<usize>,
     /// Hidden widths this actor expects: with `frames`, the layout it expects on the
@@ -140,13 +146,43 @@ pub struct ActorReport {
     pub weight_latency: LatencySummary,
 }
 
+/// The envs an actor steps: made by a maker, or stepped outside it.
+pub(crate) enum EnvOf {
+    /// Made here.
+    Maker(EnvMaker),
+    /// Stepped outside, of this spec.
+    Outside(shared::env::EnvSpec),
+}
+
+impl EnvOf {
+    fn spec(&self) -> &shared::env::EnvSpec {
+        match self {
+            Self::Maker(m) => m.spec(),
+            Self::Outside(s) => s,
+        }
+    }
+
+    /// The maker, for those that step envs of their own (the evaluator).
+    pub(crate) fn maker(self) -> Result<EnvMaker, ActorError> {
+        match self {
+            Self::Maker(m) => Ok(m),
+            Self::Outside(s) => Err(ActorError::UnknownEnv(s.name.into_owned())),
+        }
+    }
+}
+
 /// The env this actor steps for the learner of `cfg`: the one it brings
-/// (`expect.maker`, whose spec must be the run's) or the built-in one the run names.
-fn env_of(cfg: &WireConfig, expect: &Expect) -> Result<EnvMaker, ActorError> {
+/// (`expect.maker` or `expect.outside`, whose spec must be the run's) or the
+/// built-in one the run names.
+fn env_of(cfg: &WireConfig, expect: &Expect) -> Result<EnvOf, ActorError> {
     let mismatch = |(what, ours, theirs)| ActorError::Mismatch { what, ours, theirs };
+    if let Some(spec) = &expect.outside {
+        cfg.check_env(spec).map_err(mismatch)?;
+        return Ok(EnvOf::Outside(spec.clone()));
+    }
     if let Some(maker) = &expect.maker {
         cfg.check_env(maker.spec()).map_err(mismatch)?;
-        return Ok(maker.clone());
+        return Ok(EnvOf::Maker(maker.clone()));
     }
     let env = cfg.env().ok_or_else(|| ActorError::UnknownEnv(cfg.env_name()))?;
     if let Some(ours) = expect.env.filter(|&e| e != env) {
@@ -154,10 +190,10 @@ fn env_of(cfg: &WireConfig, expect: &Expect) -> Result<EnvMaker, ActorError> {
     }
     // A built-in env whose spec on the wire is not this build's: another build's env.
     cfg.check_env(env.spec()).map_err(mismatch)?;
-    Ok(env.maker())
+    Ok(EnvOf::Maker(env.maker()))
 }
 
-pub(crate) fn check(cfg: &WireConfig, expect: &Expect) -> Result<(Layout, EnvMaker), ActorError> {
+pub(crate) fn check(cfg: &WireConfig, expect: &Expect) -> Result<(Layout, EnvOf), ActorError> {
     let layout = cfg.layout().ok_or_else(|| ActorError::Malformed(format!("layout sizes {:?}", cfg.sizes)))?;
     if layout.fingerprint() != cfg.fingerprint {
         return Err(ActorError::Malformed("layout fingerprint does not match its sizes".into()));
@@ -200,8 +236,8 @@ pub(crate) fn check(cfg: &WireConfig, expect: &Expect) -> Result<(Layout, EnvMak
 /// The shared-memory [`TransitionSink`]: writes transitions straight into the loaned
 /// batch sample and sends it when full; the [`Window`] says when credit is used up and
 /// when to wake the learner (see [`link::credit`]).
-struct ShmSink<'a> {
-    link: &'a mut ActorLink,
+struct ShmSink {
+    link: ActorLink,
     index: u32,
     incarnation: u64,
     send_batch: usize,
@@ -212,7 +248,7 @@ struct ShmSink<'a> {
     just_sent: bool,
 }
 
-impl ShmSink<'_> {
+impl ShmSink {
     fn send(&mut self, flags: u32) -> Result<(), TransportError> {
         let (sent_total, wake) = self.credit.send(flags & BATCH_FINAL != 0);
         let header = SendHeader { actor: self.index, incarnation: self.incarnation, seq: self.seq, sent_total, flags };
@@ -226,7 +262,7 @@ impl ShmSink<'_> {
     }
 }
 
-impl TransitionSink for ShmSink<'_> {
+impl TransitionSink for ShmSink {
     type Error = TransportError;
     fn push(&mut self, t: &Transition<'_>, _episode_end: bool) -> Result<(), TransportError> {
         let n = self.link.push(t)?;
@@ -243,8 +279,8 @@ impl TransitionSink for ShmSink<'_> {
 /// sample in shared memory until a newer version replaces it). [`Actor::act`] asks it every step,
 /// but it looks only when the loop has marked it `due` (at each of its polls, see
 /// [`POLL_INTERVAL`]): looking costs a shared-memory read, a step about 1 µs.
-struct ShmWeights<'a> {
-    ports: &'a mut WeightPorts,
+struct ShmWeights {
+    ports: WeightPorts,
     layout: Layout,
     fingerprint: u64,
     latencies: Latencies,
@@ -253,7 +289,7 @@ struct ShmWeights<'a> {
     loaded: u64,
 }
 
-impl ShmWeights<'_> {
+impl ShmWeights {
     /// Loads weights newer than `current` (`None`: any); returns the version loaded.
     fn load(&mut self, actor: &mut Actor, current: Option<u64>) -> Result<Option<u64>, ActorError> {
         let (fingerprint, n, layout) = (self.fingerprint, self.layout.num_params(), &self.layout);
@@ -283,7 +319,7 @@ impl crate::HeldParams for link::WeightsSample {
     }
 }
 
-impl WeightSource for ShmWeights<'_> {
+impl WeightSource for ShmWeights {
     type Error = ActorError;
     fn refresh(&mut self, actor: &mut Actor) -> Result<bool, ActorError> {
         if !std::mem::take(&mut self.due) {
@@ -320,37 +356,47 @@ pub fn run_remote(run_id: &str, index: u32, expect: &Expect, opts: &RemoteOption
     loop {
         match session(&names, index, expect, opts, connect_timeout, &mut state, &mut report) {
             Ok(()) => break,
-            Err(e @ (ActorError::LearnerGone(_) | ActorError::LearnerReplaced)) if opts.wait_for_learner.is_some() => {
-                let wait = opts.wait_for_learner.unwrap_or_default();
-                let what = match e {
-                    ActorError::LearnerGone(silent) => {
-                        format!("the learner stopped answering ({silent:.1?} without a heartbeat)")
-                    }
-                    _ => "another learner process took over the run".to_string(),
-                };
+            Err(e) => {
+                let (Some(what), Some(wait)) = (lost_learner(&e), opts.wait_for_learner) else { return Err(e) };
                 eprintln!(
                     "actor {index}: {what}; joining the learner of run {run_id} (waiting up to {wait:.1?} for it)"
                 );
                 report.learner_reconnects += 1;
                 connect_timeout = wait;
             }
-            Err(e) => return Err(e),
         }
     }
+    close_report(&mut report, &mut state, start);
+    Ok(report)
+}
+
+/// The error that ends a connection a returning learner may take over
+/// (`--wait-for-learner`): a line saying what happened, or `None` for any other.
+pub(crate) fn lost_learner(e: &ActorError) -> Option<String> {
+    match e {
+        ActorError::LearnerGone(silent) => {
+            Some(format!("the learner stopped answering ({silent:.1?} without a heartbeat)"))
+        }
+        ActorError::LearnerReplaced => Some("another learner process took over the run".to_string()),
+        _ => None,
+    }
+}
+
+/// `report`'s process-wide fields at exit: wall and CPU time, memory, run-queue wait.
+pub(crate) fn close_report(report: &mut ActorReport, state: &mut Persist, start: Instant) {
     report.weight_latency = state.latencies.summary();
     report.wall_s = start.elapsed().as_secs_f64();
     report.cpu_s = process_cpu_seconds();
     report.memory = shared::sys::memory();
     report.envs = state.actor.as_ref().map_or(0, Actor::envs);
     report.run_queue_wait_s = run_queue_wait_seconds().unwrap_or(0.0);
-    Ok(report)
 }
 
 /// What outlives one connection to a learner.
-struct Persist {
-    actor: Option<Actor>,
-    latencies: Latencies,
-    first_join: bool,
+pub(crate) struct Persist {
+    pub(crate) actor: Option<Actor>,
+    pub(crate) latencies: Latencies,
+    pub(crate) first_join: bool,
 }
 
 /// A fresh incarnation id: random, never 0.
@@ -368,73 +414,161 @@ fn session(
     state: &mut Persist,
     report: &mut ActorReport,
 ) -> Result<(), ActorError> {
-    let run_id = names.run_id();
-    let (ports, cfg) = ActorPorts::open(names, index, connect_timeout)?;
-    let ActorPorts { mut link, weights: mut weight_ports } = ports;
-    let (layout, env) = check(&cfg, expect)?;
-    if let Some(old) = state.actor.as_ref().map(Actor::layout) {
-        if *old != layout {
-            let (ours, theirs) = (old.to_string(), layout.to_string());
-            return Err(ActorError::Mismatch { what: "layout of the returned learner", ours, theirs });
-        }
-    }
-    let schedules = env_schedules(&cfg, index, opts, state.actor.as_ref())?;
-    let actor = state.actor.get_or_insert_with(|| {
-        let policy = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(0));
-        Actor::with_envs(index, cfg.seed, &env, cfg.frames as usize, policy, schedules)
-    });
-    actor.set_priorities((cfg.actor_priorities == 1).then_some(cfg.gamma as f32));
-    let fingerprint = layout.fingerprint();
-    let latencies = std::mem::take(&mut state.latencies);
-    let mut weights = ShmWeights { ports: &mut weight_ports, layout, fingerprint, latencies, due: false, loaded: 0 };
-
-    // Weights and control: the learner keeps the newest of each as history, so they
-    // are there at once (after its next round of serving late joiners).
-    let start = Instant::now();
-    let mut loaded = false;
-    let joined = loop {
-        loaded = loaded || weights.load(actor, None)?.is_some();
-        match link.control()? {
-            Some(c) if loaded => break c,
-            _ => {}
-        }
-        if start.elapsed() > connect_timeout {
-            let last = "config arrived but no weights or control".into();
-            return Err(TransportError::NoLearner { run_id: run_id.into(), waited: start.elapsed(), last }.into());
-        }
-        link.wait_for_control(Duration::from_millis(10))?;
-    };
-    // Go on with this index's ε schedule where the run left it (a restart, a resumed
-    // learner), on a fresh episode; a first start of a fresh run changes nothing.
-    let position = joined.steps.get(index as usize).copied().unwrap_or(0);
-    if state.first_join {
-        report.first_policy_version = actor.policy_version();
-        report.first_step = position;
-    }
-    if position > 0 || !state.first_join {
-        actor.rejoin(position);
-    }
-    state.first_join = false;
-    let steps_before = actor.steps();
-
-    let mut sink = ShmSink {
-        link: &mut link,
-        index,
-        incarnation: new_incarnation(),
-        send_batch: cfg.send_batch as usize,
-        credit: Window::new(link::credit::usable_window(cfg.window, u64::from(cfg.send_batch))),
-        seq: 0,
-        undelivered: 0,
-        just_sent: true,
-    };
-    let result = act(actor, &mut sink, &mut weights, report, opts, joined.learner);
-    report.env_steps += actor.steps() - steps_before;
-    report.transitions_sent += sink.credit.sent_total();
-    report.batches_undelivered += sink.undelivered;
-    report.weight_updates += weights.loaded;
-    report.policy_version = actor.policy_version();
-    state.latencies = std::mem::take(&mut weights.latencies);
+    let mut conn = Conn::join(names, index, expect, opts, connect_timeout, state, report)?;
+    let actor = state.actor.as_mut().unwrap_or_else(|| unreachable!("joining makes the actor"));
+    let result = act(actor, &mut conn, report, opts);
+    conn.settle(actor, &mut state.latencies, report);
     result
+}
+
+/// One connection to a learner, joined: the batch being filled and its credit, the
+/// weights, and the learner's heartbeat.
+pub(crate) struct Conn {
+    sink: ShmSink,
+    weights: ShmWeights,
+    watch: Watch,
+    /// The actor's env steps when it joined.
+    steps_before: u64,
+    /// The run's seed.
+    pub(crate) seed: u64,
+}
+
+impl Conn {
+    /// Opens the run's services (waiting up to `connect_timeout`), checks the
+    /// learner's config against `expect`, makes the actor in `state` on the first
+    /// join, loads the current weights and goes on from this index's position.
+    pub(crate) fn join(
+        names: &Names,
+        index: u32,
+        expect: &Expect,
+        opts: &RemoteOptions,
+        connect_timeout: Duration,
+        state: &mut Persist,
+        report: &mut ActorReport,
+    ) -> Result<Self, ActorError> {
+        let run_id = names.run_id();
+        let (ports, cfg) = ActorPorts::open(names, index, connect_timeout)?;
+        let ActorPorts { mut link, weights: weight_ports } = ports;
+        let (layout, env) = check(&cfg, expect)?;
+        if let Some(old) = state.actor.as_ref().map(Actor::layout) {
+            if *old != layout {
+                let (ours, theirs) = (old.to_string(), layout.to_string());
+                return Err(ActorError::Mismatch { what: "layout of the returned learner", ours, theirs });
+            }
+        }
+        let schedules = env_schedules(&cfg, index, opts, state.actor.as_ref())?;
+        let actor = state.actor.get_or_insert_with(|| {
+            let policy = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(0));
+            let frames = cfg.frames as usize;
+            match env {
+                EnvOf::Maker(env) => Actor::with_envs(index, cfg.seed, &env, frames, policy, schedules),
+                EnvOf::Outside(spec) => Actor::outside(index, cfg.seed, spec, frames, policy, schedules),
+            }
+        });
+        actor.set_priorities((cfg.actor_priorities == 1).then_some(cfg.gamma as f32));
+        let fingerprint = layout.fingerprint();
+        let latencies = std::mem::take(&mut state.latencies);
+        let mut weights = ShmWeights { ports: weight_ports, layout, fingerprint, latencies, due: false, loaded: 0 };
+
+        // Weights and control: the learner keeps the newest of each as history, so they
+        // are there at once (after its next round of serving late joiners).
+        let start = Instant::now();
+        let mut loaded = false;
+        let joined = loop {
+            loaded = loaded || weights.load(actor, None)?.is_some();
+            match link.control()? {
+                Some(c) if loaded => break c,
+                _ => {}
+            }
+            if start.elapsed() > connect_timeout {
+                let last = "config arrived but no weights or control".into();
+                return Err(TransportError::NoLearner { run_id: run_id.into(), waited: start.elapsed(), last }.into());
+            }
+            link.wait_for_control(Duration::from_millis(10))?;
+        };
+        // Go on with this index's ε schedule where the run left it (a restart, a resumed
+        // learner), on a fresh episode; a first start of a fresh run changes nothing.
+        let position = joined.steps.get(index as usize).copied().unwrap_or(0);
+        if state.first_join {
+            report.first_policy_version = actor.policy_version();
+            report.first_step = position;
+        }
+        if position > 0 || !state.first_join {
+            actor.rejoin(position);
+        }
+        state.first_join = false;
+        let sink = ShmSink {
+            link,
+            index,
+            incarnation: new_incarnation(),
+            send_batch: cfg.send_batch as usize,
+            credit: Window::new(link::credit::usable_window(cfg.window, u64::from(cfg.send_batch))),
+            seq: 0,
+            undelivered: 0,
+            just_sent: true,
+        };
+        let watch = Watch { learner: joined.learner, heartbeat: (0, Instant::now()), last_poll: Instant::now() };
+        Ok(Self { sink, weights, watch, steps_before: actor.steps(), seed: cfg.seed })
+    }
+
+    /// Looks at control and weights when due, and waits while out of credit for a
+    /// step of all the actor's envs: `Go` once there is room, `Stop` when the learner
+    /// or a signal says so.
+    pub(crate) fn ready(
+        &mut self,
+        actor: &mut Actor,
+        report: &mut ActorReport,
+        opts: &RemoteOptions,
+    ) -> Result<Next, ActorError> {
+        // All envs step together: a step needs room for one transition of each.
+        let m = actor.envs() as u64;
+        loop {
+            // Control (stop, heartbeat, credit) and weights: after each send, when out
+            // of credit, or every POLL_INTERVAL.
+            let now = Instant::now();
+            let sink = &mut self.sink;
+            if sink.just_sent || !sink.credit.has_room(m) || now.duration_since(self.watch.last_poll) >= POLL_INTERVAL {
+                if let Next::Stop = self.watch.poll(sink, opts, now)? {
+                    return Ok(Next::Stop);
+                }
+                // Also while out of credit, so a blocked actor still takes new weights.
+                self.weights.due = true;
+                if !sink.credit.has_room(m) {
+                    self.weights.refresh(actor)?;
+                }
+            }
+            if sink.credit.has_room(m) {
+                return Ok(Next::Go);
+            }
+            report.blocked_s += wait_for_credit(sink)?;
+        }
+    }
+
+    /// Takes newer weights if the last look found them due.
+    pub(crate) fn refresh(&mut self, actor: &mut Actor) -> Result<bool, ActorError> {
+        self.weights.refresh(actor)
+    }
+
+    /// Writes a transition into the batch (sent when full).
+    pub(crate) fn push(&mut self, t: &Transition<'_>) -> Result<(), ActorError> {
+        Ok(self.sink.push(t, false)?)
+    }
+
+    /// Sends the final batch: what is left and the total, so the learner's books are exact.
+    pub(crate) fn send_final(&mut self) -> Result<(), ActorError> {
+        Ok(self.sink.send(BATCH_FINAL)?)
+    }
+
+    /// Adds this connection's counts to `report` and hands back the weight latencies.
+    pub(crate) fn settle(&mut self, actor: &Actor, latencies: &mut Latencies, report: &mut ActorReport) {
+        report.env_steps += actor.steps() - self.steps_before;
+        self.steps_before = actor.steps();
+        report.transitions_sent += self.sink.credit.sent_total();
+        report.batches_undelivered += std::mem::take(&mut self.sink.undelivered);
+        report.weight_updates += std::mem::take(&mut self.weights.loaded);
+        report.policy_version = actor.policy_version();
+        *latencies = std::mem::take(&mut self.weights.latencies);
+    }
 }
 
 /// The ε schedule of each of the actor's envs, checked against what a previous
@@ -464,7 +598,7 @@ fn env_schedules(
 }
 
 /// What the loop does after looking at control.
-enum Next {
+pub(crate) enum Next {
     /// Act.
     Go,
     /// The learner said stop, or a signal arrived: send the final batch.
@@ -474,57 +608,28 @@ enum Next {
 /// The acting loop of one session, until the learner says stop (then the final
 /// batch goes out), a signal arrives, or the learner stops answering. Each step goes
 /// through [`Actor::act`] over the shared-memory sink and weight source.
-fn act(
-    actor: &mut Actor,
-    sink: &mut ShmSink<'_>,
-    weights: &mut ShmWeights<'_>,
-    report: &mut ActorReport,
-    opts: &RemoteOptions,
-    learner: u64,
-) -> Result<(), ActorError> {
+fn act(actor: &mut Actor, conn: &mut Conn, report: &mut ActorReport, opts: &RemoteOptions) -> Result<(), ActorError> {
     let mut record = match &opts.stack_record {
         Some(path) => Some((path, StackRecord::append(path).map_err(|e| ActorError::Record(path.clone(), e))?)),
         None => None,
     };
-    let mut watch = Watch { learner, heartbeat: (0, Instant::now()), last_poll: Instant::now() };
-    // All envs step together: a step needs room for one transition of each.
-    let m = actor.envs() as u64;
     let mut ended = Vec::with_capacity(actor.envs());
-    loop {
-        // Control (stop, heartbeat, credit) and weights: after each send, when out of
-        // credit, or every POLL_INTERVAL.
-        let now = Instant::now();
-        if sink.just_sent || !sink.credit.has_room(m) || now.duration_since(watch.last_poll) >= POLL_INTERVAL {
-            if let Next::Stop = watch.poll(sink, opts, now)? {
-                break;
-            }
-            // Also while out of credit, so a blocked actor still takes new weights.
-            weights.due = true;
-            if !sink.credit.has_room(m) {
-                weights.refresh(actor)?;
-            }
-        }
-        if !sink.credit.has_room(m) {
-            report.blocked_s += wait_for_credit(sink)?;
-            continue;
-        }
+    while let Next::Go = conn.ready(actor, report, opts)? {
         if let Some((path, r)) = record.as_mut() {
             let (episode, step) = actor.position();
-            r.write(sink.incarnation, episode, step, actor.observation())
+            r.write(conn.sink.incarnation, episode, step, actor.observation())
                 .map_err(|e| ActorError::Record(path.to_path_buf(), e))?;
         }
         ended.clear();
-        actor.act::<_, _, ActorError>(sink, weights, &mut ended)?;
+        actor.act::<_, _, ActorError>(&mut conn.sink, &mut conn.weights, &mut ended)?;
         report.episodes += ended.len() as u64;
     }
-    // The final batch carries what is left and the total, so the learner's accounting is exact.
-    sink.send(BATCH_FINAL)?;
-    Ok(())
+    conn.send_final()
 }
 
 /// Out of credit: sends what the batch holds (which may wake the learner) or wakes
 /// it once, then sleeps until it hands credit back; returns the seconds blocked.
-fn wait_for_credit(sink: &mut ShmSink<'_>) -> Result<f64, ActorError> {
+fn wait_for_credit(sink: &mut ShmSink) -> Result<f64, ActorError> {
     if sink.credit.in_batch() > 0 {
         sink.send(0)?;
     } else if sink.credit.wake_when_blocked() {
@@ -544,7 +649,7 @@ struct Watch {
 
 impl Watch {
     /// Reads control: stop, the learner's identity and heartbeat, this incarnation's credit.
-    fn poll(&mut self, sink: &mut ShmSink<'_>, opts: &RemoteOptions, now: Instant) -> Result<Next, ActorError> {
+    fn poll(&mut self, sink: &mut ShmSink, opts: &RemoteOptions, now: Instant) -> Result<Next, ActorError> {
         sink.just_sent = false;
         self.last_poll = now;
         if let Some(c) = sink.link.control()? {

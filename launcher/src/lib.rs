@@ -5,6 +5,8 @@
 //!
 //! - [`rules`]: when a dead process is started again and after how long (pure, unit-tested).
 //! - [`plan`]: what `launch train` runs, from its command line.
+//! - [`gym`]: `--gym ENV_ID`, Python actors of a Gymnasium env: its spec, asked of
+//!   `scripts/gym_actor.py` before anything starts.
 //! - [`supervise`]: `launch train`: the learner, N local actors and the bridge for
 //!   remote ones, restarted and resumed by the rules, stopped on Ctrl-C.
 //! - [`remote`]: `launch actors`: an actor host of a learner on another machine.
@@ -13,6 +15,7 @@
 //! directory's `config.json` (to resume) and the bridge's `ready.json`.
 #![forbid(unsafe_code)]
 
+pub mod gym;
 pub mod plan;
 pub mod remote;
 pub mod rules;

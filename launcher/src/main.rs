@@ -2,7 +2,7 @@
 //!
 //! ```text
 //! launch train [--actors N] [--max-restarts N] [--wait-for-learner S] [--resume DIR]
-//!              [--remote-actors R --listen tcp/ADDR:PORT] [learner train flags...]
+//!              [--gym ENV_ID] [--remote-actors R --listen tcp/ADDR:PORT] [learner train flags...]
 //! launch actors --connect tcp/HOST:PORT --actors N [--first-index I] [actor flags...]
 //! ```
 //! The binaries it starts are the ones beside it. Messages are prefixed with the
@@ -49,6 +49,12 @@ launch train --remote-actors R --listen tcp/0.0.0.0:PORT [--actors L] [...]
   e.g. target/release/gridworld-actor) for a learner of --env-spec. With
   --evaluator process (the default with --env-spec) it also starts
   `actor --run-id ID --evaluate` (DIR/evaluator.json) and restarts it when it dies.
+  --gym ENV_ID [--time-limit T] [--python PATH] runs Python actors of a Gymnasium
+  env (scripts/gym_actor.py, Discrete actions, a flat Box observation) and a Python
+  evaluator; the learner gets the env's spec (DIR/env-spec.json: observation size,
+  actions, max_episode_steps or T, reward_threshold). PATH (default $ZCDQN_PYTHON) is
+  the venv's python of scripts/python_env.sh. An env that cannot run is refused
+  before anything starts (exit 2). With --resume, give --gym ENV_ID again.
   Remote actors: --remote-actors R --listen ENDPOINT runs L local actors (--actors,
   default 0 then) and expects R more on other hosts: the learner serves L + R, and
   `bridge --listen ENDPOINT` hands actor hosts the indices from L up.
@@ -88,10 +94,16 @@ fn run() -> Result<i32> {
         Ok(2)
     };
     match args.first().map(String::as_str) {
-        Some("train") => match Plan::from_args(&args[1..], fresh_run_id) {
-            Ok(plan) => launcher::supervise::train(&env, &plan).context("starting the run's processes"),
-            Err(e) => usage_error(&e),
-        },
+        Some("train") => {
+            let plan = Plan::from_args(&args[1..], fresh_run_id).and_then(|mut p| {
+                launcher::gym::prepare(&mut p, &env.bin)?;
+                Ok(p)
+            });
+            match plan {
+                Ok(plan) => launcher::supervise::train(&env, &plan).context("starting the run's processes"),
+                Err(e) => usage_error(&e),
+            }
+        }
         Some("actors") => {
             let host = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or("host".into());
             let out = || PathBuf::from("runs").join(format!("remote-{}-{}", host.trim(), fresh_run_id()));

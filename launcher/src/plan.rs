@@ -41,6 +41,13 @@ pub struct Plan {
     /// `--actor-bin PATH`: the actor binary to run for the actors and the evaluator
     /// (an env's own, `actor::cli::main` with its maker) instead of the stock `actor`.
     pub actor_bin: Option<PathBuf>,
+    /// `--gym ENV_ID`: Python actors and evaluator of a Gymnasium env
+    /// ([`crate::gym`]).
+    pub gym: Option<crate::gym::Gym>,
+    /// The command (program and its first arguments) of the actors and the
+    /// evaluator, set from `--gym` by [`crate::gym::prepare`]; `None`: the actor
+    /// binary.
+    pub actor_command: Option<Vec<String>>,
 }
 
 /// Whether `args` (learner flags) give `--flag value` or `--flag=value`.
@@ -67,6 +74,9 @@ struct Given {
     run_id: Option<String>,
     out: Option<String>,
     actor_bin: Option<String>,
+    gym: Option<String>,
+    time_limit: Option<String>,
+    python: Option<String>,
     stop_given: bool,
     pin: bool,
     rest: Vec<String>,
@@ -95,6 +105,9 @@ fn given(args: &[String]) -> Result<Given, UsageError> {
             "--run-id" => &mut g.run_id,
             "--out" => &mut g.out,
             "--actor-bin" => &mut g.actor_bin,
+            "--gym" => &mut g.gym,
+            "--time-limit" => &mut g.time_limit,
+            "--python" => &mut g.python,
             _ => {
                 g.stop_given |= ["--episodes", "--env-steps", "--max-seconds", "--until-solved"].contains(&flag);
                 g.rest.push(a.clone());
@@ -134,10 +147,31 @@ fn resumed(dir: &Path) -> Result<(String, u32, bool), UsageError> {
     Ok((run_id.to_string(), actors, config["distributed"]["evaluator"] == "process"))
 }
 
+/// `--gym` and the flags that go with it (`--time-limit`, `--python`), checked.
+fn gym(g: &Given) -> Result<Option<crate::gym::Gym>, UsageError> {
+    let Some(env_id) = g.gym.clone() else {
+        if g.time_limit.is_some() || g.python.is_some() {
+            return Err(usage("--time-limit and --python go with --gym ENV_ID (Python actors of a Gymnasium env)"));
+        }
+        return Ok(None);
+    };
+    if g.actor_bin.is_some() {
+        return Err(usage("--gym and --actor-bin both say what the actors run: give one"));
+    }
+    if g.rest.iter().any(|a| a == "--env" || a.starts_with("--env=") || a.starts_with("--env-spec")) {
+        return Err(usage("--gym names the env: --env and --env-spec cannot be given with it"));
+    }
+    if let Some(t) = &g.time_limit {
+        whole("--time-limit", t, 1)?;
+    }
+    Ok(Some(crate::gym::Gym { env_id, time_limit: g.time_limit.clone(), python: g.python.as_ref().map(PathBuf::from) }))
+}
+
 impl Plan {
     /// The plan of `launch train ARGS`; `default_run_id` names a fresh run.
     pub fn from_args(args: &[String], default_run_id: impl FnOnce() -> String) -> Result<Self, UsageError> {
         let g = given(args)?;
+        let gym = gym(&g)?;
         let remote = match (&g.remote, &g.listen) {
             (Some(r), Some(l)) => Some((whole("--remote-actors", r, 1)?, l.clone())),
             (Some(_), None) => {
@@ -207,6 +241,8 @@ impl Plan {
             pin,
             evaluator,
             actor_bin,
+            gym,
+            actor_command: None,
         })
     }
 

@@ -63,9 +63,13 @@ fn path_on(path: &Path, cpu: Option<u32>) -> Command {
     }
 }
 
-/// The actor binary of `plan` (`--actor-bin`, else the stock `actor` beside the launcher).
-fn actor_bin(env: &Env, plan: &Plan) -> PathBuf {
-    plan.actor_bin.clone().unwrap_or_else(|| env.bin.join("actor"))
+/// The program the actors and the evaluator run, and its first arguments: `--gym`'s
+/// Python script, `--actor-bin`, else the stock `actor` beside the launcher.
+fn actor_program(env: &Env, plan: &Plan) -> (PathBuf, Vec<String>) {
+    if let Some((program, args)) = plan.actor_command.as_ref().and_then(|c| c.split_first()) {
+        return (PathBuf::from(program), args.to_vec());
+    }
+    (plan.actor_bin.clone().unwrap_or_else(|| env.bin.join("actor")), Vec::new())
 }
 
 /// The CPUs this process may run on, from `/proc/self/status` (`Cpus_allowed_list`).
@@ -225,11 +229,13 @@ fn actor_log(out: &Path, i: u32, fresh: bool) -> std::io::Result<std::fs::File> 
 fn spawn_evaluator(env: &Env, plan: &Plan, fresh: bool) -> std::io::Result<Child> {
     let path = plan.out.join("evaluator.json");
     let log = std::fs::OpenOptions::new().create(true).append(!fresh).write(true).truncate(fresh).open(path)?;
-    Command::new(actor_bin(env, plan)).args(plan.evaluator_args()).stdout(log).spawn()
+    let (program, first) = actor_program(env, plan);
+    Command::new(program).args(first).args(plan.evaluator_args()).stdout(log).spawn()
 }
 
 fn spawn_actor(env: &Env, plan: &Plan, cpus: &[u32], i: u32, log: std::fs::File) -> std::io::Result<Child> {
-    path_on(&actor_bin(env, plan), cpu_of(plan, cpus, i + 1)).args(plan.actor_args(i)).stdout(log).spawn()
+    let (program, first) = actor_program(env, plan);
+    path_on(&program, cpu_of(plan, cpus, i + 1)).args(first).args(plan.actor_args(i)).stdout(log).spawn()
 }
 
 impl Run<'_> {

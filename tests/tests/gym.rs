@@ -1,0 +1,269 @@
+//! Python actors of real Gymnasium envs on the Rust learner (`launch train --gym`,
+//! `scripts/gym_actor.py`, the `zcdqn` package): Gymnasium's own CartPole-v1 solved
+//! with exact books, a SIGKILLed Python actor restarted, LunarLander-v3 for a fixed
+//! budget, every refusal before anything starts, and the package's own pytest suite.
+//!
+//! They need the Python environment of `scripts/python_env.sh` (Gymnasium with Box2D
+//! and the zcdqn package built from this checkout): `ZCDQN_PYTHON` names its python.
+//! Without it they say so and pass, unless `ZCDQN_REQUIRE_PYTHON=1` (`.ci/run`).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+use integration_tests::{bin, read_json, unique_run_id, TempDir};
+
+fn python() -> Option<PathBuf> {
+    match std::env::var_os("ZCDQN_PYTHON") {
+        Some(p) => Some(PathBuf::from(p)),
+        None if std::env::var("ZCDQN_REQUIRE_PYTHON").is_ok_and(|v| v == "1") => {
+            panic!("ZCDQN_REQUIRE_PYTHON=1 but ZCDQN_PYTHON is not set: export ZCDQN_PYTHON=$(scripts/python_env.sh)")
+        }
+        None => {
+            eprintln!("skipped: no Python env (export ZCDQN_PYTHON=$(scripts/python_env.sh) to run it)");
+            None
+        }
+    }
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
+}
+
+/// `launch train ARGS` from the checkout (where it finds scripts/gym_actor.py), with
+/// `python` as the venv's.
+fn launch(python: &Path, args: &[&str]) -> Output {
+    Command::new(bin("launch"))
+        .current_dir(repo())
+        .env("ZCDQN_PYTHON", python)
+        .arg("train")
+        .args(args)
+        .output()
+        .expect("spawn launch")
+}
+
+fn assert_books_exact(s: &serde_json::Value) {
+    let n = |k: &str| s[k].as_u64().unwrap_or_else(|| panic!("{k} in {s}"));
+    assert_eq!(n("transitions_sent"), n("transitions_received") + n("transitions_dropped"), "{s}");
+    assert_eq!((n("malformed_batches"), n("malformed_transitions")), (0, 0), "{s}");
+}
+
+/// Gymnasium's own CartPole-v1, two Python actors and the Python evaluator: solved
+/// (greedy mean >= 475 over the evaluator's episodes), with exact books.
+#[test]
+fn gymnasium_cartpole_is_solved_by_python_actors_with_exact_books() {
+    let Some(py) = python() else { return };
+    let dir = TempDir::new("gym-cartpole");
+    let out = dir.join("run");
+    let o = launch(
+        &py,
+        &["--gym", "CartPole-v1", "--actors", "2", "--until-solved", "--env-steps", "100000", "--quiet", "--out", &out],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = read_json(&Path::new(&out).join("summary.json"));
+    assert_eq!((s["env"].as_str(), s["stop_reason"].as_str()), (Some("CartPole-v1"), Some("solved")), "{s}");
+    assert!(s["eval_mean_return"].as_f64().is_some_and(|m| m >= 475.0), "{s}");
+    assert_books_exact(&s);
+    let spec = read_json(&Path::new(&out).join("env-spec.json"));
+    assert_eq!((spec["obs_dim"].as_u64(), spec["time_limit"].as_u64()), (Some(4), Some(500)), "{spec}");
+    let report = std::fs::read_to_string(Path::new(&out).join("evaluator.json")).unwrap();
+    let report: serde_json::Value = serde_json::from_str(report.lines().last().unwrap()).unwrap();
+    assert!(report["evaluations"].as_u64().is_some_and(|n| n >= 1), "{report}");
+    for i in 0..2 {
+        let a = read_json(&Path::new(&out).join(format!("actor-{i}.json")));
+        assert!(a["env_steps"].as_u64().is_some_and(|n| n > 0) && a["transitions_sent"] == a["env_steps"], "{a}");
+    }
+}
+
+/// The pids of run `run_id`'s Python actor `index` (not the evaluator).
+fn python_actor(run_id: &str, index: u32) -> Vec<u32> {
+    let mut pids = Vec::new();
+    for entry in std::fs::read_dir("/proc").unwrap().filter_map(Result::ok) {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else { continue };
+        let cmd = std::fs::read(entry.path().join("cmdline")).unwrap_or_default();
+        let args: Vec<String> = cmd.split(|&b| b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
+        let has = |w: &[&str]| args.windows(w.len()).any(|x| x == w);
+        if args.iter().any(|a| a.ends_with("gym_actor.py"))
+            && has(&["--run-id", run_id])
+            && has(&["--index", &index.to_string()])
+        {
+            pids.push(pid);
+        }
+    }
+    pids
+}
+
+/// A Python actor killed with SIGKILL mid-run is started again with its index and
+/// rejoins; `learner top` lists both Python actors; the run still solves.
+#[test]
+fn a_killed_python_actor_is_restarted_and_the_run_still_solves() {
+    let Some(py) = python() else { return };
+    let dir = TempDir::new("gym-kill");
+    let (out, run_id) = (dir.join("run"), unique_run_id("gym-kill"));
+    let child = Command::new(bin("launch"))
+        .current_dir(repo())
+        .env("ZCDQN_PYTHON", &py)
+        .args(["train", "--gym", "CartPole-v1", "--actors", "2", "--run-id", &run_id, "--out", &out, "--quiet"])
+        // Long enough to kill an actor before it can solve.
+        .args(["--until-solved", "--env-steps", "100000", "--learning-starts", "6000"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn launch");
+    let child = integration_tests::Proc { child };
+    let start = Instant::now();
+    let first = loop {
+        let top = Command::new(bin("learner")).args(["top", "--once", "--run-id", &run_id, "--wait", "1"]).output();
+        let top = top.map(|o| String::from_utf8_lossy(&o.stdout).into_owned()).unwrap_or_default();
+        let pids = python_actor(&run_id, 0);
+        let alive = |i: &str| top.lines().any(|l| l.split_whitespace().take(2).eq([i, "alive"]));
+        if pids.len() == 1 && alive("0") && alive("1") {
+            break pids[0];
+        }
+        assert!(start.elapsed() < Duration::from_secs(30), "the Python actors did not join: {top}");
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let _ = Command::new("kill").args(["-KILL", &first.to_string()]).status();
+    let restarted = loop {
+        if let Some(&p) = python_actor(&run_id, 0).iter().find(|&&p| p != first) {
+            break p;
+        }
+        assert!(start.elapsed() < Duration::from_secs(60), "actor 0 was not restarted");
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    assert_ne!(restarted, first);
+    let (status, _) = child.wait(Duration::from_secs(120));
+    assert!(status.success(), "launch failed");
+    let s = read_json(&Path::new(&out).join("summary.json"));
+    assert_eq!(s["stop_reason"], "solved", "{s}");
+    assert!(s["actor_restarts"].as_u64().is_some_and(|n| n >= 1), "{s}");
+    assert_books_exact(&s);
+}
+
+/// LunarLander-v3 (Box2D) with two Python actors for a fixed budget: no malformed
+/// transition, every episode's return inside the env's range, evaluations written.
+#[test]
+fn lunar_lander_runs_a_fixed_budget_with_evaluations() {
+    let Some(py) = python() else { return };
+    let dir = TempDir::new("gym-lunar");
+    let out = dir.join("run");
+    let o = launch(
+        &py,
+        &[
+            "--gym",
+            "LunarLander-v3",
+            "--actors",
+            "2",
+            "--env-steps",
+            "12000",
+            "--eval-every",
+            "4000",
+            "--eval-episodes",
+            "5",
+            "--quiet",
+            "--out",
+            &out,
+        ],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = read_json(&Path::new(&out).join("summary.json"));
+    assert_eq!((s["env"].as_str(), s["stop_reason"].as_str()), (Some("LunarLander-v3"), Some("limit")), "{s}");
+    assert!(s["env_steps"].as_u64().is_some_and(|n| n >= 12000), "{s}");
+    assert_books_exact(&s);
+    let spec = read_json(&Path::new(&out).join("env-spec.json"));
+    let (lo, hi) = (spec["return_range"][0].as_f64().unwrap(), spec["return_range"][1].as_f64().unwrap());
+    let metrics = std::fs::read_to_string(Path::new(&out).join("metrics.csv")).unwrap();
+    let header: Vec<&str> = metrics.lines().next().unwrap().split(',').collect();
+    let col = header.iter().position(|&h| h == "return").expect("a return column");
+    let returns: Vec<f64> = metrics.lines().skip(1).map(|l| l.split(',').nth(col).unwrap().parse().unwrap()).collect();
+    assert!(returns.len() >= 10, "{} episodes", returns.len());
+    assert!(returns.iter().all(|r| (lo..=hi).contains(r)), "returns outside [{lo}, {hi}]: {returns:?}");
+    let evals = std::fs::read_to_string(Path::new(&out).join("evals.csv")).unwrap();
+    assert!(evals.lines().count() >= 3, "{evals}");
+}
+
+/// A Python module registering envs the launcher must refuse (Gymnasium's
+/// `module:Env-v0` ids import it first).
+const REFUSED_ENVS: &str = r#"
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+class Fixed(gym.Env):
+    def __init__(self, obs):
+        self.observation_space, self.action_space = obs, spaces.Discrete(2)
+    def reset(self, seed=None, options=None):
+        super().reset(seed=seed)
+        return self.observation_space.sample(), {}
+    def step(self, a):
+        return self.observation_space.sample(), 1.0, False, False, {}
+
+gym.register("Image-v0", entry_point=lambda: Fixed(spaces.Box(0, 1, (4, 4), np.float32)), max_episode_steps=10)
+gym.register("Big-v0", entry_point=lambda: Fixed(spaces.Box(0, 1, (300,), np.float32)), max_episode_steps=10)
+gym.register("Endless-v0", entry_point=lambda: Fixed(spaces.Box(0, 1, (3,), np.float32)))
+"#;
+
+/// Every refusal of `--gym`: one line naming what is wrong and what was expected,
+/// exit 2, and nothing started (no run directory).
+#[test]
+fn gym_envs_that_cannot_run_are_refused_before_anything_starts() {
+    let Some(py) = python() else { return };
+    let dir = TempDir::new("gym-refused");
+    std::fs::write(dir.path().join("zc_refused_envs.py"), REFUSED_ENVS).unwrap();
+    let cases: [(&[&str], &str, &Path); 7] = [
+        (&["--gym", "NoSuchEnv-v9"], "unknown Gymnasium env id 'NoSuchEnv-v9'", &py),
+        (&["--gym", "Pendulum-v1"], "expected Discrete(n)", &py),
+        (&["--gym", "zc_refused_envs:Image-v0"], "expected a flat Box of shape (n,)", &py),
+        (&["--gym", "zc_refused_envs:Big-v0"], "observations of 300 floats", &py),
+        (&["--gym", "zc_refused_envs:Endless-v0"], "no max_episode_steps: give --time-limit T", &py),
+        (&["--gym", "CartPole-v1", "--python", "/nonexistent/python"], "scripts/python_env.sh", &py),
+        (&["--gym", "CartPole-v1", "--actor-bin", "/bin/sh"], "--gym and --actor-bin", &py),
+    ];
+    for (args, expected, python) in cases {
+        let out = dir.join("run");
+        let o = Command::new(bin("launch"))
+            .current_dir(repo())
+            .env("ZCDQN_PYTHON", python)
+            .env("PYTHONPATH", dir.path())
+            .arg("train")
+            .args(args)
+            .args(["--out", &out])
+            .output()
+            .expect("spawn launch");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.lines().filter(|l| !l.trim().is_empty()).count(), 1, "{args:?}: one line, got {err}");
+        assert!(err.contains(expected), "{args:?}: expected {expected:?} in {err}");
+        assert!(!err.contains("panicked") && !Path::new(&out).exists(), "{args:?}: {err}");
+    }
+    // A Python that has Gymnasium but not the package (a module of that name that
+    // fails to import, ahead of the installed one): the script says which command builds it.
+    let hidden = dir.path().join("hidden");
+    std::fs::create_dir_all(&hidden).unwrap();
+    std::fs::write(hidden.join("zcdqn.py"), "raise ImportError('not built')\n").unwrap();
+    let o = Command::new(bin("launch"))
+        .current_dir(repo())
+        .env("ZCDQN_PYTHON", &py)
+        .env("PYTHONPATH", &hidden)
+        .args(["train", "--gym", "CartPole-v1", "--out", &dir.join("run")])
+        .output()
+        .expect("spawn launch");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("zcdqn package is not installed") && err.contains("scripts/python_env.sh"), "{err}");
+    assert!(!Path::new(&dir.join("run")).exists());
+}
+
+/// The package's own tests (python/tests, pytest) against the built learner.
+#[test]
+fn the_zcdqn_package_tests_pass() {
+    let Some(py) = python() else { return };
+    let o = Command::new(&py)
+        .current_dir(repo().join("python"))
+        .env("ZCDQN_BIN", bin("learner").parent().unwrap())
+        .args(["-m", "pytest", "tests", "-q", "-p", "no:cacheprovider"])
+        .output()
+        .expect("run pytest");
+    let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success(), "{text}");
+    assert!(text.contains(" passed"), "{text}");
+}
