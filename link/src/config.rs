@@ -44,8 +44,6 @@ pub struct DistributedConfig {
     /// the policy lag whatever the actor count.
     #[arg(long, default_value_t = 256, value_name = "N")]
     pub window: u64,
-    /// Benchmark mode: take transitions into the replay buffer but never train (and so
-    /// never publish new weights or evaluate); measures the transport alone.
     /// Where the greedy evaluations are played: `learner` (on a thread of the learner,
     /// which must be able to step the env) or `process` (an evaluator process that
     /// holds the env, `actor --run-id ID --evaluate`, which `launch train` starts and
@@ -53,6 +51,8 @@ pub struct DistributedConfig {
     #[arg(long, value_enum, value_name = "WHERE")]
     #[serde(default)]
     pub evaluator: Option<EvaluatorKind>,
+    /// Benchmark mode: take transitions into the replay buffer but never train (and so
+    /// never publish new weights or evaluate); measures the transport alone.
     #[arg(long)]
     #[serde(default)]
     pub collect_only: bool,

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Time-to-solve of Stable-Baselines3 DQN with rl-zoo's hyperparameters (CartPole-v1, Acrobot-v1, MountainCar-v0).
+"""Time-to-solve of Stable-Baselines3 DQN with rl-zoo's hyperparameters (CartPole-v1, Acrobot-v1, MountainCar-v0, LunarLander-v3).
 
 Same criterion as our learner's --until-solved: every --eval-every env steps (1000)
 a greedy evaluation of 20 episodes; solved at the first whose mean return reaches
@@ -14,7 +14,11 @@ Usage:
     .venv/bin/python scripts/peers/sb3_dqn.py [--env cartpole|acrobot|mountaincar] --seeds 1 2 3 4 5 \
         [--threads 2] [--max-steps 100000] [--eval-every 1000]
 
-Prints one JSON line per seed: solved_at_s, solved_at_env_steps (null if never), eval_s, wall_s.
+Prints one JSON line per seed: solved_at_s, solved_at_env_steps (null if never), eval_s,
+wall_s, and the learning curve (env steps, training seconds, greedy mean) of every
+evaluation. --env also takes a Gymnasium id of the table (LunarLander-v3).
+--collect N: SB3's collection alone (learning_starts past N, so it never trains):
+one JSON line with its env steps per second.
 """
 import argparse
 import json
@@ -68,14 +72,29 @@ ZOO = {
         exploration_final_eps=0.07,
         policy_kwargs=dict(net_arch=[256, 256]),
     ),
+    # rl-zoo lists it as LunarLander-v2, the same env before Gymnasium 1.0's v3.
+    "LunarLander-v3": dict(
+        learning_rate=6.3e-4,
+        batch_size=128,
+        buffer_size=50000,
+        learning_starts=0,
+        gamma=0.99,
+        target_update_interval=250,
+        train_freq=4,
+        gradient_steps=-1,
+        exploration_fraction=0.12,
+        exploration_final_eps=0.1,
+        policy_kwargs=dict(net_arch=[256, 256]),
+    ),
 }
 # rl-zoo's n_timesteps: exploration_fraction is a fraction of it, so Acrobot and
 # MountainCar runs of another length (--max-steps) still explore on rl-zoo's schedule.
 # CartPole keeps the fraction of --max-steps its table in docs/benchmarks.md was
 # measured with (exploration over 0.16 x 150000 steps, not rl-zoo's 0.16 x 50000).
-ZOO_STEPS = {"Acrobot-v1": 100_000, "MountainCar-v0": 120_000}
-THRESHOLD = {"CartPole-v1": 475.0, "Acrobot-v1": -100.0, "MountainCar-v0": -110.0}
+ZOO_STEPS = {"Acrobot-v1": 100_000, "MountainCar-v0": 120_000, "LunarLander-v3": 100_000}
+THRESHOLD = {"CartPole-v1": 475.0, "Acrobot-v1": -100.0, "MountainCar-v0": -110.0, "LunarLander-v3": 200.0}
 IDS = {"cartpole": "CartPole-v1", "acrobot": "Acrobot-v1", "mountaincar": "MountainCar-v0"}
+IDS.update({i: i for i in ZOO})
 
 
 def greedy_mean(model, env_id, episodes, seed):
@@ -100,6 +119,7 @@ class SolveCallback(BaseCallback):
         self.solved = None
         self.k = 0
         self.eval_s = 0.0
+        self.curve = []
 
     def _on_training_start(self):
         self.start = time.perf_counter()
@@ -111,6 +131,7 @@ class SolveCallback(BaseCallback):
         t0 = time.perf_counter()
         mean = greedy_mean(self.model, self.env_id, self.episodes, 10_000 * self.seed + 100 * self.k)
         self.eval_s += time.perf_counter() - t0
+        self.curve.append((self.num_timesteps, round(time.perf_counter() - self.start - self.eval_s, 3), mean))
         if mean >= self.threshold:
             self.solved = (time.perf_counter() - self.start - self.eval_s, self.num_timesteps, mean)
             return False
@@ -124,9 +145,19 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--max-steps", type=int, default=100_000)
     ap.add_argument("--eval-every", type=int, default=1000)
+    ap.add_argument("--collect", type=int, metavar="N", help="measure collection alone over N env steps")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     env_id = IDS[args.env]
+    if args.collect:
+        zoo = dict(ZOO[env_id], learning_starts=args.collect + 1)
+        model = DQN("MlpPolicy", env_id, seed=0, verbose=0, device="cpu", **zoo)
+        t0 = time.perf_counter()
+        model.learn(total_timesteps=args.collect)
+        wall = time.perf_counter() - t0
+        print(json.dumps({"peer": "sb3-dqn-rlzoo", "env": env_id, "mode": "collect", "env_steps": args.collect,
+                          "wall_s": round(wall, 3), "env_steps_per_s": args.collect / wall}))
+        return
     for seed in args.seeds:
         zoo = dict(ZOO[env_id])
         # exploration_fraction is of the total steps: keep rl-zoo's schedule whatever --max-steps is.
@@ -137,7 +168,7 @@ def main():
         model.learn(total_timesteps=args.max_steps, callback=cb)
         out = {"peer": "sb3-dqn-rlzoo", "env": env_id, "seed": seed, "wall_s": round(time.perf_counter() - t0, 2),
                "eval_s": round(cb.eval_s, 2), "env_steps": int(model.num_timesteps),
-               "solved_at_s": None, "solved_at_env_steps": None}
+               "solved_at_s": None, "solved_at_env_steps": None, "curve": cb.curve}
         if cb.solved:
             out.update(solved_at_s=round(cb.solved[0], 2), solved_at_env_steps=cb.solved[1])
         print(json.dumps(out), flush=True)

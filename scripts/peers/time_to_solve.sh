@@ -12,6 +12,13 @@
 #   scripts/peers/time_to_solve.sh [--env ENV] [--eval-every N] [SEEDS] [PYTHON]   # PYTHON with torch, gymnasium, stable-baselines3
 #   PEERS="ours sb3" scripts/peers/time_to_solve.sh --eval-every 1000 10 .venv/bin/python   # a subset
 #   scripts/peers/time_to_solve.sh --env acrobot 5 .venv/bin/python   # ours vs SB3 on Acrobot-v1
+#   scripts/peers/time_to_solve.sh --gym LunarLander-v3 --max-steps 500000 5 .venv/bin/python
+#
+# --gym ENV_ID: ours is `scripts/train.sh --gym ENV_ID` (Python actors of the
+# Gymnasium env itself, the venv of scripts/python_env.sh), SB3 the same env with
+# rl-zoo's hyperparameters (CartPole-v1, LunarLander-v3). --max-steps N: the budget
+# (default 150000). OURS_FLAGS: more flags for ours (e.g. tuned settings). With
+# CURVES=FILE, every run's evaluations go there, one JSON line a run.
 #
 # --env cartpole (default), acrobot or mountaincar: ours runs `scripts/train.sh --env ENV`
 # with its defaults, SB3 rl-zoo's hyperparameters for that env; the original study's
@@ -26,6 +33,8 @@ case "${1:-}" in -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next }
 cd "$(dirname "$0")/../.."
 every=1000
 env=cartpole
+gym=""
+max_steps=150000
 pos=()
 while [[ $# -gt 0 ]]; do
   case "$1" in
@@ -33,6 +42,8 @@ while [[ $# -gt 0 ]]; do
     --env=*) env=${1#*=}; shift ;;
     --eval-every) every=${2:?--eval-every needs a number of env steps}; shift 2 ;;
     --eval-every=*) every=${1#*=}; shift ;;
+    --gym) gym=${2:?--gym needs a Gymnasium env id}; env=$gym; shift 2 ;;
+    --max-steps) max_steps=${2:?--max-steps needs env steps}; shift 2 ;;
     -*) echo "time_to_solve.sh: unknown flag '$1' (see --help)" >&2; exit 2 ;;
     *) pos+=("$1"); shift ;;
   esac
@@ -42,15 +53,18 @@ done
 seeds=${pos[0]:-5}
 py=${pos[1]:-python3}
 [[ "$seeds" =~ ^[0-9]+$ ]] && (( seeds >= 1 )) || { echo "time_to_solve.sh: invalid SEEDS '$seeds': a whole number >= 1" >&2; exit 2; }
-case "$env" in cartpole|acrobot|mountaincar) ;;
-  *) echo "time_to_solve.sh: invalid value '$env' for --env: cartpole, acrobot or mountaincar" >&2; exit 2 ;;
+case "$env" in cartpole|acrobot|mountaincar|CartPole-v1|LunarLander-v3) ;;
+  *) echo "time_to_solve.sh: invalid value '$env' for --env: cartpole, acrobot or mountaincar (or --gym CartPole-v1 or LunarLander-v3)" >&2; exit 2 ;;
 esac
-if [[ "$env" == cartpole ]]; then peers=${PEERS:-ours sb3 original ours-original}; else peers=${PEERS:-ours sb3}; fi
+[[ "$max_steps" =~ ^[0-9]+$ ]] && (( max_steps >= 1 )) || { echo "time_to_solve.sh: invalid value '$max_steps' for --max-steps: env steps >= 1" >&2; exit 2; }
+if [[ -n "$gym" ]]; then how=(--gym "$gym"); else how=(--env "$env"); fi
+read -r -a ours_flags <<< "${OURS_FLAGS:-}"
+if [[ "$env" == cartpole && -z "$gym" ]]; then peers=${PEERS:-ours sb3 original ours-original}; else peers=${PEERS:-ours sb3}; fi
 for peer in $peers; do
   case "$peer" in ours|sb3|original|ours-original) ;;
     *) echo "time_to_solve.sh: unknown peer '$peer' in PEERS (ours, sb3, original, ours-original)" >&2; exit 2 ;;
   esac
-  if [[ "$env" != cartpole && "$peer" == *original ]]; then
+  if [[ ( "$env" != cartpole || -n "$gym" ) && "$peer" == *original ]]; then
     echo "time_to_solve.sh: peer '$peer' (the original study) runs CartPole only, not --env $env" >&2; exit 2
   fi
 done
@@ -58,26 +72,36 @@ out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 [[ -n "${ZCDQN_NO_BUILD:-}" ]] || cargo build --release -q -p learner -p actor -p launcher
 ours_line() { # peer seed dir
-  "$py" -c "import json; d=json.load(open('$3/summary.json')); print(json.dumps({'peer':'$1','seed':$2,'episodes':d['episodes'],'env_steps':d['env_steps'],'updates':d['updates'],'wall_s':round(d['wall_s'],2),'s_per_update':d['wall_s']/max(d['updates'],1),'solved_at_s':d['solved_at_s'],'solved_at_env_steps':d['solved_at_env_steps'],'eval_mean_return':d['eval_mean_return']}))"
+  "$py" - "$1" "$2" "$3" <<'PY'
+import csv, json, sys
+peer, seed, d = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+s = json.load(open(f"{d}/summary.json"))
+curve = [(int(r["env_steps"]), float(r["wall_s"]), float(r["mean_return"])) for r in csv.DictReader(open(f"{d}/evals.csv"))]
+print(json.dumps({"peer": peer, "seed": seed, "episodes": s["episodes"], "env_steps": s["env_steps"], "updates": s["updates"],
+                  "wall_s": round(s["wall_s"], 2), "s_per_update": s["wall_s"] / max(s["updates"], 1),
+                  "solved_at_s": s["solved_at_s"], "solved_at_env_steps": s["solved_at_env_steps"],
+                  "eval_mean_return": s["eval_mean_return"], "curve": curve}))
+PY
 }
 for s in $(seq "$seeds"); do
   for peer in $peers; do
     case "$peer" in
       ours)
-        ZCDQN_NO_BUILD=1 scripts/train.sh --env "$env" --until-solved --env-steps 150000 --eval-every "$every" \
-          --seed "$s" --quiet --out "$out/ours-$s" >/dev/null 2>&1
+        ZCDQN_NO_BUILD=1 scripts/train.sh "${how[@]}" --until-solved --env-steps "$max_steps" --eval-every "$every" \
+          --seed "$s" --quiet --out "$out/ours-$s" "${ours_flags[@]}" >/dev/null 2>&1
         ours_line ours "$s" "$out/ours-$s" | tee -a "$out/all.jsonl" ;;
       ours-original)
         ZCDQN_NO_BUILD=1 scripts/train.sh --preset original --learner-threads 2 --episodes 200 --env-steps 150000 \
           --eval-every "$every" --seed "$s" --quiet --out "$out/ours-original-$s" >/dev/null 2>&1
         ours_line ours-original "$s" "$out/ours-original-$s" | tee -a "$out/all.jsonl" ;;
-      sb3) "$py" scripts/peers/sb3_dqn.py --env "$env" --seeds "$s" --max-steps 150000 --eval-every "$every" \
+      sb3) "$py" scripts/peers/sb3_dqn.py --env "$env" --seeds "$s" --max-steps "$max_steps" --eval-every "$every" \
         | tee -a "$out/all.jsonl" ;;
       original) "$py" scripts/peers/original_torch.py --seeds "$s" --episodes 200 --max-steps 150000 \
         --eval-every "$every" | tee -a "$out/all.jsonl" ;;
     esac
   done
 done
+[[ -z "${CURVES:-}" ]] || cp "$out/all.jsonl" "$CURVES"
 "$py" - "$out/all.jsonl" <<'PY'
 import json, statistics, sys
 rows = [json.loads(l) for l in open(sys.argv[1])]

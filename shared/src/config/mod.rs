@@ -95,7 +95,8 @@ pub struct TrainConfig {
     /// An environment in no registry, known by its spec: a JSON file of one object
     /// with exactly `name`, `obs_dim`, `num_actions`, `time_limit`, `solved_return` and
     /// `return_range` (docs/envs.md). Actors that bring the env serve it; this learner
-    /// cannot step it, so it makes no evaluations. Replaces `--env`.
+    /// cannot step it, so its evaluations are played by an evaluator process that
+    /// holds the env (`--evaluator process`, the default here). Replaces `--env`.
     #[arg(long = "env-spec", value_name = "FILE", value_parser = parse_env_spec, conflicts_with = "env")]
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub env_spec: Option<EnvSpec>,
