@@ -31,7 +31,9 @@ RETURN_RANGES = {
     "CartPole-v1": (0.0, 500.0),
     "Acrobot-v1": (-500.0, 0.0),
     "MountainCar-v0": (-200.0, 0.0),
-    "LunarLander-v3": (-1000.0, 350.0),
+    # Unbounded below (fuel and shaping over 1 000 steps): wide enough for every
+    # episode seen, the worst greedy evaluations of untrained policies near -1 100.
+    "LunarLander-v3": (-2000.0, 350.0),
 }
 
 

@@ -25,11 +25,12 @@ def main():
         env_id, num_envs=envs, vectorization_mode="sync", vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP}
     )
     vec.reset(seed=0)
-    rng = np.random.default_rng(0)
+    # The actions drawn before the clock starts: the loop is the env's steps alone.
     n = int(vec.single_action_space.n)
+    actions = np.random.default_rng(0).integers(0, n, size=(-(-steps // envs), envs))
     done, t0 = 0, time.perf_counter()
-    while done < steps:
-        vec.step(rng.integers(0, n, size=envs))
+    for a in actions:
+        vec.step(a)
         done += envs
     wall = time.perf_counter() - t0
     print(json.dumps({"env": env_id, "envs": envs, "env_steps": done, "wall_s": wall, "env_steps_per_s": done / wall}))

@@ -7,7 +7,7 @@
 # --collect-only, on CartPole-v1 and LunarLander-v3 (N/2 steps), 1 and 2 actors,
 # --envs-per-actor 1 and 8; next to a bare Gymnasium loop of the same vector env
 # (random actions, no transport: scripts/gym_bench.py) and Stable-Baselines3 DQN's own
-# collection (scripts/peers/sb3_dqn.py --collect). R rounds (default 2), in turn.
+# collection (scripts/peers/sb3_dqn.py --collect). R rounds (default 3), in turn.
 # Ours is each actor's env steps over its own wall time (from joining to exit),
 # summed over the actors. Writes DIR/collect.csv (default docs/benchmarks/issue28).
 # Time to solve against SB3: scripts/peers/time_to_solve.sh --gym ENV_ID.
@@ -19,7 +19,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 case "${1:-}" in -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;; esac
-dir=docs/benchmarks/issue28 steps=40000 rounds=2
+dir=docs/benchmarks/issue28 steps=40000 rounds=3
 while (( $# )); do
   case "$1" in
     --dir) dir=${2:?--dir needs a directory}; shift 2 ;;
@@ -38,7 +38,7 @@ rate() { "$py" -c "import json,sys; print(round(json.loads(sys.stdin.readline())
 ours() { # env actors envs steps
   local out=$tmp/run-$RANDOM
   ZCDQN_PYTHON=$py target/release/launch train --gym "$1" --actors "$2" --envs-per-actor "$3" \
-    --collect-only --env-steps "$4" --quiet --out "$out" 2>/dev/null
+    --collect-only --env-steps "$4" --quiet --out "$out" >/dev/null 2>&1
   "$py" -c "
 import glob, json
 rs = [json.loads(open(f).readline()) for f in glob.glob('$out/actor-*.json')]

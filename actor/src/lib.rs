@@ -164,24 +164,12 @@ struct EnvStream {
 
 impl EnvStream {
     fn new(env: &EnvMaker, stream_seed: u64, frames: usize, schedule: EpsilonSchedule) -> Self {
-        let mut rng = StdRng::seed_from_u64(stream_seed);
-        let mut env = env.make();
-        let state = env.reset(&mut rng).to_vec();
-        let mut stack = FrameStack::new(frames, env.spec().obs_dim);
-        stack.reset(&state);
-        Self {
-            env: Some(env),
-            fresh: false,
-            frames: stack,
-            rng,
-            stream_seed,
-            schedule,
-            steps: 0,
-            episode: 0,
-            step_in_episode: 0,
-            ret: 0.0,
-            state,
-        }
+        let mut s = Self::outside(env.spec().obs_dim, stream_seed, frames, schedule);
+        s.env = Some(env.make());
+        s.fresh = false;
+        // The first episode's start, drawn from the stream's RNG before any ε.
+        s.restart(None);
+        s
     }
 
     /// A stream whose env is stepped outside: it waits for its first observation.
@@ -353,14 +341,8 @@ impl Actor {
         policy: Mlp,
         schedules: Vec<EpsilonSchedule>,
     ) -> Self {
-        assert!((1..=MAX_ENVS).contains(&schedules.len()), "an actor steps 1 to {MAX_ENVS} environments");
         let spec = env.spec();
-        assert!(
-            policy.layout().input() == spec.obs_dim * frames && policy.layout().output() == spec.num_actions,
-            "policy {} does not fit {} with {frames} frames",
-            policy.layout(),
-            spec.name
-        );
+        check_fits(spec, frames, &policy, schedules.len());
         let streams = schedules
             .into_iter()
             .enumerate()
@@ -386,13 +368,7 @@ impl Actor {
         policy: Mlp,
         schedules: Vec<EpsilonSchedule>,
     ) -> Self {
-        assert!((1..=MAX_ENVS).contains(&schedules.len()), "an actor steps 1 to {MAX_ENVS} environments");
-        assert!(
-            policy.layout().input() == spec.obs_dim * frames && policy.layout().output() == spec.num_actions,
-            "policy {} does not fit {} with {frames} frames",
-            policy.layout(),
-            spec.name
-        );
+        check_fits(&spec, frames, &policy, schedules.len());
         let streams = schedules
             .into_iter()
             .enumerate()
@@ -781,6 +757,17 @@ impl Actor {
         s.ret = 0.0;
         Some(end)
     }
+}
+
+/// Panics unless an actor of `envs` envs of `spec` can act with `policy` on `frames` frames.
+fn check_fits(spec: &shared::env::EnvSpec, frames: usize, policy: &Mlp, envs: usize) {
+    assert!((1..=MAX_ENVS).contains(&envs), "an actor steps 1 to {MAX_ENVS} environments");
+    assert!(
+        policy.layout().input() == spec.obs_dim * frames && policy.layout().output() == spec.num_actions,
+        "policy {} does not fit {} with {frames} frames",
+        policy.layout(),
+        spec.name
+    );
 }
 
 /// The policy on `weights` (their length was checked when they came in).

@@ -17,6 +17,7 @@ Usage:
 Prints one JSON line per seed: solved_at_s, solved_at_env_steps (null if never), eval_s,
 wall_s, and the learning curve (env steps, training seconds, greedy mean) of every
 evaluation. --env also takes a Gymnasium id of the table (LunarLander-v3).
+--max-seconds S: stop after S seconds of training time (evaluations excluded).
 --collect N: SB3's collection alone (learning_starts past N, so it never trains):
 one JSON line with its env steps per second.
 """
@@ -72,21 +73,10 @@ ZOO = {
         exploration_final_eps=0.07,
         policy_kwargs=dict(net_arch=[256, 256]),
     ),
-    # rl-zoo lists it as LunarLander-v2, the same env before Gymnasium 1.0's v3.
-    "LunarLander-v3": dict(
-        learning_rate=6.3e-4,
-        batch_size=128,
-        buffer_size=50000,
-        learning_starts=0,
-        gamma=0.99,
-        target_update_interval=250,
-        train_freq=4,
-        gradient_steps=-1,
-        exploration_fraction=0.12,
-        exploration_final_eps=0.1,
-        policy_kwargs=dict(net_arch=[256, 256]),
-    ),
 }
+# rl-zoo lists LunarLander as LunarLander-v2 (the same env before Gymnasium 1.0's v3),
+# with the hyperparameters of Acrobot-v1.
+ZOO["LunarLander-v3"] = dict(ZOO["Acrobot-v1"])
 # rl-zoo's n_timesteps: exploration_fraction is a fraction of it, so Acrobot and
 # MountainCar runs of another length (--max-steps) still explore on rl-zoo's schedule.
 # CartPole keeps the fraction of --max-steps its table in docs/benchmarks.md was
@@ -112,8 +102,9 @@ def greedy_mean(model, env_id, episodes, seed):
 
 
 class SolveCallback(BaseCallback):
-    def __init__(self, env_id, every, episodes, threshold, seed):
+    def __init__(self, env_id, every, episodes, threshold, seed, max_seconds=None):
         super().__init__()
+        self.max_seconds = max_seconds
         self.env_id, self.every, self.episodes, self.threshold, self.seed = env_id, every, episodes, threshold, seed
         self.start = None
         self.solved = None
@@ -135,7 +126,8 @@ class SolveCallback(BaseCallback):
         if mean >= self.threshold:
             self.solved = (time.perf_counter() - self.start - self.eval_s, self.num_timesteps, mean)
             return False
-        return True
+        # --max-seconds: training time only, as for the solve time.
+        return self.max_seconds is None or time.perf_counter() - self.start - self.eval_s < self.max_seconds
 
 
 def main():
@@ -145,6 +137,7 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--max-steps", type=int, default=100_000)
     ap.add_argument("--eval-every", type=int, default=1000)
+    ap.add_argument("--max-seconds", type=float, help="stop after this much training time (evaluations excluded)")
     ap.add_argument("--collect", type=int, metavar="N", help="measure collection alone over N env steps")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -163,7 +156,7 @@ def main():
         # exploration_fraction is of the total steps: keep rl-zoo's schedule whatever --max-steps is.
         zoo["exploration_fraction"] = min(1.0, zoo["exploration_fraction"] * ZOO_STEPS.get(env_id, args.max_steps) / args.max_steps)
         model = DQN("MlpPolicy", env_id, seed=seed, verbose=0, device="cpu", **zoo)
-        cb = SolveCallback(env_id, args.eval_every, 20, THRESHOLD[env_id], seed)
+        cb = SolveCallback(env_id, args.eval_every, 20, THRESHOLD[env_id], seed, args.max_seconds)
         t0 = time.perf_counter()
         model.learn(total_timesteps=args.max_steps, callback=cb)
         out = {"peer": "sb3-dqn-rlzoo", "env": env_id, "seed": seed, "wall_s": round(time.perf_counter() - t0, 2),

@@ -17,7 +17,8 @@
 # --gym ENV_ID: ours is `scripts/train.sh --gym ENV_ID` (Python actors of the
 # Gymnasium env itself, the venv of scripts/python_env.sh), SB3 the same env with
 # rl-zoo's hyperparameters (CartPole-v1, LunarLander-v3). --max-steps N: the budget
-# (default 150000). OURS_FLAGS: more flags for ours (e.g. tuned settings). With
+# (default 150000). --max-seconds S: every peer also stops after S seconds of
+# training (ours: the learner's --max-seconds). OURS_FLAGS: more flags for ours (e.g. tuned settings). With
 # CURVES=FILE, every run's evaluations go there, one JSON line a run.
 #
 # --env cartpole (default), acrobot or mountaincar: ours runs `scripts/train.sh --env ENV`
@@ -35,6 +36,7 @@ every=1000
 env=cartpole
 gym=""
 max_steps=150000
+max_seconds=""
 pos=()
 while [[ $# -gt 0 ]]; do
   case "$1" in
@@ -44,6 +46,7 @@ while [[ $# -gt 0 ]]; do
     --eval-every=*) every=${1#*=}; shift ;;
     --gym) gym=${2:?--gym needs a Gymnasium env id}; env=$gym; shift 2 ;;
     --max-steps) max_steps=${2:?--max-steps needs env steps}; shift 2 ;;
+    --max-seconds) max_seconds=${2:?--max-seconds needs seconds}; shift 2 ;;
     -*) echo "time_to_solve.sh: unknown flag '$1' (see --help)" >&2; exit 2 ;;
     *) pos+=("$1"); shift ;;
   esac
@@ -59,6 +62,8 @@ esac
 [[ "$max_steps" =~ ^[0-9]+$ ]] && (( max_steps >= 1 )) || { echo "time_to_solve.sh: invalid value '$max_steps' for --max-steps: env steps >= 1" >&2; exit 2; }
 if [[ -n "$gym" ]]; then how=(--gym "$gym"); else how=(--env "$env"); fi
 read -r -a ours_flags <<< "${OURS_FLAGS:-}"
+sb3_flags=()
+if [[ -n "$max_seconds" ]]; then ours_flags+=(--max-seconds "$max_seconds"); sb3_flags+=(--max-seconds "$max_seconds"); fi
 if [[ "$env" == cartpole && -z "$gym" ]]; then peers=${PEERS:-ours sb3 original ours-original}; else peers=${PEERS:-ours sb3}; fi
 for peer in $peers; do
   case "$peer" in ours|sb3|original|ours-original) ;;
@@ -94,7 +99,7 @@ for s in $(seq "$seeds"); do
         ZCDQN_NO_BUILD=1 scripts/train.sh --preset original --learner-threads 2 --episodes 200 --env-steps 150000 \
           --eval-every "$every" --seed "$s" --quiet --out "$out/ours-original-$s" >/dev/null 2>&1
         ours_line ours-original "$s" "$out/ours-original-$s" | tee -a "$out/all.jsonl" ;;
-      sb3) "$py" scripts/peers/sb3_dqn.py --env "$env" --seeds "$s" --max-steps "$max_steps" --eval-every "$every" \
+      sb3) "$py" scripts/peers/sb3_dqn.py --env "$env" --seeds "$s" --max-steps "$max_steps" --eval-every "$every" "${sb3_flags[@]}" \
         | tee -a "$out/all.jsonl" ;;
       original) "$py" scripts/peers/original_torch.py --seeds "$s" --episodes 200 --max-steps 150000 \
         --eval-every "$every" | tee -a "$out/all.jsonl" ;;

@@ -169,3 +169,28 @@ pub fn wait_exit(child: &mut std::process::Child, timeout: std::time::Duration) 
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
 }
+
+/// The python of the project's Python environment (`ZCDQN_PYTHON`, made by
+/// `scripts/python_env.sh`: Gymnasium, ONNX Runtime, TensorBoard, the zcdqn package),
+/// or `None` (the caller's test says so and passes), unless `ZCDQN_REQUIRE_PYTHON=1`
+/// (`.ci/run`), which makes a missing one fail.
+///
+/// # Panics
+/// If `ZCDQN_REQUIRE_PYTHON=1` and `ZCDQN_PYTHON` is not set.
+pub fn python() -> Option<PathBuf> {
+    match std::env::var_os("ZCDQN_PYTHON") {
+        Some(p) => Some(PathBuf::from(p)),
+        None if std::env::var("ZCDQN_REQUIRE_PYTHON").is_ok_and(|v| v == "1") => {
+            panic!("ZCDQN_REQUIRE_PYTHON=1 but ZCDQN_PYTHON is not set: export ZCDQN_PYTHON=$(scripts/python_env.sh)")
+        }
+        None => {
+            eprintln!("skipped: no Python environment (export ZCDQN_PYTHON=$(scripts/python_env.sh) to run it)");
+            None
+        }
+    }
+}
+
+/// The workspace's root (the checkout).
+pub fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
+}

@@ -7,28 +7,11 @@
 //! and the zcdqn package built from this checkout): `ZCDQN_PYTHON` names its python.
 //! Without it they say so and pass, unless `ZCDQN_REQUIRE_PYTHON=1` (`.ci/run`).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
-use integration_tests::{bin, read_json, unique_run_id, TempDir};
-
-fn python() -> Option<PathBuf> {
-    match std::env::var_os("ZCDQN_PYTHON") {
-        Some(p) => Some(PathBuf::from(p)),
-        None if std::env::var("ZCDQN_REQUIRE_PYTHON").is_ok_and(|v| v == "1") => {
-            panic!("ZCDQN_REQUIRE_PYTHON=1 but ZCDQN_PYTHON is not set: export ZCDQN_PYTHON=$(scripts/python_env.sh)")
-        }
-        None => {
-            eprintln!("skipped: no Python env (export ZCDQN_PYTHON=$(scripts/python_env.sh) to run it)");
-            None
-        }
-    }
-}
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
-}
+use integration_tests::{bin, python, read_json, repo, unique_run_id, TempDir};
 
 /// `launch train ARGS` from the checkout (where it finds scripts/gym_actor.py), with
 /// `python` as the venv's.

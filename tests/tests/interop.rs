@@ -14,27 +14,9 @@ use std::process::Command;
 use std::sync::OnceLock;
 use std::time::Duration;
 
-use integration_tests::{bin, read_json, unique_run_id, Proc, TempDir};
+use integration_tests::{bin, python, read_json, repo, unique_run_id, Proc, TempDir};
 use learner::checkpoint::Checkpoint;
 use shared::mlp::Workspace;
-
-/// The interop python, or `None` (the test is skipped) when none is set up.
-fn python() -> Option<PathBuf> {
-    match std::env::var_os("ZCDQN_PYTHON") {
-        Some(p) => Some(PathBuf::from(p)),
-        None if std::env::var("ZCDQN_REQUIRE_PYTHON").is_ok_and(|v| v == "1") => {
-            panic!("ZCDQN_REQUIRE_PYTHON=1 but ZCDQN_PYTHON is not set: export ZCDQN_PYTHON=$(scripts/python_env.sh)")
-        }
-        None => {
-            eprintln!("skipped: no interop Python (export ZCDQN_PYTHON=$(scripts/python_env.sh) to run it)");
-            None
-        }
-    }
-}
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("the workspace").to_path_buf()
-}
 
 /// Runs `python args…`; returns its stdout (fails the test with its stderr otherwise).
 fn py(python: &Path, args: &[&str]) -> String {
