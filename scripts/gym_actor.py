@@ -142,7 +142,13 @@ def run_actor(gym, np, zcdqn, args, spec):
         obs, _ = envs.reset(seed=actor.seed % 2**63)
         obs = np.asarray(obs, dtype=np.float32)
         while not stop:
-            actions = actor.act(obs)
+            try:
+                actions = actor.act(obs)
+            except zcdqn.LearnerReplaced:
+                # A resumed learner: this process goes on with fresh episodes.
+                obs, _ = envs.reset(seed=actor.seed % 2**63)
+                obs = np.asarray(obs, dtype=np.float32)
+                continue
             if actions is None:
                 break
             next_obs, rewards, terminated, truncated, infos = envs.step(actions)

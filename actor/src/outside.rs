@@ -75,11 +75,11 @@ impl Driven {
     }
 
     /// The seed to reset the envs with: this index's own stream of the run's seed,
-    /// moved to the position it starts from, so a restarted actor does not replay
-    /// its predecessor's episodes.
+    /// moved to its position (env steps of all its incarnations), so a restarted
+    /// actor does not replay its predecessor's episodes.
     pub fn seed(&self) -> u64 {
         let stream = seed_for(self.conn.seed, Stream::ActorEnv(self.index, 0));
-        derive_seed(stream, self.report.first_step)
+        derive_seed(stream, self.actor().steps())
     }
 
     /// Env steps taken, all envs together, over the run (earlier incarnations' too).
@@ -106,17 +106,20 @@ impl Driven {
     /// The first half of a step: looks at control, weights and credit (waiting while
     /// out of credit), then returns the ε-greedy actions for `obs` (`envs · obs_dim`
     /// floats, env by env), or `None` once the run stops (the final batch is sent).
-    /// A learner that stops answering is waited for with `--wait-for-learner`; the
-    /// envs' episodes then go on as fresh ones of the new connection.
+    /// A learner that stops answering is waited for with `--wait-for-learner`; once
+    /// joined, this returns [`ActorError::Rejoined`]: a process starts on fresh
+    /// episodes (the learner's rule), so the caller resets its envs (with
+    /// [`Driven::seed`]) and acts again on their first observations.
     pub fn act(&mut self, obs: &[f32]) -> Result<Option<&[u32]>, ActorError> {
         if self.stopped {
             return Ok(None);
         }
-        let next = loop {
-            let actor = self.state.actor.as_mut().unwrap_or_else(|| unreachable!("joining makes the actor"));
-            match self.conn.ready(actor, &mut self.report, &self.opts) {
-                Ok(next) => break next,
-                Err(e) => self.rejoin(e)?,
+        let actor = self.state.actor.as_mut().unwrap_or_else(|| unreachable!("joining makes the actor"));
+        let next = match self.conn.ready(actor, &mut self.report, &self.opts) {
+            Ok(next) => next,
+            Err(e) => {
+                self.rejoin(e)?;
+                return Err(ActorError::Rejoined(self.names.run_id().to_string()));
             }
         };
         if let Next::Stop = next {

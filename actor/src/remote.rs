@@ -58,6 +58,11 @@ pub enum ActorError {
     /// A report could not be written.
     #[error("report: {0}")]
     Report(#[from] serde_json::Error),
+    /// A learner that stopped answering was replaced by a returning one and the actor
+    /// joined it: envs stepped outside must start fresh episodes (reset them) before
+    /// the next step.
+    #[error("joined the returning learner of run {0}: reset the envs (fresh episodes) and act again")]
+    Rejoined(String),
     /// An outside step's data was refused (nothing was sent for it).
     #[error(transparent)]
     Outside(#[from] crate::OutsideError),

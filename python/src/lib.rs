@@ -38,12 +38,20 @@ use actor::remote::{ActorError, Expect, RemoteOptions};
 use shared::env::{Env, EnvMaker, EnvSpec, Step, StepError};
 
 create_exception!(zcdqn, RunError, PyRuntimeError, "The run refused this process, or its learner went away.");
+create_exception!(
+    zcdqn,
+    LearnerReplaced,
+    RunError,
+    "The run's learner was replaced by a returning one (a resumed learner) and this actor joined it: reset the envs (fresh episodes, seed=actor.seed) and call act again."
+);
 
-/// An actor error as a Python exception: refused step data is a `ValueError`, the
-/// rest (the run, the transport) a `RunError`.
+/// An actor error as a Python exception: refused step data is a `ValueError`, a
+/// joined returning learner `LearnerReplaced`, the rest (the run, the transport) a
+/// `RunError`.
 fn py_err(e: ActorError) -> PyErr {
     match e {
         ActorError::Outside(e) => PyValueError::new_err(e.to_string()),
+        e @ ActorError::Rejoined(_) => LearnerReplaced::new_err(e.to_string()),
         e => RunError::new_err(e.to_string()),
     }
 }
@@ -201,7 +209,9 @@ impl Actor {
 
     /// The ε-greedy actions (int64, shape `(envs,)`) for `obs` (float32, shape
     /// `(envs, obs_dim)`), on the newest weights; waits while the learner's credit is
-    /// used up. None once the run stops (the final batch has gone out).
+    /// used up. None once the run stops (the final batch has gone out). Raises
+    /// `LearnerReplaced` after joining a returning learner (`wait_for_learner`): reset
+    /// the envs and call it again.
     fn act<'py>(&mut self, py: Python<'py>, obs: &Bound<'py, PyAny>) -> PyResult<Option<Bound<'py, PyArray1<i64>>>> {
         let m = self.driven.envs();
         let obs = rows_f32("obs", obs, m, self.obs_dim)?;
@@ -446,6 +456,7 @@ fn zcdqn(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(serve_evaluations, m)?)?;
     m.add_function(wrap_pyfunction!(check_spec, m)?)?;
     m.add("RunError", m.py().get_type::<RunError>())?;
+    m.add("LearnerReplaced", m.py().get_type::<LearnerReplaced>())?;
     m.add("MAX_OBS_DIM", shared::env::MAX_OBS_DIM)?;
     m.add("MAX_ACTIONS", shared::env::MAX_ACTIONS)?;
     m.add("PROTOCOL_VERSION", link::wire::PROTOCOL_VERSION)?;

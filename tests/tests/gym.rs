@@ -122,6 +122,103 @@ fn a_killed_python_actor_is_restarted_and_the_run_still_solves() {
     assert_books_exact(&s);
 }
 
+/// The learner of a `--gym` run killed with SIGKILL after a checkpoint: the launcher
+/// resumes it (its env known only by the spec in the checkpoint's config), both
+/// Python actors wait for it and rejoin as the same processes, and the books stay
+/// exact across the two learners.
+#[test]
+fn a_killed_learner_is_resumed_and_the_python_actors_rejoin_it() {
+    let Some(py) = python() else { return };
+    let dir = TempDir::new("gym-learner-kill");
+    let (out, run_id) = (dir.join("run"), unique_run_id("gym-learner-kill"));
+    let mut child = Command::new(bin("launch"))
+        .current_dir(repo())
+        .env("ZCDQN_PYTHON", &py)
+        .args(["train", "--gym", "CartPole-v1", "--actors", "2", "--run-id", &run_id, "--out", &out, "--quiet"])
+        .args(["--wait-for-learner", "30", "--checkpoint-every", "1", "--max-seconds", "6"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn launch");
+    let err = integration_tests::stderr_of(&mut child);
+    let (ck, start) = (Path::new(&out).join("checkpoint.bin"), Instant::now());
+    while !(ck.exists() && python_actor(&run_id, 0).len() == 1 && python_actor(&run_id, 1).len() == 1) {
+        assert!(start.elapsed() < Duration::from_secs(60), "no checkpoint or no actors");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    let learner = learner_of(child.id());
+    let _ = Command::new("kill").args(["-KILL", &learner.to_string()]).status();
+    let status = integration_tests::wait_exit(&mut child, Duration::from_secs(150));
+    let err = err.join().unwrap();
+    assert!(status.success(), "launch failed: {err}");
+    assert!(err.contains("resuming it"), "{err}");
+    assert_eq!(err.matches("joining the learner of run").count(), 2, "{err}");
+    for i in 0..2 {
+        let text = std::fs::read_to_string(Path::new(&out).join(format!("actor-{i}.json"))).unwrap();
+        let reports: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+        assert_eq!(reports.len(), 1, "actor {i}: {reports:?}");
+        assert_eq!(reports[0]["learner_reconnects"], 1, "{}", reports[0]);
+    }
+    let s = read_json(&Path::new(&out).join("summary.json"));
+    assert_eq!((s["learner_resumes"].as_u64(), s["env"].as_str()), (Some(1), Some("CartPole-v1")), "{s}");
+    assert_books_exact(&s);
+}
+
+/// Ctrl-C of a `--gym` run: the launcher stops the learner, both Python actors and
+/// the Python evaluator (none left running), exits 130, and the run's books are exact
+/// (each actor sent its final batch).
+#[test]
+fn ctrl_c_stops_every_python_process_with_exact_books() {
+    use std::os::unix::process::CommandExt;
+    let Some(py) = python() else { return };
+    let dir = TempDir::new("gym-ctrl-c");
+    let (out, run_id) = (dir.join("run"), unique_run_id("gym-ctrl-c"));
+    let mut child = Command::new(bin("launch"))
+        .current_dir(repo())
+        .env("ZCDQN_PYTHON", &py)
+        .args(["train", "--gym", "CartPole-v1", "--actors", "2", "--run-id", &run_id, "--out", &out, "--quiet"])
+        .args(["--max-seconds", "120"])
+        .stderr(std::process::Stdio::piped())
+        // Its own process group, signalled as a whole: what Ctrl-C in a terminal does.
+        .process_group(0)
+        .spawn()
+        .expect("spawn launch");
+    let err = integration_tests::stderr_of(&mut child);
+    let start = Instant::now();
+    while !(python_actor(&run_id, 0).len() == 1 && python_actor(&run_id, 1).len() == 1) {
+        assert!(start.elapsed() < Duration::from_secs(60), "the Python actors did not start");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_secs(2));
+    let _ = Command::new("kill").args(["-s", "INT", "--", &format!("-{}", child.id())]).status();
+    let status = integration_tests::wait_exit(&mut child, Duration::from_secs(60));
+    let err = err.join().unwrap();
+    assert_eq!(status.code(), Some(130), "{err}");
+    std::thread::sleep(Duration::from_millis(300));
+    let left: Vec<u32> = std::fs::read_dir("/proc")
+        .unwrap()
+        .filter_map(Result::ok)
+        .filter(|e| {
+            String::from_utf8_lossy(&std::fs::read(e.path().join("cmdline")).unwrap_or_default()).contains(&run_id)
+        })
+        .filter_map(|e| e.file_name().to_string_lossy().parse().ok())
+        .collect();
+    assert!(left.is_empty(), "processes of the run left running: {left:?}");
+    let s = read_json(&Path::new(&out).join("summary.json"));
+    assert_eq!(s["stop_reason"], "signal", "{s}");
+    assert_books_exact(&s);
+    assert_eq!(s["transitions_dropped"], 0, "{s}");
+}
+
+/// The `learner train` child of the launcher `parent`.
+fn learner_of(parent: u32) -> u32 {
+    let out = Command::new("pgrep").args(["-P", &parent.to_string(), "-x", "learner"]).output().unwrap();
+    let pids: Vec<u32> =
+        String::from_utf8_lossy(&out.stdout).split_whitespace().filter_map(|p| p.parse().ok()).collect();
+    assert_eq!(pids.len(), 1, "learner children of {parent}: {pids:?}");
+    pids[0]
+}
+
 /// LunarLander-v3 (Box2D) with two Python actors for a fixed budget: no malformed
 /// transition, every episode's return inside the env's range, evaluations written.
 #[test]
