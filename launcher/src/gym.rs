@@ -10,7 +10,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use crate::plan::{Plan, UsageError};
+use crate::plan::{usage, Plan, UsageError};
 
 /// What `--gym` runs: the env, the Python that has the package, the script.
 #[derive(Debug, Clone, PartialEq)]
@@ -22,10 +22,6 @@ pub struct Gym {
     pub time_limit: Option<String>,
     /// `--python PATH`, else `$ZCDQN_PYTHON`: the venv of `scripts/python_env.sh`.
     pub python: Option<PathBuf>,
-}
-
-fn usage(msg: impl Into<String>) -> UsageError {
-    UsageError(msg.into())
 }
 
 impl Gym {

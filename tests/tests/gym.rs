@@ -13,16 +13,17 @@ use std::time::{Duration, Instant};
 
 use integration_tests::{bin, python, read_json, repo, unique_run_id, TempDir};
 
-/// `launch train ARGS` from the checkout (where it finds scripts/gym_actor.py), with
-/// `python` as the venv's.
+/// `launch train` from the checkout (where it finds scripts/gym_actor.py), with
+/// `python` as the venv's; the caller adds the flags.
+fn launch_train(python: &Path) -> Command {
+    let mut c = Command::new(bin("launch"));
+    c.current_dir(repo()).env("ZCDQN_PYTHON", python).arg("train");
+    c
+}
+
+/// `launch train ARGS` run to its end.
 fn launch(python: &Path, args: &[&str]) -> Output {
-    Command::new(bin("launch"))
-        .current_dir(repo())
-        .env("ZCDQN_PYTHON", python)
-        .arg("train")
-        .args(args)
-        .output()
-        .expect("spawn launch")
+    launch_train(python).args(args).output().expect("spawn launch")
 }
 
 fn assert_books_exact(s: &serde_json::Value) {
@@ -83,10 +84,8 @@ fn a_killed_python_actor_is_restarted_and_the_run_still_solves() {
     let Some(py) = python() else { return };
     let dir = TempDir::new("gym-kill");
     let (out, run_id) = (dir.join("run"), unique_run_id("gym-kill"));
-    let child = Command::new(bin("launch"))
-        .current_dir(repo())
-        .env("ZCDQN_PYTHON", &py)
-        .args(["train", "--gym", "CartPole-v1", "--actors", "2", "--run-id", &run_id, "--out", &out, "--quiet"])
+    let child = launch_train(&py)
+        .args(["--gym", "CartPole-v1", "--actors", "2", "--run-id", &run_id, "--out", &out, "--quiet"])
         // Long enough to kill an actor before it can solve.
         .args(["--until-solved", "--env-steps", "100000", "--learning-starts", "6000"])
         .stderr(std::process::Stdio::piped())
@@ -131,10 +130,8 @@ fn a_killed_learner_is_resumed_and_the_python_actors_rejoin_it() {
     let Some(py) = python() else { return };
     let dir = TempDir::new("gym-learner-kill");
     let (out, run_id) = (dir.join("run"), unique_run_id("gym-learner-kill"));
-    let mut child = Command::new(bin("launch"))
-        .current_dir(repo())
-        .env("ZCDQN_PYTHON", &py)
-        .args(["train", "--gym", "CartPole-v1", "--actors", "2", "--run-id", &run_id, "--out", &out, "--quiet"])
+    let mut child = launch_train(&py)
+        .args(["--gym", "CartPole-v1", "--actors", "2", "--run-id", &run_id, "--out", &out, "--quiet"])
         .args(["--wait-for-learner", "30", "--checkpoint-every", "1", "--max-seconds", "6"])
         .stderr(std::process::Stdio::piped())
         .spawn()
@@ -173,10 +170,8 @@ fn ctrl_c_stops_every_python_process_with_exact_books() {
     let Some(py) = python() else { return };
     let dir = TempDir::new("gym-ctrl-c");
     let (out, run_id) = (dir.join("run"), unique_run_id("gym-ctrl-c"));
-    let mut child = Command::new(bin("launch"))
-        .current_dir(repo())
-        .env("ZCDQN_PYTHON", &py)
-        .args(["train", "--gym", "CartPole-v1", "--actors", "2", "--run-id", &run_id, "--out", &out, "--quiet"])
+    let mut child = launch_train(&py)
+        .args(["--gym", "CartPole-v1", "--actors", "2", "--run-id", &run_id, "--out", &out, "--quiet"])
         .args(["--max-seconds", "120"])
         .stderr(std::process::Stdio::piped())
         // Its own process group, signalled as a whole: what Ctrl-C in a terminal does.
@@ -300,11 +295,8 @@ fn gym_envs_that_cannot_run_are_refused_before_anything_starts() {
     ];
     for (args, expected, python) in cases {
         let out = dir.join("run");
-        let o = Command::new(bin("launch"))
-            .current_dir(repo())
-            .env("ZCDQN_PYTHON", python)
+        let o = launch_train(python)
             .env("PYTHONPATH", dir.path())
-            .arg("train")
             .args(args)
             .args(["--out", &out])
             .output()
@@ -320,11 +312,9 @@ fn gym_envs_that_cannot_run_are_refused_before_anything_starts() {
     let hidden = dir.path().join("hidden");
     std::fs::create_dir_all(&hidden).unwrap();
     std::fs::write(hidden.join("zcdqn.py"), "raise ImportError('not built')\n").unwrap();
-    let o = Command::new(bin("launch"))
-        .current_dir(repo())
-        .env("ZCDQN_PYTHON", &py)
+    let o = launch_train(&py)
         .env("PYTHONPATH", &hidden)
-        .args(["train", "--gym", "CartPole-v1", "--out", &dir.join("run")])
+        .args(["--gym", "CartPole-v1", "--out", &dir.join("run")])
         .output()
         .expect("spawn launch");
     let err = String::from_utf8_lossy(&o.stderr);
