@@ -76,7 +76,7 @@ struct Cli {
     #[arg(long, conflicts_with_all = ["local", "cleanup"])]
     evaluate: bool,
     /// Local mode: env steps to take.
-    #[arg(long, default_value_t = 100_000, conflicts_with = "seconds")]
+    #[arg(long, default_value_t = shared::config::DEFAULT_ENV_STEPS, conflicts_with = "seconds")]
     env_steps: u64,
     /// Local mode: step for this many seconds instead of a fixed number of steps.
     #[arg(long, value_name = "S")]

@@ -54,10 +54,10 @@ pub enum ActorError {
     UnknownEnv(String),
     /// The environment refused a step (a bug if it happens).
     #[error("environment: {0}")]
-    Env(#[from] shared::env::StepError),
+    Env(shared::env::StepError),
     /// A report could not be written.
     #[error("report: {0}")]
-    Report(#[from] serde_json::Error),
+    Report(serde_json::Error),
     /// A learner that stopped answering was replaced by a returning one and the actor
     /// joined it: envs stepped outside must start fresh episodes (reset them) before
     /// the next step.
@@ -69,6 +69,18 @@ pub enum ActorError {
     /// The stack record could not be written.
     #[error("cannot write the stack record {path}: {source}", path = .0.display(), source = .1)]
     Record(std::path::PathBuf, std::io::Error),
+}
+
+impl From<shared::env::StepError> for ActorError {
+    fn from(e: shared::env::StepError) -> Self {
+        Self::Env(e)
+    }
+}
+
+impl From<serde_json::Error> for ActorError {
+    fn from(e: serde_json::Error) -> Self {
+        Self::Report(e)
+    }
 }
 
 /// What the actor may be told on its command line, checked against the learner.

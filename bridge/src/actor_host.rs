@@ -9,13 +9,13 @@
 //!
 //! Two things are the bridge's own:
 //! - **Heartbeat.** Control is passed on with the bridge's own heartbeat counter,
-//!   ticked every 100 ms while the learner's control has come within
+//!   ticked every 100 ms ([`HEARTBEAT`](crate::timing::HEARTBEAT)) while the learner's control has come within
 //!   `--link-timeout`. A link that is down for a few seconds thus does not make the
 //!   actors give up; they block for credit instead. After `--link-timeout` of
 //!   silence the bridge stops, and the actors conclude the learner is gone.
 //! - **Resending.** Every batch stays in a per-actor queue until the learner's
 //!   control acknowledges it (`acked` for its incarnation). If the learner talks but
-//!   a batch is still unacknowledged after [`RESEND_AFTER`], the batch was lost with
+//!   a batch is still unacknowledged after [`RESEND_AFTER`](crate::timing::RESEND_AFTER), the batch was lost with
 //!   a link that broke, and the queue is sent again; the learner host's bridge drops
 //!   what it had already. The queue is bounded by the link window.
 //! - **Credit granted here.** With the learner's `--link-window L` (the config's
@@ -30,19 +30,18 @@ use std::collections::{HashMap, VecDeque};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use link::wire::{Control, BATCH_FINAL, MAX_ACTORS};
+use link::wire::{Control, WireConfig, BATCH_FINAL, MAX_ACTORS};
 use link::{Capacity, LearnerPorts, Names};
 use serde::Serialize;
 use zenoh::Wait;
 
 use crate::frame::{bundle, decode, encode_as, Frame, Join, Message, Welcome};
 use crate::net::{self, key, leaf, zenoh_err};
-use crate::BridgeError;
-
-/// A batch the learner has not acknowledged yet is sent again after this long.
-pub const RESEND_AFTER: Duration = Duration::from_secs(2);
-/// How often the local heartbeat ticks.
-const HEARTBEAT: Duration = Duration::from_millis(100);
+use crate::timing::{
+    self, Liveness, StopReason, CLOSE_FLUSH, IDLE_WAIT, JOIN_ANSWER_WAIT, JOIN_RETRY, MAX_RESENDS, MESSAGES_PER_ROUND,
+    REPORT_EVERY, RESEND_AFTER,
+};
+use crate::{BridgeError, NoPeer, Refusal, UsageError};
 
 /// Options of an actor host's bridge.
 #[derive(Debug, Clone)]
@@ -88,7 +87,7 @@ pub struct ConnectReport {
     pub transitions_sent: u64,
     /// Network messages the batches went in ([`crate::frame::bundle`]: a round's batches each).
     pub bundles_sent: u64,
-    /// Batches put on the link again (see [`RESEND_AFTER`]).
+    /// Batches put on the link again (see [`RESEND_AFTER`](crate::timing::RESEND_AFTER)).
     pub batches_resent: u64,
     /// Batches of a replaced actor process given up unacknowledged after 3 resends
     /// (the learner host's report says whether they came).
@@ -136,224 +135,311 @@ pub fn grant(forwarded: u64, learner_acked: u64, window: u64, link_window: u64) 
     forwarded.min(learner_acked.saturating_add(link_window.saturating_sub(window)))
 }
 
+/// A zenoh subscriber as the bridges declare them (a FIFO channel of samples).
+type Subscriber = zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
+
 /// Joins the run and serves the local actors until the learner ends the run, the link
 /// is silent for `link_timeout`, or a signal arrives.
 pub fn serve(opts: ConnectOptions) -> Result<ConnectReport, BridgeError> {
-    if opts.actors == 0 || opts.actors as usize > MAX_ACTORS {
-        return Err(BridgeError::Usage(format!(
-            "invalid value '{}' for --actors: expected 1 to {MAX_ACTORS}",
-            opts.actors
-        )));
-    }
-    if let Some(r) = &opts.run_id {
-        Names::new(r).map_err(|e| BridgeError::Usage(format!("invalid value for --run-id: {e}")))?;
-    }
-    let session = net::connect(&opts.endpoint, opts.timeout)?;
-    let run_sel = opts.run_id.clone().unwrap_or_else(|| "*".into());
-    // Subscribe before joining: the learner host sends its latest weights and control
-    // right after admitting a host.
-    let weights =
-        session.declare_subscriber(key(&run_sel, leaf::WEIGHTS)).wait().map_err(zenoh_err("subscribe weights"))?;
-    let control =
-        session.declare_subscriber(key(&run_sel, leaf::CONTROL)).wait().map_err(zenoh_err("subscribe control"))?;
-    let host_id = rand::random::<u64>() | 1;
-    let welcome = join(&session, &opts, &run_sel, host_id)?;
-    let Welcome { first_index, run_id, config } = welcome;
-    let names = Names::new(&run_id)?;
-    let layout = config
-        .layout()
-        .ok_or_else(|| BridgeError::Refused("the learner's config describes no valid network".into()))?;
-    let ports = LearnerPorts::create(
-        &names,
-        Capacity {
-            actors: (config.num_actors as usize).max((first_index + opts.actors) as usize),
-            num_params: layout.num_params(),
-            batches_in_flight: config.window as usize + 2,
-        },
-    )?;
-    ports.publish_config(&config)?;
-    let batches = session
-        .declare_publisher(key(&run_id, leaf::BATCHES))
-        // Block, not Drop: a full zenoh queue must slow the actors (their credit
-        // runs out), never lose their batches; express: each batch goes out at once.
-        .congestion_control(zenoh::qos::CongestionControl::Block)
-        .express(true)
-        .wait()
-        .map_err(zenoh_err("declare batches publisher"))?;
-    eprintln!(
-        "bridge: joined run {run_id} at {} as actors {first_index}..={}",
-        opts.endpoint,
-        first_index + opts.actors - 1
-    );
-    if let Some(path) = &opts.ready {
-        let ready = serde_json::json!({"run_id": run_id, "first_index": first_index, "actors": opts.actors});
-        shared::files::write_json(path, &ready).map_err(|source| BridgeError::Io { path: path.clone(), source })?;
-    }
-    let mut report = ConnectReport {
-        role: "actor-host",
-        run_id: run_id.clone(),
-        host: opts.host.clone(),
-        first_index,
-        actors: opts.actors,
-        ..Default::default()
-    };
-    let write_report = |report: &mut ConnectReport, start: Instant| -> Result<(), BridgeError> {
-        report.wall_s = start.elapsed().as_secs_f64();
-        match &opts.report {
-            Some(path) => {
-                shared::files::write_json(path, report).map_err(|source| BridgeError::Io { path: path.clone(), source })
-            }
-            None => Ok(()),
+    let mut bridge = ActorHost::join(opts)?;
+    let reason = loop {
+        bridge.weights_in()?;
+        let fresh = bridge.control_in()?;
+        bridge.heartbeat(fresh)?;
+        let taken = bridge.batches_out()?;
+        if taken > 0 {
+            bridge.regrant()?;
+        }
+        bridge.resend()?;
+        if let Some(reason) = bridge.stop_reason() {
+            break reason;
+        }
+        bridge.report_every()?;
+        if taken == 0 {
+            bridge.ports.wait_for_data(IDLE_WAIT)?;
         }
     };
-    let weights_key = key(&run_id, leaf::WEIGHTS);
-    let control_key = key(&run_id, leaf::CONTROL);
-    let mut locals: HashMap<usize, Local> = HashMap::new();
-    let mut remote: Option<Control> = None;
-    let start = Instant::now();
-    let (mut last_word, mut last_tick, mut last_report, mut last_resend) =
-        (Instant::now(), Instant::now(), Instant::now(), Instant::now());
-    let mut local_heartbeat = 0u64;
-    let mut stop_at: Option<Instant> = None;
-    let stop_reason = loop {
-        // Learner → local actors. Of weights that came in a burst only the newest
-        // matters (actors load the newest), so only it is republished.
+    bridge.finish(reason)
+}
+
+/// An actor host's bridge while it serves: the zenoh link, the run's local services,
+/// and what it tracks of the learner and of each local actor.
+struct ActorHost {
+    opts: ConnectOptions,
+    session: zenoh::Session,
+    weights: Subscriber,
+    control: Subscriber,
+    batches: zenoh::pubsub::Publisher<'static>,
+    ports: LearnerPorts,
+    config: WireConfig,
+    host_id: u64,
+    weights_key: String,
+    control_key: String,
+    locals: HashMap<usize, Local>,
+    /// The learner's last control.
+    remote: Option<Control>,
+    live: Liveness,
+    /// The heartbeat the local actors see.
+    local_heartbeat: u64,
+    report: ConnectReport,
+    start: Instant,
+    last_report: Instant,
+}
+
+impl ActorHost {
+    /// Checks the flags, connects, joins the run and stands in for its learner
+    /// locally (services created, config published).
+    fn join(opts: ConnectOptions) -> Result<Self, BridgeError> {
+        if opts.actors == 0 || opts.actors as usize > MAX_ACTORS {
+            return Err(UsageError::Actors { value: opts.actors, max: MAX_ACTORS }.into());
+        }
+        if let Some(r) = &opts.run_id {
+            Names::new(r).map_err(UsageError::RunId)?;
+        }
+        let session = net::connect(&opts.endpoint, opts.timeout)?;
+        let run_sel = opts.run_id.clone().unwrap_or_else(|| "*".into());
+        // Subscribe before joining: the learner host sends its latest weights and control
+        // right after admitting a host.
+        let weights =
+            session.declare_subscriber(key(&run_sel, leaf::WEIGHTS)).wait().map_err(zenoh_err("subscribe weights"))?;
+        let control =
+            session.declare_subscriber(key(&run_sel, leaf::CONTROL)).wait().map_err(zenoh_err("subscribe control"))?;
+        let host_id = rand::random::<u64>() | 1;
+        let Welcome { first_index, run_id, config } = join(&session, &opts, &run_sel, host_id)?;
+        let ports = open_ports(&run_id, &config, first_index + opts.actors)?;
+        let batches = session
+            .declare_publisher(key(&run_id, leaf::BATCHES))
+            // Block, not Drop: a full zenoh queue must slow the actors (their credit
+            // runs out), never lose their batches; express: each batch goes out at once.
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .express(true)
+            .wait()
+            .map_err(zenoh_err("declare batches publisher"))?;
+        eprintln!(
+            "bridge: joined run {run_id} at {} as actors {first_index}..={}",
+            opts.endpoint,
+            first_index + opts.actors - 1
+        );
+        if let Some(path) = &opts.ready {
+            let ready = serde_json::json!({"run_id": run_id, "first_index": first_index, "actors": opts.actors});
+            shared::files::write_json(path, &ready).map_err(|source| BridgeError::Io { path: path.clone(), source })?;
+        }
+        let report = ConnectReport {
+            role: "actor-host",
+            run_id: run_id.clone(),
+            host: opts.host.clone(),
+            first_index,
+            actors: opts.actors,
+            ..Default::default()
+        };
+        let now = Instant::now();
+        Ok(Self {
+            live: Liveness::new(opts.link_timeout, now),
+            weights_key: key(&run_id, leaf::WEIGHTS),
+            control_key: key(&run_id, leaf::CONTROL),
+            opts,
+            session,
+            weights,
+            control,
+            batches,
+            ports,
+            config,
+            host_id,
+            locals: HashMap::new(),
+            remote: None,
+            local_heartbeat: 0,
+            report,
+            start: now,
+            last_report: now,
+        })
+    }
+
+    /// Learner → local actors: of weights that came in a burst only the newest matters
+    /// (actors load the newest), so only it is republished.
+    fn weights_in(&mut self) -> Result<(), BridgeError> {
         let mut newest = None;
-        while let Ok(Some(s)) = weights.try_recv() {
-            if s.key_expr().as_str() == weights_key {
-                report.weights_received += 1;
+        while let Ok(Some(s)) = self.weights.try_recv() {
+            if s.key_expr().as_str() == self.weights_key {
+                self.report.weights_received += 1;
                 newest = Some(s);
             }
         }
         if let Some(s) = newest {
             if let Ok(Frame { message: Message::Weights(h, p), .. }) = decode(&s.payload().to_bytes()) {
-                ports.republish_weights(&h, &p)?;
-                ports.wake_actors()?;
+                self.ports.republish_weights(&h, &p)?;
+                self.ports.wake_actors()?;
             }
         }
-        let mut fresh_control = false;
-        while let Ok(Some(s)) = control.try_recv() {
-            if s.key_expr().as_str() != control_key {
+        Ok(())
+    }
+
+    /// The learner's control: acknowledgements drop batches from the queues, a stop
+    /// starts the drain. Returns whether any came.
+    fn control_in(&mut self) -> Result<bool, BridgeError> {
+        let mut fresh = false;
+        while let Ok(Some(s)) = self.control.try_recv() {
+            if s.key_expr().as_str() != self.control_key {
                 continue;
             }
             if let Ok(Frame { message: Message::Control(c), .. }) = decode(&s.payload().to_bytes()) {
-                let silent = last_word.elapsed().as_secs_f64();
-                if silent > 1.0 {
-                    report.silences += 1;
-                    report.longest_silence_s = report.longest_silence_s.max(silent);
-                }
-                last_word = Instant::now();
-                report.controls_received += 1;
-                acknowledge(&mut locals, &c, remote.as_ref());
-                if c.stop != 0 && stop_at.is_none() {
-                    stop_at = Some(Instant::now());
-                }
-                remote = Some(*c);
-                fresh_control = true;
+                self.live.heard(Instant::now(), c.stop != 0);
+                self.report.controls_received += 1;
+                acknowledge(&mut self.locals, &c, self.remote.as_ref());
+                self.remote = Some(*c);
+                fresh = true;
             }
         }
-        let tick = last_tick.elapsed() >= HEARTBEAT;
-        if let Some(c) = remote.as_ref().filter(|_| fresh_control || tick) {
-            if last_word.elapsed() <= opts.link_timeout {
-                local_heartbeat += 1;
-                ports.publish_control(&local_control(c, &mut locals, &config, local_heartbeat))?;
-                ports.wake_actors()?;
-            }
+        Ok(fresh)
+    }
+
+    /// The local actors' control: the learner's, with this bridge's heartbeat, put out
+    /// when it changed (`fresh`) or the heartbeat ticks, while the learner is alive.
+    fn heartbeat(&mut self, fresh: bool) -> Result<(), BridgeError> {
+        let now = Instant::now();
+        let tick = self.live.tick(now);
+        if (fresh || tick) && self.live.alive(now) && self.publish_control()? {
+            self.ports.wake_actors()?;
         }
         if tick {
-            ports.serve_late_joiners()?;
-            last_tick = Instant::now();
+            self.ports.serve_late_joiners()?;
         }
-        // Local actors → learner: what this round took in, as one bundle.
+        Ok(())
+    }
+
+    /// Publishes the local control from the learner's last one (none yet: nothing);
+    /// returns whether it did.
+    fn publish_control(&mut self) -> Result<bool, BridgeError> {
+        let Some(c) = self.remote.as_ref() else { return Ok(false) };
+        self.local_heartbeat += 1;
+        self.ports.publish_control(&local_control(c, &mut self.locals, &self.config, self.local_heartbeat))?;
+        Ok(true)
+    }
+
+    /// Local actors → learner: up to [`MESSAGES_PER_ROUND`] batches, put on the link as
+    /// one bundle and queued until acknowledged. Returns how many were taken.
+    fn batches_out(&mut self) -> Result<usize, BridgeError> {
         let mut n = 0;
         let mut round = Vec::new();
-        while n < 256 {
+        while n < MESSAGES_PER_ROUND {
             let mut out = None;
-            if !ports.receive(|slot, b| out = Some((slot, b.to_owned())))? {
+            if !self.ports.receive(|slot, b| out = Some((slot, b.to_owned())))? {
                 break;
             }
             n += 1;
             let Some((slot, b)) = out else { continue };
             let (count, header) = (b.header.count, b.header);
-            let bytes = encode_as(host_id, opts.protocol, &Message::Batch(b));
-            report.batches_sent += 1;
-            report.transitions_sent += u64::from(count);
+            let bytes = encode_as(self.host_id, self.opts.protocol, &Message::Batch(b));
+            self.report.batches_sent += 1;
+            self.report.transitions_sent += u64::from(count);
             round.push((slot, header, bytes));
         }
         if !round.is_empty() {
             let message = bundle(round.iter().map(|(_, _, bytes)| bytes.as_slice()));
-            batches.put(message).wait().map_err(zenoh_err("put batches"))?;
-            report.bundles_sent += 1;
+            self.batches.put(message).wait().map_err(zenoh_err("put batches"))?;
+            self.report.bundles_sent += 1;
             for (slot, b, bytes) in round {
-                locals.entry(slot).or_default().sent(&b, bytes, Instant::now());
+                self.locals.entry(slot).or_default().sent(&b, bytes, Instant::now());
             }
         }
-        // Credit for what went on the link, once half a window more is due to someone.
-        if let Some(c) = remote.as_ref().filter(|_| config.link_window > 0 && n > 0) {
-            let half = config.window / 2;
-            let due: Vec<usize> = locals
-                .iter()
-                .filter(|(&i, l)| l.incarnation != 0 && local_grant(c, i, l, &config) >= l.granted + half.max(1))
-                .map(|(&i, _)| i)
-                .collect();
-            if !due.is_empty() && last_word.elapsed() <= opts.link_timeout {
-                local_heartbeat += 1;
-                ports.publish_control(&local_control(c, &mut locals, &config, local_heartbeat))?;
-                for i in due {
-                    ports.wake_actor(i)?;
-                }
-            }
-        }
-        // Resend what the learner, though it talks, has not acknowledged.
-        if last_resend.elapsed() >= Duration::from_millis(250) && last_word.elapsed() < Duration::from_millis(500) {
-            for local in locals.values_mut() {
-                let (due, abandoned) = local.resend(Instant::now());
-                report.batches_resent += due.len() as u64;
-                if !due.is_empty() {
-                    let message = bundle(due.iter().map(Vec::as_slice));
-                    batches.put(message).wait().map_err(zenoh_err("put resent batches"))?;
-                }
-                report.batches_abandoned += abandoned;
-            }
-            last_resend = Instant::now();
-        }
-        // Ends.
-        if let Some(at) = stop_at {
-            let all_final = !locals.is_empty() && locals.values().all(|l| l.finished);
-            if (all_final && at.elapsed() >= Duration::from_millis(300)) || at.elapsed() >= Duration::from_secs(10) {
-                break "learner-stopped";
-            }
-        }
-        if last_word.elapsed() > opts.link_timeout {
-            break "link-timeout";
-        }
-        if ports.termination_requested() {
-            break "signal";
-        }
-        if last_report.elapsed() >= Duration::from_secs(1) {
-            write_report(&mut report, start)?;
-            last_report = Instant::now();
-        }
-        if n == 0 {
-            ports.wait_for_data(Duration::from_micros(200))?;
-        }
-    };
-    report.stop_reason = stop_reason;
-    write_report(&mut report, start)?;
-    // Let zenoh send what it still holds (the actors' final batches) before closing.
-    std::thread::sleep(Duration::from_millis(300));
-    let _ = session.close().wait();
-    if stop_reason == "link-timeout" {
-        return Err(BridgeError::NoPeer(format!(
-            "no word from the learner's host for {:.0?} (--link-timeout); stopped serving the local actors",
-            opts.link_timeout
-        )));
+        Ok(n)
     }
-    Ok(report)
+
+    /// With `link_window` > 0: credit for what went on the link, once half a window
+    /// more is due to some local actor (see [`grant`]).
+    fn regrant(&mut self) -> Result<(), BridgeError> {
+        let Some(c) = self.remote.as_ref().filter(|_| self.config.link_window > 0) else { return Ok(()) };
+        let half = (self.config.window / 2).max(1);
+        let config = &self.config;
+        let due: Vec<usize> = self
+            .locals
+            .iter()
+            .filter(|(&i, l)| l.incarnation != 0 && local_grant(c, i, l, config) >= l.granted + half)
+            .map(|(&i, _)| i)
+            .collect();
+        if !due.is_empty() && self.live.alive(Instant::now()) && self.publish_control()? {
+            for i in due {
+                self.ports.wake_actor(i)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Resends what the learner, though it talks, has not acknowledged (see [`Local::resend`]).
+    fn resend(&mut self) -> Result<(), BridgeError> {
+        if !self.live.resend_check(Instant::now()) {
+            return Ok(());
+        }
+        for local in self.locals.values_mut() {
+            let (due, abandoned) = local.resend(Instant::now());
+            self.report.batches_resent += due.len() as u64;
+            if !due.is_empty() {
+                let message = bundle(due.iter().map(Vec::as_slice));
+                self.batches.put(message).wait().map_err(zenoh_err("put resent batches"))?;
+            }
+            self.report.batches_abandoned += abandoned;
+        }
+        Ok(())
+    }
+
+    /// Why to stop now, if at all: the learner's stop drained, the link timed out, a signal.
+    fn stop_reason(&self) -> Option<StopReason> {
+        let all_final = !self.locals.is_empty() && self.locals.values().all(|l| l.finished);
+        let reason = self.live.stop(Instant::now(), all_final);
+        reason.or_else(|| self.ports.termination_requested().then_some(StopReason::Signal))
+    }
+
+    /// Rewrites the report file every [`REPORT_EVERY`].
+    fn report_every(&mut self) -> Result<(), BridgeError> {
+        if timing::every(&mut self.last_report, REPORT_EVERY, Instant::now()) {
+            self.write_report()?;
+        }
+        Ok(())
+    }
+
+    fn write_report(&mut self) -> Result<(), BridgeError> {
+        self.report.wall_s = self.start.elapsed().as_secs_f64();
+        self.report.silences = self.live.silences;
+        self.report.longest_silence_s = self.live.longest_silence.as_secs_f64();
+        match &self.opts.report {
+            Some(path) => shared::files::write_json(path, &self.report)
+                .map_err(|source| BridgeError::Io { path: path.clone(), source }),
+            None => Ok(()),
+        }
+    }
+
+    /// The last report, zenoh given [`CLOSE_FLUSH`] to send what it holds, the session
+    /// closed; a link that timed out is an error.
+    fn finish(mut self, reason: StopReason) -> Result<ConnectReport, BridgeError> {
+        self.report.stop_reason = reason.as_str();
+        self.write_report()?;
+        std::thread::sleep(CLOSE_FLUSH);
+        let _ = self.session.close().wait();
+        if reason == StopReason::LinkTimeout {
+            return Err(NoPeer::Silent(self.opts.link_timeout).into());
+        }
+        Ok(self.report)
+    }
+}
+
+/// The run's services on this host, as its learner would create them, with the
+/// learner's config published (room for `actors_needed` actor slots at least).
+fn open_ports(run_id: &str, config: &WireConfig, actors_needed: u32) -> Result<LearnerPorts, BridgeError> {
+    let names = Names::new(run_id)?;
+    let layout = config.layout().ok_or(Refusal::NoNetwork)?;
+    let ports = LearnerPorts::create(
+        &names,
+        Capacity {
+            actors: (config.num_actors as usize).max(actors_needed as usize),
+            num_params: layout.num_params(),
+            batches_in_flight: config.window as usize + 2,
+        },
+    )?;
+    ports.publish_config(config)?;
+    Ok(ports)
 }
 
 /// The credit [`grant`] hands local actor `i` under the learner's control `c`.
-fn local_grant(c: &Control, i: usize, local: &Local, config: &link::wire::WireConfig) -> u64 {
+fn local_grant(c: &Control, i: usize, local: &Local, config: &WireConfig) -> u64 {
     let theirs = c.incarnation.get(i) == Some(&local.incarnation);
     let learner_acked = if theirs { c.acked.get(i).copied().unwrap_or(0) } else { 0 };
     grant(local.forwarded, learner_acked, config.window, u64::from(config.link_window))
@@ -362,12 +448,7 @@ fn local_grant(c: &Control, i: usize, local: &Local, config: &link::wire::WireCo
 /// The control the local actors see: the learner's `c` with this bridge's heartbeat
 /// and, when it re-grants (`link_window` > 0), each local process's credit from
 /// [`grant`] (recorded as handed out).
-fn local_control(
-    c: &Control,
-    locals: &mut HashMap<usize, Local>,
-    config: &link::wire::WireConfig,
-    heartbeat: u64,
-) -> Control {
+fn local_control(c: &Control, locals: &mut HashMap<usize, Local>, config: &WireConfig, heartbeat: u64) -> Control {
     let mut out = Control { heartbeat, ..*c };
     if config.link_window == 0 {
         return out;
@@ -415,7 +496,7 @@ impl Local {
         }
     }
 
-    /// If the oldest batch waits for its acknowledgement longer than [`RESEND_AFTER`]
+    /// If the oldest batch waits for its acknowledgement longer than [`RESEND_AFTER`](crate::timing::RESEND_AFTER)
     /// and no credit came for that long, the whole queue is due again: returns it, and
     /// how many batches of a replaced process were given up after their third resend.
     fn resend(&mut self, now: Instant) -> (Vec<Vec<u8>>, u64) {
@@ -436,7 +517,7 @@ impl Local {
         // A replaced process's batches are acknowledged under its incarnation no more
         // once a newer one is current.
         let (current, before) = (self.incarnation, self.queue.len());
-        self.queue.retain(|p| p.incarnation == current || p.resends < 3);
+        self.queue.retain(|p| p.incarnation == current || p.resends < MAX_RESENDS);
         self.last_ack = Some(now);
         (due, (before - self.queue.len()) as u64)
     }
@@ -454,7 +535,7 @@ fn join(session: &zenoh::Session, opts: &ConnectOptions, run_sel: &str, host_id:
         let replies = session
             .get(key(run_sel, leaf::JOIN))
             .payload(request.clone())
-            .timeout(Duration::from_secs(2))
+            .timeout(JOIN_ANSWER_WAIT)
             .wait()
             .map_err(zenoh_err("send join request"))?;
         // The first answer decides (a run has one learner host).
@@ -463,25 +544,25 @@ fn join(session: &zenoh::Session, opts: &ConnectOptions, run_sel: &str, host_id:
                 Ok(sample) => {
                     return match decode(&sample.payload().to_bytes()) {
                         Ok(Frame { message: Message::Welcome(w), .. }) => Ok(w),
-                        Ok(_) => {
-                            Err(BridgeError::Refused("the learner host answered the join with something else".into()))
-                        }
-                        Err(e) => Err(BridgeError::Refused(format!("the learner host's answer: {e}"))),
+                        Ok(_) => Err(Refusal::NotAWelcome.into()),
+                        Err(e) => Err(Refusal::Answer(e).into()),
                     };
                 }
                 Err(e) => {
                     let why = String::from_utf8_lossy(&e.payload().to_bytes()).into_owned();
-                    return Err(BridgeError::Refused(format!("the learner host refused this host: {why}")));
+                    return Err(Refusal::ByHost(why).into());
                 }
             }
         }
         if start.elapsed() >= opts.timeout {
-            return Err(BridgeError::NoPeer(format!(
-                "connected to {}, but no learner host bridge answered for run {run_sel} within {:.0?}",
-                opts.endpoint, opts.timeout
-            )));
+            return Err(NoPeer::NoAnswer {
+                endpoint: opts.endpoint.clone(),
+                run: run_sel.to_string(),
+                timeout: opts.timeout,
+            }
+            .into());
         }
-        std::thread::sleep(Duration::from_millis(500));
+        std::thread::sleep(JOIN_RETRY);
     }
 }
 
@@ -543,6 +624,24 @@ mod tests {
         assert_eq!((l.incarnation, l.forwarded, l.granted), (6, 16, 0));
     }
 
+    /// The learner's acknowledgement of a batch was lost with the link: the learner
+    /// talks again but its control acknowledges nothing new, so after RESEND_AFTER the
+    /// batch goes out again (the learner host drops it if it had it), and the
+    /// acknowledgement that then comes empties the queue.
+    #[test]
+    fn a_lost_acknowledgement_resends_the_batch() {
+        let t0 = Instant::now();
+        let mut l = Local::default();
+        send(&mut l, 5, 16, t0);
+        // Control that comes but acknowledges nothing of it (`moved` false).
+        l.acknowledge(0, 5, false, t0 + RESEND_AFTER / 2);
+        let (due, abandoned) = l.resend(t0 + RESEND_AFTER);
+        assert_eq!((totals(&due), abandoned), (vec![16], 0));
+        l.acknowledge(16, 5, true, t0 + RESEND_AFTER + RESEND_AFTER / 4);
+        assert!(l.queue.is_empty());
+        assert!(l.resend(t0 + RESEND_AFTER * 4).0.is_empty(), "nothing left to resend");
+    }
+
     #[test]
     fn credit_that_keeps_coming_means_nothing_is_stuck() {
         let t0 = Instant::now();
@@ -554,6 +653,8 @@ mod tests {
         assert!(l.resend(t0 + RESEND_AFTER * 3 / 2).0.is_empty());
     }
 
+    /// Giving up after the limit: a replaced process's batches can never be
+    /// acknowledged, and leave the queue after MAX_RESENDS resends.
     #[test]
     fn a_replaced_process_batches_are_given_up_after_three_resends() {
         let t0 = Instant::now();
@@ -563,7 +664,7 @@ mod tests {
         l.acknowledge(16, 6, true, t0);
         let mut t = t0;
         let mut abandoned = 0;
-        for _ in 0..3 {
+        for _ in 0..MAX_RESENDS {
             t += RESEND_AFTER;
             let (due, a) = l.resend(t);
             assert_eq!(totals(&due), vec![16]);

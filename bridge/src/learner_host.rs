@@ -37,7 +37,8 @@ use zenoh::Wait;
 
 use crate::frame::{decode, encode, encode_weights, unbundle, Frame, Join, Message, Welcome};
 use crate::net::{self, key, leaf, zenoh_err};
-use crate::BridgeError;
+use crate::timing::{self, StopReason, StopRelay, IDLE_WAIT, MESSAGES_PER_ROUND, REPORT_EVERY};
+use crate::{BridgeError, UsageError};
 
 /// Options of the learner host's bridge.
 #[derive(Debug, Clone)]
@@ -117,10 +118,7 @@ pub struct ListenReport {
     pub stop_reason: &'static str,
 }
 
-/// How long after the learner's last control the bridge keeps sending its stop to
-/// actor hosts whose actors have not all sent their final batch (a host whose link
-/// came back late still hears it).
-pub const STOP_GRACE: Duration = Duration::from_secs(15);
+pub use crate::timing::STOP_GRACE;
 
 /// A remote actor index: its port towards the learner and where its current process's
 /// batches stand.
@@ -195,6 +193,33 @@ impl Sequence {
     }
 }
 
+/// Why the learner host refuses a join (sent to the host as this text).
+#[derive(Debug, thiserror::Error)]
+enum JoinRefusal {
+    #[error("join request: {0}")]
+    Unreadable(crate::frame::FrameError),
+    #[error("expected a join request")]
+    NotAJoin,
+    #[error("host {name} joined before with {before} actors, now asks for {count}")]
+    OtherCount { name: String, before: u32, count: u32 },
+    #[error("host {name} asks for 0 actors")]
+    NoActors { name: String },
+    #[error(
+        "host {name} asks for {count} actor(s) from index {first}, but the learner (--actors {actors}) has actor \
+         slots 0..={last} only: start the learner with more --actors, or pass another --first-index"
+    )]
+    NoSlots { name: String, count: u32, first: u32, actors: u32, last: u32 },
+    #[error(
+        "host {name} asks for actor indices {first}..={last}, but {}..={} belong to host {host}: pass another \
+         --first-index",
+        theirs.0,
+        theirs.1
+    )]
+    Taken { name: String, first: u32, last: u32, theirs: (u32, u32), host: String },
+    #[error("actor slot {index}: {error}")]
+    Slot { index: u32, error: link::TransportError },
+}
+
 struct Host {
     id: u64,
     report: HostReport,
@@ -210,88 +235,88 @@ struct Server {
     /// The latest weights and control as sent, put again for a host that joins.
     last_weights: Option<Vec<u8>>,
     last_control: Option<Vec<u8>>,
+    /// The weight version last sent.
+    version: Option<u64>,
+    /// The last round took no batches (the next one waits for them).
+    idle: bool,
+    /// The learner's stop and its relay.
+    stop: StopRelay,
+    start: Instant,
+    last_report: Instant,
 }
 
 /// Serves the learner of `opts.run_id` to actor hosts until the learner ends the run
 /// (or a signal arrives); returns the report.
 pub fn serve(opts: ListenOptions) -> Result<ListenReport, BridgeError> {
-    net::check_endpoint("--listen", &opts.endpoint)?;
-    let names = Names::new(&opts.run_id).map_err(|e| BridgeError::Usage(format!("invalid value for --run-id: {e}")))?;
-    let view = LearnerView::open(&names, opts.timeout)?;
-    let session = net::listen(&opts.endpoint)?;
-    let run = names.run_id().to_string();
-    let joins = session.declare_queryable(key(&run, leaf::JOIN)).wait().map_err(zenoh_err("declare join queryable"))?;
-    let batches =
-        session.declare_subscriber(key(&run, leaf::BATCHES)).wait().map_err(zenoh_err("subscribe batches"))?;
-    let weights_pub = session
-        .declare_publisher(key(&run, leaf::WEIGHTS))
-        .congestion_control(CongestionControl::Drop)
-        .express(true)
-        .wait()
-        .map_err(zenoh_err("declare weights publisher"))?;
-    let control_pub = session
-        .declare_publisher(key(&run, leaf::CONTROL))
-        .congestion_control(CongestionControl::Drop)
-        .priority(Priority::InteractiveHigh)
-        .express(true)
-        .wait()
-        .map_err(zenoh_err("declare control publisher"))?;
-    eprintln!("bridge: serving run {run}'s learner to actor hosts on {}", opts.endpoint);
-    let mut s = Server {
-        names,
-        report: ListenReport {
-            role: "learner-host",
-            run_id: run.clone(),
-            endpoint: opts.endpoint.clone(),
-            ..Default::default()
-        },
-        opts,
-        view,
-        slots: HashMap::new(),
-        hosts: Vec::new(),
-        last_weights: None,
-        last_control: None,
+    let (mut s, link) = Server::open(opts)?;
+    let reason = loop {
+        link.joins(&mut s)?;
+        link.batches_in(&mut s)?;
+        link.learner_out(&mut s)?;
+        if let Some(reason) = link.stop_reason(&mut s)? {
+            break reason;
+        }
+        if timing::every(&mut s.last_report, REPORT_EVERY, Instant::now()) {
+            s.write_report()?;
+        }
     };
-    let start = Instant::now();
-    let (mut version, mut last_report) = (None, Instant::now());
-    let mut stop_seen = false;
-    let mut last_stop_put = Instant::now();
-    let mut last_heartbeat = Instant::now();
-    let mut idle = false;
-    let stop_reason = loop {
-        // Join requests.
-        while let Ok(Some(q)) = joins.try_recv() {
+    s.report.stop_reason = reason.as_str();
+    s.write_report()?;
+    let _ = link.session.close().wait();
+    Ok(s.report)
+}
+
+/// The learner host's zenoh side: the join queryable, the batches subscriber and the
+/// publishers of weights and control.
+struct Link {
+    session: zenoh::Session,
+    joins: zenoh::query::Queryable<zenoh::handlers::FifoChannelHandler<zenoh::query::Query>>,
+    batches: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    weights: zenoh::pubsub::Publisher<'static>,
+    control: zenoh::pubsub::Publisher<'static>,
+}
+
+impl Link {
+    /// Join requests: a welcome (and the latest weights and control for the new host),
+    /// or the reason it was refused.
+    fn joins(&self, s: &mut Server) -> Result<(), BridgeError> {
+        while let Ok(Some(q)) = self.joins.try_recv() {
             let payload = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
             match s.join(&payload) {
                 Ok(welcome) => {
                     q.reply(q.key_expr().clone(), welcome).wait().map_err(zenoh_err("answer join"))?;
                     // The new host's subscribers exist (it subscribes before joining).
                     if let Some(w) = &s.last_weights {
-                        weights_pub.put(w.clone()).wait().map_err(zenoh_err("put weights"))?;
+                        self.weights.put(w.clone()).wait().map_err(zenoh_err("put weights"))?;
                     }
                     if let Some(c) = &s.last_control {
-                        control_pub.put(c.clone()).wait().map_err(zenoh_err("put control"))?;
+                        self.control.put(c.clone()).wait().map_err(zenoh_err("put control"))?;
                     }
                 }
                 Err(why) => {
+                    let why = why.to_string();
                     eprintln!("bridge: refused a join: {why}");
                     s.refuse(why.clone());
                     q.reply_err(why).wait().map_err(zenoh_err("answer join"))?;
                 }
             }
         }
-        // Batches, a bounded number per round so weights and control keep flowing;
-        // after a round without any, wait up to 200 µs for the first (no spinning).
+        Ok(())
+    }
+
+    /// Batches, at most [`MESSAGES_PER_ROUND`] bundles per round so weights and control
+    /// keep flowing; after a round without any, waits up to [`IDLE_WAIT`] for the first
+    /// (no spinning). Each slot that got batches wakes the learner once.
+    fn batches_in(&self, s: &mut Server) -> Result<(), BridgeError> {
         let mut got = 0;
         let mut wake = false;
-        while got < 256 {
-            let next =
-                if got == 0 && idle { batches.recv_timeout(Duration::from_micros(200)) } else { batches.try_recv() };
+        while got < MESSAGES_PER_ROUND {
+            let next = if got == 0 && s.idle { self.batches.recv_timeout(IDLE_WAIT) } else { self.batches.try_recv() };
             let Ok(Some(sample)) = next else { break };
             wake |= s.bundle(&sample.payload().to_bytes())?;
             got += 1;
         }
-        idle = got == 0;
+        s.idle = got == 0;
         if wake {
             // One wake per slot that got batches: its event id tells the learner
             // which queues to read.
@@ -300,55 +325,99 @@ pub fn serve(opts: ListenOptions) -> Result<ListenReport, BridgeError> {
                 slot.unannounced = false;
             }
         }
-        // Learner → actor hosts.
-        if let Some(v) = s.view.weights.poll_weights(version, |h, p| -> Result<(), BridgeError> {
+        Ok(())
+    }
+
+    /// Learner → actor hosts: new weights and control as they come.
+    fn learner_out(&self, s: &mut Server) -> Result<(), BridgeError> {
+        let mut sent = None;
+        if let Some(v) = s.view.weights.poll_weights(s.version, |h, p| -> Result<(), BridgeError> {
             let bytes = encode_weights(0, h, p);
-            weights_pub.put(bytes.clone()).wait().map_err(zenoh_err("put weights"))?;
-            s.last_weights = Some(bytes);
+            self.weights.put(bytes.clone()).wait().map_err(zenoh_err("put weights"))?;
+            sent = Some(bytes);
             Ok(())
         })? {
-            version = Some(v);
+            s.version = Some(v);
+            s.last_weights = sent;
             s.report.weights_sent += 1;
         }
         if let Some(c) = s.view.poll_control()? {
             let bytes = encode(0, &Message::Control(Box::new(c)));
-            control_pub.put(bytes.clone()).wait().map_err(zenoh_err("put control"))?;
+            self.control.put(bytes.clone()).wait().map_err(zenoh_err("put control"))?;
             s.last_control = Some(bytes);
             s.report.controls_sent += 1;
-            last_heartbeat = Instant::now();
-            stop_seen |= c.stop != 0;
+            s.stop.control(Instant::now(), c.stop != 0);
         }
-        // The learner ended the run: its stop goes out again every 100 ms, for an actor
-        // host whose link came back only now, until every remote actor has sent its
-        // final batch (then 2 s after the learner's last control), or for STOP_GRACE.
-        if stop_seen {
-            if last_stop_put.elapsed() >= Duration::from_millis(100) {
-                if let Some(c) = &s.last_control {
-                    control_pub.put(c.clone()).wait().map_err(zenoh_err("put control"))?;
-                }
-                last_stop_put = Instant::now();
-            }
-            let all_final = s.slots.values().all(|slot| slot.finished);
-            let quiet = last_heartbeat.elapsed();
-            if (all_final && quiet > Duration::from_secs(2)) || quiet > STOP_GRACE {
-                break "learner-stopped";
+        Ok(())
+    }
+
+    /// The learner ended the run: its stop goes out again (see [`StopRelay`]) for an
+    /// actor host whose link came back only now, until the stop is through. Returns
+    /// why to stop, if at all.
+    fn stop_reason(&self, s: &mut Server) -> Result<Option<StopReason>, BridgeError> {
+        let now = Instant::now();
+        if s.stop.resend(now) {
+            if let Some(c) = &s.last_control {
+                self.control.put(c.clone()).wait().map_err(zenoh_err("put control"))?;
             }
         }
-        if s.view.termination_requested() {
-            break "signal";
+        if s.stop.done(now, s.slots.values().all(|slot| slot.finished)) {
+            return Ok(Some(StopReason::LearnerStopped));
         }
-        if last_report.elapsed() >= Duration::from_secs(1) {
-            s.write_report(start)?;
-            last_report = Instant::now();
-        }
-    };
-    s.report.stop_reason = stop_reason;
-    s.write_report(start)?;
-    let _ = session.close().wait();
-    Ok(s.report)
+        Ok(s.view.termination_requested().then_some(StopReason::Signal))
+    }
 }
 
 impl Server {
+    /// Checks the flags, opens the learner's view and the zenoh side.
+    fn open(opts: ListenOptions) -> Result<(Self, Link), BridgeError> {
+        net::check_endpoint("--listen", &opts.endpoint)?;
+        let names = Names::new(&opts.run_id).map_err(UsageError::RunId)?;
+        let view = LearnerView::open(&names, opts.timeout)?;
+        let session = net::listen(&opts.endpoint)?;
+        let run = names.run_id().to_string();
+        let joins =
+            session.declare_queryable(key(&run, leaf::JOIN)).wait().map_err(zenoh_err("declare join queryable"))?;
+        let batches =
+            session.declare_subscriber(key(&run, leaf::BATCHES)).wait().map_err(zenoh_err("subscribe batches"))?;
+        let weights = session
+            .declare_publisher(key(&run, leaf::WEIGHTS))
+            .congestion_control(CongestionControl::Drop)
+            .express(true)
+            .wait()
+            .map_err(zenoh_err("declare weights publisher"))?;
+        let control = session
+            .declare_publisher(key(&run, leaf::CONTROL))
+            .congestion_control(CongestionControl::Drop)
+            .priority(Priority::InteractiveHigh)
+            .express(true)
+            .wait()
+            .map_err(zenoh_err("declare control publisher"))?;
+        eprintln!("bridge: serving run {run}'s learner to actor hosts on {}", opts.endpoint);
+        let now = Instant::now();
+        let server = Server {
+            names,
+            report: ListenReport {
+                role: "learner-host",
+                run_id: run.clone(),
+                endpoint: opts.endpoint.clone(),
+                ..Default::default()
+            },
+            opts,
+            view,
+            slots: HashMap::new(),
+            hosts: Vec::new(),
+            last_weights: None,
+            last_control: None,
+            version: None,
+            idle: false,
+            stop: StopRelay::new(now),
+            start: now,
+            last_report: now,
+        };
+        Ok((server, Link { session, joins, batches, weights, control }))
+    }
+
     fn refuse(&mut self, why: String) {
         if self.report.refused.len() < 20 {
             self.report.refused.push(why);
@@ -357,8 +426,8 @@ impl Server {
         }
     }
 
-    fn write_report(&mut self, start: Instant) -> Result<(), BridgeError> {
-        self.report.wall_s = start.elapsed().as_secs_f64();
+    fn write_report(&mut self) -> Result<(), BridgeError> {
+        self.report.wall_s = self.start.elapsed().as_secs_f64();
         self.report.hosts = self.hosts.iter().map(|h| h.report.clone()).collect();
         if let Some(path) = &self.opts.report {
             shared::files::write_json(path, &self.report)
@@ -368,10 +437,10 @@ impl Server {
     }
 
     /// Admits a host: returns the encoded [`Welcome`], or why not.
-    fn join(&mut self, payload: &[u8]) -> Result<Vec<u8>, String> {
-        let Frame { host, message } = decode(payload).map_err(|e| format!("join request: {e}"))?;
+    fn join(&mut self, payload: &[u8]) -> Result<Vec<u8>, JoinRefusal> {
+        let Frame { host, message } = decode(payload).map_err(JoinRefusal::Unreadable)?;
         let Message::Join(Join { first_index, count, host: name }) = message else {
-            return Err("expected a join request".into());
+            return Err(JoinRefusal::NotAJoin);
         };
         let cfg = *self.view.config();
         let welcome = |first_index| {
@@ -382,11 +451,11 @@ impl Server {
             return if h.report.actors == count {
                 Ok(welcome(h.report.first_index))
             } else {
-                Err(format!("host {name} joined before with {} actors, now asks for {count}", h.report.actors))
+                Err(JoinRefusal::OtherCount { name, before: h.report.actors, count })
             };
         }
         if count == 0 {
-            return Err(format!("host {name} asks for 0 actors"));
+            return Err(JoinRefusal::NoActors { name });
         }
         let slots = (cfg.num_actors as usize + 4).min(MAX_ACTORS) as u32;
         let taken = |a: u32| {
@@ -399,25 +468,21 @@ impl Server {
             }
         };
         if first.saturating_add(count) > slots {
-            return Err(format!(
-                "host {name} asks for {count} actor(s) from index {first}, but the learner (--actors {}) has actor \
-                 slots 0..={} only: start the learner with more --actors, or pass another --first-index",
-                cfg.num_actors,
-                slots - 1
-            ));
+            return Err(JoinRefusal::NoSlots { name, count, first, actors: cfg.num_actors, last: slots - 1 });
         }
         if let Some(other) = (first..first + count).find_map(taken) {
-            return Err(format!(
-                "host {name} asks for actor indices {first}..={}, but {}..={} belong to host {}: pass another --first-index",
-                first + count - 1,
-                other.report.first_index,
-                other.report.first_index + other.report.actors - 1,
-                other.report.host
-            ));
+            return Err(JoinRefusal::Taken {
+                name,
+                first,
+                last: first + count - 1,
+                theirs: (other.report.first_index, other.report.first_index + other.report.actors - 1),
+                host: other.report.host.clone(),
+            });
         }
         for index in first..first + count {
             let obs_dim = self.view.config().obs_dim as usize;
-            let port = BridgeSlot::open(&self.names, index, obs_dim).map_err(|e| format!("actor slot {index}: {e}"))?;
+            let port =
+                BridgeSlot::open(&self.names, index, obs_dim).map_err(|e| JoinRefusal::Slot { index, error: e })?;
             self.slots
                 .insert(index, Slot { port, host, seq: Sequence::default(), finished: false, unannounced: false });
         }

@@ -53,7 +53,7 @@ struct Cli {
 }
 
 fn seconds(flag: &'static str, s: f64) -> Result<Duration, BridgeError> {
-    shared::config::positive_seconds(flag, s).map_err(|e| BridgeError::Usage(e.to_string()))
+    Ok(shared::config::positive_seconds(flag, s).map_err(bridge::UsageError::from)?)
 }
 
 fn hostname() -> String {
@@ -63,9 +63,7 @@ fn hostname() -> String {
 fn run(cli: Cli) -> anyhow::Result<()> {
     let timeout = seconds("--timeout", cli.timeout)?;
     if let Some(endpoint) = cli.listen {
-        let run_id = cli
-            .run_id
-            .ok_or_else(|| BridgeError::Usage("--listen needs --run-id: the run id of the learner to serve".into()))?;
+        let run_id = cli.run_id.ok_or(BridgeError::Usage(bridge::UsageError::ListenWithoutRunId))?;
         let r = learner_host::serve(learner_host::ListenOptions {
             endpoint,
             run_id,
@@ -83,7 +81,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         return Ok(());
     }
     let (Some(endpoint), Some(actors)) = (cli.connect, cli.actors) else {
-        return Err(BridgeError::Usage("give --listen ENDPOINT, or --connect ENDPOINT --actors N".into()).into());
+        return Err(BridgeError::Usage(bridge::UsageError::NoRole).into());
     };
     let r = actor_host::serve(actor_host::ConnectOptions {
         endpoint,

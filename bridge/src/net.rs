@@ -5,14 +5,16 @@ use std::time::Duration;
 
 use zenoh::Wait;
 
-use crate::BridgeError;
+use crate::{BridgeError, NoPeer, UsageError};
 
-pub(crate) fn zenoh_err<E: std::fmt::Display>(what: &str) -> impl FnOnce(E) -> BridgeError + '_ {
-    move |e| BridgeError::Zenoh { what: what.to_string(), detail: e.to_string() }
+pub(crate) fn zenoh_err<E: Into<Box<dyn std::error::Error + Send + Sync>>>(
+    what: &str,
+) -> impl FnOnce(E) -> BridgeError + '_ {
+    move |e| BridgeError::Zenoh { what: what.to_string(), source: e.into(), hint: "" }
 }
 
 /// Checks an endpoint of the form `tcp/HOST:PORT`.
-pub fn check_endpoint(flag: &str, endpoint: &str) -> Result<(), BridgeError> {
+pub fn check_endpoint(flag: &'static str, endpoint: &str) -> Result<(), BridgeError> {
     let ok = endpoint
         .strip_prefix("tcp/")
         .and_then(|a| a.rsplit_once(':'))
@@ -20,9 +22,7 @@ pub fn check_endpoint(flag: &str, endpoint: &str) -> Result<(), BridgeError> {
     if ok {
         Ok(())
     } else {
-        Err(BridgeError::Usage(format!(
-            "invalid value '{endpoint}' for {flag}: expected tcp/HOST:PORT, e.g. tcp/10.0.0.1:7447"
-        )))
+        Err(UsageError::Endpoint { flag, endpoint: endpoint.to_string() }.into())
     }
 }
 
@@ -45,7 +45,8 @@ pub fn listen(endpoint: &str) -> Result<zenoh::Session, BridgeError> {
     c.insert_json5("connect/endpoints", "[]").map_err(zenoh_err("config"))?;
     zenoh::open(c).wait().map_err(|e| BridgeError::Zenoh {
         what: format!("listen on {endpoint}"),
-        detail: format!("{e} (is the port in use, or the address not one of this host's?)"),
+        source: e,
+        hint: " (is the port in use, or the address not one of this host's?)",
     })
 }
 
@@ -57,11 +58,9 @@ pub fn connect(endpoint: &str, timeout: Duration) -> Result<zenoh::Session, Brid
     c.insert_json5("connect/endpoints", &format!("[{endpoint:?}]")).map_err(zenoh_err("config"))?;
     c.insert_json5("connect/timeout_ms", &timeout.as_millis().to_string()).map_err(zenoh_err("config"))?;
     c.insert_json5("listen/endpoints", "[]").map_err(zenoh_err("config"))?;
-    zenoh::open(c).wait().map_err(|e| {
-        BridgeError::NoPeer(format!(
-            "no learner host answered at {endpoint} within {timeout:.0?} ({e}): start `bridge --listen` there first"
-        ))
-    })
+    zenoh::open(c)
+        .wait()
+        .map_err(|source| NoPeer::Unreachable { endpoint: endpoint.to_string(), timeout, source }.into())
 }
 
 /// Key of one of the run's bridge channels: `zcdqn/<run id>/bridge/<leaf>`.

@@ -10,30 +10,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use crate::plan::{usage, Plan, UsageError};
-
-/// What `--gym` runs: the env, the Python that has the package, the script.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Gym {
-    /// The Gymnasium env id.
-    pub env_id: String,
-    /// `--time-limit T`: steps after which an episode is cut (default: the env's
-    /// `max_episode_steps`).
-    pub time_limit: Option<String>,
-    /// `--python PATH`, else `$ZCDQN_PYTHON`: the venv of `scripts/python_env.sh`.
-    pub python: Option<PathBuf>,
-}
-
-impl Gym {
-    /// The script's arguments that name the env (and its time limit).
-    pub fn env_args(&self) -> Vec<String> {
-        let mut a = vec!["--env".to_string(), self.env_id.clone()];
-        if let Some(t) = &self.time_limit {
-            a.extend(["--time-limit".to_string(), t.clone()]);
-        }
-        a
-    }
-}
+use crate::plan::{usage, Gym, Plan, UsageError};
 
 /// `scripts/gym_actor.py`: under the current directory (where `scripts/train.sh`
 /// runs), else beside the checkout the launcher was built in (`bin` is

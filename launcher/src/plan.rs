@@ -43,7 +43,7 @@ pub struct Plan {
     pub actor_bin: Option<PathBuf>,
     /// `--gym ENV_ID`: Python actors and evaluator of a Gymnasium env
     /// ([`crate::gym`]).
-    pub gym: Option<crate::gym::Gym>,
+    pub gym: Option<Gym>,
     /// The command (program and its first arguments) of the actors and the
     /// evaluator, set from `--gym` by [`crate::gym::prepare`]; `None`: the actor
     /// binary.
@@ -147,8 +147,31 @@ fn resumed(dir: &Path) -> Result<(String, u32, bool), UsageError> {
     Ok((run_id.to_string(), actors, config["distributed"]["evaluator"] == "process"))
 }
 
+/// What `--gym` runs (prepared by [`crate::gym::prepare`]): the env, the Python that has the package, the script.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Gym {
+    /// The Gymnasium env id.
+    pub env_id: String,
+    /// `--time-limit T`: steps after which an episode is cut (default: the env's
+    /// `max_episode_steps`).
+    pub time_limit: Option<String>,
+    /// `--python PATH`, else `$ZCDQN_PYTHON`: the venv of `scripts/python_env.sh`.
+    pub python: Option<PathBuf>,
+}
+
+impl Gym {
+    /// The script's arguments that name the env (and its time limit).
+    pub fn env_args(&self) -> Vec<String> {
+        let mut a = vec!["--env".to_string(), self.env_id.clone()];
+        if let Some(t) = &self.time_limit {
+            a.extend(["--time-limit".to_string(), t.clone()]);
+        }
+        a
+    }
+}
+
 /// `--gym` and the flags that go with it (`--time-limit`, `--python`), checked.
-fn gym(g: &Given) -> Result<Option<crate::gym::Gym>, UsageError> {
+fn gym(g: &Given) -> Result<Option<Gym>, UsageError> {
     let Some(env_id) = g.gym.clone() else {
         if g.time_limit.is_some() || g.python.is_some() {
             return Err(usage("--time-limit and --python go with --gym ENV_ID (Python actors of a Gymnasium env)"));
@@ -164,7 +187,7 @@ fn gym(g: &Given) -> Result<Option<crate::gym::Gym>, UsageError> {
     if let Some(t) = &g.time_limit {
         whole("--time-limit", t, 1)?;
     }
-    Ok(Some(crate::gym::Gym { env_id, time_limit: g.time_limit.clone(), python: g.python.as_ref().map(PathBuf::from) }))
+    Ok(Some(Gym { env_id, time_limit: g.time_limit.clone(), python: g.python.as_ref().map(PathBuf::from) }))
 }
 
 impl Plan {

@@ -134,7 +134,7 @@ fn prioritized_replay(c: &mut Criterion) {
 fn sum_tree(c: &mut Criterion) {
     const N: usize = 1_000_000;
     let mut rng = StdRng::seed_from_u64(3);
-    let mut tree = learner::sum_tree::SumTree::new(N);
+    let mut tree = learner::replay::sum_tree::SumTree::new(N);
     for i in 0..N {
         tree.set(i, rng.random_range(0.01..2.0));
     }

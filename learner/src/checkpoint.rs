@@ -13,9 +13,10 @@ use shared::mlp::{Layout, Mlp};
 
 use crate::dqn::LearnerState;
 use crate::output::atomic_write;
-pub use crate::run::summary::RunProgress;
+use crate::totals::RunProgress;
 use shared::env::{EnvMaker, EnvSpec};
 use shared::envs::EnvId;
+use shared::hash::fnv1a;
 
 const MAGIC: &[u8; 8] = b"ZCDQNCKP";
 /// Format version written by this build (3: the network's head, and a replay buffer
@@ -57,23 +58,84 @@ pub struct Checkpoint {
 
 /// The env of a run's config.json (`train.env`; none: CartPole, the only env of the
 /// runs from before there were others).
-pub fn env_of_config(config_json: &str) -> Result<EnvId, String> {
+pub fn env_of_config(config_json: &str) -> Result<EnvId, ConfigEnvError> {
     Ok(envs_of_config(config_json)?.0)
 }
 
 /// The built-in env of a run's config.json and its `train.env_spec`, if any.
-fn envs_of_config(config_json: &str) -> Result<(EnvId, Option<EnvSpec>), String> {
-    let config: serde_json::Value =
-        serde_json::from_str(config_json).map_err(|e| format!("config is not JSON ({e})"))?;
+fn envs_of_config(config_json: &str) -> Result<(EnvId, Option<EnvSpec>), ConfigEnvError> {
+    let config: serde_json::Value = serde_json::from_str(config_json).map_err(ConfigEnvError::NotJson)?;
     let custom = match &config["train"]["env_spec"] {
         serde_json::Value::Null => None,
         v => {
-            let spec = EnvSpec::deserialize(v).map_err(|e| format!("config's train.env_spec: {e}"))?;
-            spec.validate().map_err(|e| format!("config's train.env_spec: {e}"))?;
+            let spec = EnvSpec::deserialize(v).map_err(ConfigEnvError::EnvSpec)?;
+            spec.validate().map_err(ConfigEnvError::InvalidSpec)?;
             Some(spec)
         }
     };
     Ok((EnvId::of_config(&config)?, custom))
+}
+
+/// Why a run's config.json does not say which env its policy is for.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigEnvError {
+    /// Not JSON.
+    #[error("config is not JSON ({0})")]
+    NotJson(serde_json::Error),
+    /// Its `train.env_spec` is not a spec.
+    #[error("config's train.env_spec: {0}")]
+    EnvSpec(serde_json::Error),
+    /// Its `train.env_spec` cannot run.
+    #[error("config's train.env_spec: {0}")]
+    InvalidSpec(shared::env::SpecError),
+    /// Its `train.env` is none of the built-in envs.
+    #[error(transparent)]
+    Env(#[from] shared::envs::UnknownEnv),
+}
+
+/// A command asked for a policy of one env and the checkpoint holds another's, or one
+/// this binary cannot step (exit 2).
+#[derive(Debug, thiserror::Error)]
+pub enum EnvMismatch {
+    /// `--env` names another built-in env than the checkpoint's.
+    #[error(
+        "invalid value '{}' for --env: checkpoint {} holds a policy for {held} ({} observations, {} actions), \
+         not for {asked} (expected --env {} or no --env)",
+        asked.flag(), path.display(), held.spec().obs_dim, held.spec().num_actions, held.flag()
+    )]
+    OtherEnv {
+        /// The checkpoint.
+        path: PathBuf,
+        /// What `--env` asked for.
+        asked: EnvId,
+        /// The checkpoint's env.
+        held: EnvId,
+    },
+    /// `--env` given for a policy of an env in no registry.
+    #[error(
+        "invalid value '{}' for --env: checkpoint {} holds a policy for {name}, an env in no registry (expected no --env)",
+        asked.flag(), path.display()
+    )]
+    EnvForCustom {
+        /// The checkpoint.
+        path: PathBuf,
+        /// What `--env` asked for.
+        asked: EnvId,
+        /// The checkpoint's env.
+        name: String,
+    },
+    /// A policy of an env in no registry, in a binary that does not bring that env.
+    #[error(
+        "checkpoint {} holds a policy for {name}, an env in no registry (--env-spec): this binary cannot \
+         step it; run the command with that env's own learner binary (docs/envs.md)",
+        path.display()
+    )]
+    NotSteppable {
+        /// The checkpoint.
+        path: PathBuf,
+        /// The checkpoint's env.
+        name: String,
+    },
 }
 
 /// What a checkpoint records besides the learner.
@@ -89,12 +151,12 @@ pub struct Meta {
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
     /// The file could not be read or written.
-    #[error("checkpoint {path}: {source}")]
+    #[error("checkpoint {path}: {error}")]
     Io {
         /// The file.
         path: PathBuf,
         /// Why.
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// The file is not a checkpoint of this project.
     #[error("checkpoint {path}: not a zc-dqn checkpoint (bad magic bytes)")]
@@ -118,10 +180,6 @@ pub enum CheckpointError {
         /// What is wrong.
         detail: String,
     },
-}
-
-fn fnv1a(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3))
 }
 
 impl Checkpoint {
@@ -152,12 +210,12 @@ impl Checkpoint {
         bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
         bytes.extend_from_slice(&fnv1a(&payload).to_le_bytes());
         bytes.extend_from_slice(&payload);
-        atomic_write(path, &bytes).map_err(|source| CheckpointError::Io { path: path.to_owned(), source })
+        atomic_write(path, &bytes).map_err(|error| CheckpointError::Io { path: path.to_owned(), error })
     }
 
     /// Reads and checks a checkpoint.
     pub fn load(path: &Path) -> Result<Self, CheckpointError> {
-        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io { path: path.to_owned(), source })?;
+        let bytes = std::fs::read(path).map_err(|error| CheckpointError::Io { path: path.to_owned(), error })?;
         let corrupt = |detail: String| CheckpointError::Corrupt { path: path.to_owned(), detail };
         if bytes.len() < 8 || &bytes[..8] != MAGIC {
             return Err(CheckpointError::NotACheckpoint { path: path.to_owned() });
@@ -204,9 +262,9 @@ impl Checkpoint {
             return Err(corrupt(format!("optimizer state does not match layout {layout}")));
         }
         if let Some(r) = &l.replay {
-            r.check(layout.input()).map_err(corrupt)?;
+            r.check(layout.input(), layout.output()).map_err(|e| corrupt(e.to_string()))?;
         }
-        (ck.env, ck.custom) = envs_of_config(&ck.config_json).map_err(corrupt)?;
+        (ck.env, ck.custom) = envs_of_config(&ck.config_json).map_err(|e| corrupt(e.to_string()))?;
         let spec = ck.spec().clone();
         if ck.frames == 0 || ck.frames * spec.obs_dim != layout.input() {
             return Err(corrupt(format!(
@@ -250,31 +308,28 @@ impl Checkpoint {
     /// A maker of the checkpoint's env for a command asked for `asked` (`--env`) in a
     /// binary that brings `own` (an env's own learner binary): a policy of one env
     /// cannot act in another, and an `--env-spec` env only where its maker is.
-    pub fn maker_for(&self, asked: Option<EnvId>, own: Option<&EnvMaker>, path: &Path) -> Result<EnvMaker, String> {
+    pub fn maker_for(
+        &self,
+        asked: Option<EnvId>,
+        own: Option<&EnvMaker>,
+        path: &Path,
+    ) -> Result<EnvMaker, EnvMismatch> {
         self.check_env(asked, path)?;
         let Some(spec) = &self.custom else { return Ok(self.env.maker()) };
         match own {
             Some(m) if m.spec() == spec => Ok(m.clone()),
-            _ => Err(format!(
-                "checkpoint {} holds a policy for {}, an env in no registry (--env-spec): this binary cannot \
-                 step it; run the command with that env's own learner binary (docs/envs.md)",
-                path.display(),
-                spec.name
-            )),
+            _ => Err(EnvMismatch::NotSteppable { path: path.to_owned(), name: spec.name.to_string() }),
         }
     }
 
     /// The checkpoint's env checked against the built-in one a command was asked for
     /// (`--env`): a policy of one env cannot act in another (an `--env-spec` env's in
     /// no built-in one).
-    pub fn check_env(&self, asked: Option<EnvId>, path: &Path) -> Result<(), String> {
+    pub fn check_env(&self, asked: Option<EnvId>, path: &Path) -> Result<(), EnvMismatch> {
         match (&self.custom, asked) {
-            (Some(spec), Some(e)) => Err(format!(
-                "invalid value '{}' for --env: checkpoint {} holds a policy for {}, an env in no registry (expected no --env)",
-                e.flag(),
-                path.display(),
-                spec.name
-            )),
+            (Some(spec), Some(asked)) => {
+                Err(EnvMismatch::EnvForCustom { path: path.to_owned(), asked, name: spec.name.to_string() })
+            }
             (Some(_), None) => Ok(()),
             (None, _) => self.env_for(asked, path).map(|_| ()),
         }
@@ -282,19 +337,11 @@ impl Checkpoint {
 
     /// The checkpoint's built-in env, checked against the one a command was asked for
     /// (`--env`): a policy of one env cannot act in another.
-    pub fn env_for(&self, asked: Option<EnvId>, path: &Path) -> Result<EnvId, String> {
+    pub fn env_for(&self, asked: Option<EnvId>, path: &Path) -> Result<EnvId, EnvMismatch> {
         match asked {
-            Some(e) if e != self.env => Err(format!(
-                "invalid value '{}' for --env: checkpoint {} holds a policy for {} ({} observations, {} actions), \
-                 not for {} (expected --env {} or no --env)",
-                e.flag(),
-                path.display(),
-                self.env,
-                self.env.spec().obs_dim,
-                self.env.spec().num_actions,
-                e,
-                self.env.flag()
-            )),
+            Some(asked) if asked != self.env => {
+                Err(EnvMismatch::OtherEnv { path: path.to_owned(), asked, held: self.env })
+            }
             _ => Ok(self.env),
         }
     }
@@ -345,9 +392,9 @@ mod tests {
         a.save(&p).unwrap();
         let back = Checkpoint::load(&p).unwrap();
         assert_eq!(back.env, EnvId::Acrobot);
-        assert_eq!(back.env_for(None, &p), Ok(EnvId::Acrobot));
-        assert_eq!(back.env_for(Some(EnvId::Acrobot), &p), Ok(EnvId::Acrobot));
-        let e = back.env_for(Some(EnvId::CartPole), &p).unwrap_err();
+        assert_eq!(back.env_for(None, &p).unwrap(), EnvId::Acrobot);
+        assert_eq!(back.env_for(Some(EnvId::Acrobot), &p).unwrap(), EnvId::Acrobot);
+        let e = back.env_for(Some(EnvId::CartPole), &p).unwrap_err().to_string();
         assert!(e.contains("--env") && e.contains("Acrobot-v1") && e.contains("not for CartPole-v1"), "{e}");
         // A CartPole config on Acrobot's network, and an env this build does not know.
         for (config, needle) in

@@ -19,7 +19,8 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use crate::checkpoint::Checkpoint;
+use crate::checkpoint::{Checkpoint, EnvMismatch};
+use crate::resume::{Overrides, ResumeError, RESUMABLE};
 use crate::run::{default_out_dir, run_id, run_inline, run_learner};
 use anyhow::{Context, Result};
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
@@ -154,12 +155,32 @@ fn run(own: Option<EnvMaker>) -> Result<ExitCode> {
     }
 }
 
+/// What `learner train` refuses before it starts (exit 2), beyond the configs' own checks.
+#[derive(Debug, thiserror::Error)]
+enum Refusal {
+    /// `--env` given to an env's own learner binary.
+    #[error("--env: this learner trains its own env {0}; leave --env out")]
+    EnvOfOwnBinary(String),
+    /// The learner was asked to evaluate an env it cannot step.
+    #[error("invalid value 'learner' for --evaluator: this learner cannot step {0}; use process")]
+    EvaluatorCannotStep(String),
+    /// `--inline` for an env this process cannot step.
+    #[error("--inline: this process cannot step {0} (--env-spec); drop --inline")]
+    InlineCannotStep(String),
+    /// More evaluation episodes than an evaluator process reports.
+    #[error("invalid value '{0}' for --eval-episodes: at most {max} with an evaluator process", max = link::wire::MAX_EVAL_EPISODES)]
+    EvalEpisodes(u32),
+    /// The run's env cannot be made here.
+    #[error(transparent)]
+    Env(#[from] crate::run::RunError),
+}
+
 /// A fresh run in an env's own learner binary: the env's spec is the run's
 /// (config.json records it), and `--env` is not for it.
-fn own_env_config(args: &mut TrainArgs, sub: &clap::ArgMatches, own: Option<&EnvMaker>) -> Result<(), String> {
+fn own_env_config(args: &mut TrainArgs, sub: &clap::ArgMatches, own: Option<&EnvMaker>) -> Result<(), Refusal> {
     let Some(m) = own else { return Ok(()) };
     if sub.value_source("env") == Some(clap::parser::ValueSource::CommandLine) {
-        return Err(format!("--env: this learner trains its own env {}; leave --env out", m.spec().name));
+        return Err(Refusal::EnvOfOwnBinary(m.spec().name.to_string()));
     }
     args.config.env_spec.get_or_insert_with(|| m.spec().clone());
     Ok(())
@@ -168,25 +189,19 @@ fn own_env_config(args: &mut TrainArgs, sub: &clap::ArgMatches, own: Option<&Env
 /// The run's env: this binary's own, the built-in --env, or an --env-spec env served
 /// by actors that bring it (no evaluations here then; --inline and --until-solved are
 /// refused).
-fn check_env(args: &TrainArgs, own: Option<&EnvMaker>) -> Result<(), String> {
-    let name = &args.config.spec().name;
-    let here = crate::run::run_env(&args.config, own).map_err(|e| e.to_string())?.is_some();
+fn check_env(args: &TrainArgs, own: Option<&EnvMaker>) -> Result<(), Refusal> {
+    let name = || args.config.spec().name.to_string();
+    let here = crate::run::run_env(&args.config, own)?.is_some();
     let process = match args.distributed.evaluator {
-        Some(EvaluatorKind::Learner) if !here => {
-            return Err(format!(
-                "invalid value 'learner' for --evaluator: this learner cannot step {name}; use process"
-            ));
-        }
+        Some(EvaluatorKind::Learner) if !here => return Err(Refusal::EvaluatorCannotStep(name())),
         Some(kind) => kind == EvaluatorKind::Process,
         None => !here,
     };
     if args.inline && !here {
-        return Err(format!("--inline: this process cannot step {name} (--env-spec); drop --inline"));
+        return Err(Refusal::InlineCannotStep(name()));
     }
-    let max = link::wire::MAX_EVAL_EPISODES as u32;
-    if process && args.config.run.eval_episodes > max {
-        let n = args.config.run.eval_episodes;
-        return Err(format!("invalid value '{n}' for --eval-episodes: at most {max} with an evaluator process"));
+    if process && args.config.run.eval_episodes > link::wire::MAX_EVAL_EPISODES as u32 {
+        return Err(Refusal::EvalEpisodes(args.config.run.eval_episodes));
     }
     Ok(())
 }
@@ -202,7 +217,7 @@ fn usage_error(e: impl std::fmt::Display) -> Result<ExitCode> {
 fn train(mut args: Box<TrainArgs>, sub: &clap::ArgMatches, own: Option<&EnvMaker>) -> Result<ExitCode> {
     let mut resume = None;
     if let Some(dir) = args.resume.clone() {
-        match resumed_config(&dir, sub, &mut args) {
+        match resumed(&dir, sub, &mut args) {
             Ok(ck) => resume = Some(ck),
             Err(e) => return usage_error(e),
         }
@@ -284,7 +299,7 @@ type Loaded = (Checkpoint, EnvMaker, shared::mlp::Mlp);
 /// The checkpoint at `path`, a maker of its env for a command asked for `asked`
 /// (`--env`) in a binary that brings `own`, and its policy network; the inner `Err`
 /// is a refusal to print (exit 2).
-fn policy_of(path: &Path, asked: Option<EnvId>, own: Option<&EnvMaker>) -> Result<Result<Loaded, String>> {
+fn policy_of(path: &Path, asked: Option<EnvId>, own: Option<&EnvMaker>) -> Result<Result<Loaded, EnvMismatch>> {
     let ck = Checkpoint::load(path)?;
     let env = match ck.maker_for(asked, own, path) {
         Ok(env) => env,
@@ -304,14 +319,14 @@ fn eval(args: &EvalArgs, own: Option<&EnvMaker>) -> Result<ExitCode> {
         Err(e) => return usage_error(e),
     };
     let ev = actor::evaluate(&net, &env, ck.frames, args.episodes, args.seed);
-    println!(
-        "{{\"checkpoint\":{:?},\"env\":\"{}\",\"episodes\":{},\"mean_return\":{:.2},\"updates\":{}}}",
-        args.checkpoint.display().to_string(),
-        env.spec().name,
-        args.episodes,
-        ev.mean(),
-        ck.learner.updates
-    );
+    let line = serde_json::json!({
+        "checkpoint": args.checkpoint.display().to_string(),
+        "env": env.spec().name,
+        "episodes": args.episodes,
+        "mean_return": (ev.mean() * 100.0).round() / 100.0,
+        "updates": ck.learner.updates,
+    });
+    println!("{line}");
     Ok(ExitCode::SUCCESS)
 }
 
@@ -330,12 +345,12 @@ fn record(args: &RecordArgs, own: Option<&EnvMaker>) -> Result<ExitCode> {
         Err(e) => return usage_error(e),
     };
     report::record::write_gif(&rec, &args.out, args.every)?;
-    println!(
-        "{{\"out\":{:?},\"steps\":{},\"return\":{}}}",
-        args.out.display().to_string(),
-        rec.pictures.len() - 1,
-        rec.ret
-    );
+    let line = serde_json::json!({
+        "out": args.out.display().to_string(),
+        "steps": rec.pictures.len() - 1,
+        "return": rec.ret,
+    });
+    println!("{line}");
     Ok(ExitCode::SUCCESS)
 }
 
@@ -379,79 +394,36 @@ fn export(args: &ExportArgs) -> Result<ExitCode> {
         return usage_error(e);
     }
     let format = args.format.unwrap_or_else(|| format_of(&args.out));
-    let bytes = export(&ck, format, &args.out).with_context(|| format!("checkpoint {}", args.checkpoint.display()))?;
+    // Each error names its file: the checkpoint's network, or the output's write.
+    let bytes = export(&ck, format, &args.out)?;
     let name = match format {
         Format::Safetensors => "safetensors",
         Format::Onnx => "onnx",
     };
-    println!("{{\"out\":{:?},\"format\":\"{name}\",\"bytes\":{bytes}}}", args.out.display().to_string());
+    let line = serde_json::json!({"out": args.out.display().to_string(), "format": name, "bytes": bytes});
+    println!("{line}");
     Ok(ExitCode::SUCCESS)
 }
 
-/// Flags that may be given with `--resume` (the rest come from the checkpoint).
-const RESUMABLE: &[&str] = &[
-    "resume",
-    "quiet",
-    "actors",
-    "checkpoint_every",
-    "checkpoint_replay",
-    "episodes",
-    "env_steps",
-    "max_seconds",
-    "until_solved",
-];
-
-/// For `train --resume DIR`: loads DIR's checkpoint and puts the run's config (from
-/// the checkpoint, with the flags allowed on a resume applied) into `args`.
-fn resumed_config(dir: &Path, matches: &clap::ArgMatches, args: &mut TrainArgs) -> Result<Checkpoint, String> {
+/// For `train --resume DIR`: the flags given beside `--resume` checked against what a
+/// resume may change ([`RESUMABLE`]), then DIR's checkpoint and the run's config from
+/// it ([`crate::resume::resume`]) put into `args`.
+fn resumed(dir: &Path, matches: &clap::ArgMatches, args: &mut TrainArgs) -> Result<Checkpoint, ResumeError> {
     let given = |id: &str| matches.value_source(id) == Some(clap::parser::ValueSource::CommandLine);
     let command = Cli::command();
     let train = command.find_subcommand("train").expect("the train subcommand");
     let flags: Vec<String> = train.get_arguments().map(|a| a.get_id().to_string()).collect();
     if let Some(id) = flags.iter().find(|id| given(id) && !RESUMABLE.contains(&id.as_str())) {
-        return Err(format!(
-            "--{} cannot be given with --resume: the run's checkpoint fixes it (allowed: --actors, \
-             --checkpoint-every, --checkpoint-replay, --episodes, --env-steps, --max-seconds, --until-solved)",
-            id.replace('_', "-")
-        ));
+        return Err(ResumeError::Fixed { flag: id.clone() });
     }
-    let path = dir.join("checkpoint.bin");
-    if !path.is_file() {
-        return Err(format!(
-            "invalid value '{}' for --resume: no checkpoint.bin in it (expected the directory of a run that \
-             wrote one, every --checkpoint-every seconds and at the end)",
-            dir.display()
-        ));
-    }
-    let ck = Checkpoint::load(&path).map_err(|e| format!("--resume: {e}"))?;
-    let bad = |what: &str| format!("--resume: checkpoint {}: its config {what}", path.display());
-    let saved: serde_json::Value =
-        serde_json::from_str(&ck.config_json).map_err(|e| bad(&format!("is not JSON ({e})")))?;
-    if saved["mode"] != "multiprocess" {
-        return Err(bad("is not of a multi-process run (an --inline run cannot be resumed)"));
-    }
-    let mut config: TrainConfig =
-        serde_json::from_value(saved["train"].clone()).map_err(|e| bad(&format!("has no valid \"train\" ({e})")))?;
-    let mut distributed: DistributedConfig = serde_json::from_value(saved["distributed"].clone())
-        .map_err(|e| bad(&format!("has no valid \"distributed\" ({e})")))?;
-    distributed.run_id = saved["run_id"].as_str().map(str::to_string).or(distributed.run_id);
-    if ["episodes", "env_steps", "max_seconds", "until_solved"].iter().any(|id| given(id)) {
-        let r = &args.config.run;
-        config.run.episodes = r.episodes;
-        config.run.env_steps = r.env_steps;
-        config.run.max_seconds = r.max_seconds;
-        config.run.until_solved = r.until_solved;
-    }
-    if given("checkpoint_every") {
-        config.run.checkpoint_every = args.config.run.checkpoint_every;
-    }
-    if given("checkpoint_replay") {
-        config.run.checkpoint_replay = true;
-    }
-    if given("actors") {
-        distributed.actors = args.distributed.actors;
-    }
-    config.run.out = Some(dir.to_owned());
+    let stopping = ["episodes", "env_steps", "max_seconds", "until_solved"].iter().any(|id| given(id));
+    let overrides = Overrides {
+        stopping: stopping.then(|| args.config.run.clone()),
+        checkpoint_every: given("checkpoint_every").then_some(args.config.run.checkpoint_every),
+        checkpoint_replay: given("checkpoint_replay"),
+        actors: given("actors").then_some(args.distributed.actors),
+    };
+    let (ck, config, distributed) = crate::resume::resume(dir, &overrides)?;
     args.config = config;
     args.distributed = distributed;
     Ok(ck)

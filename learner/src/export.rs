@@ -17,7 +17,11 @@
 //! `format` (`zc-dqn-policy`), `frames` (states stacked, oldest first, the reset
 //! state repeated at the start of an episode as Gymnasium's `FrameStackObservation`
 //! with `padding_type="reset"`), `sizes` (comma-separated widths, input first, as the
-//! actions count outputs), `activation` (`relu`), `dueling`, `env_id`
+//! actions count outputs: a dueling network's last layer has one unit more),
+//! `linear_layers` (each `nn.Linear`'s `in_features`x`out_features`, in order, dueling
+//! head included: `nn.Linear(4, 64)`, `nn.Linear(64, 64)`, `nn.Linear(64, 3)` for
+//! `4x64,64x64,64x3`, with an `nn.ReLU` between each two, is the `nn.Sequential` whose
+//! `load_state_dict(strict=True)` takes the file), `activation` (`relu`), `dueling`, `env_id`
 //! (the checkpoint's env: `CartPole-v1`, `Acrobot-v1`, `MountainCar-v0`), `algorithm` (`dqn` or `ddqn`), `run_id`, `updates`.
 //!
 //! The ONNX messages are declared here with `prost` (the fields of `onnx.proto` this
@@ -35,19 +39,30 @@ use crate::checkpoint::Checkpoint;
 pub enum ExportError {
     /// The checkpoint's network is not a layout this build knows.
     #[error("checkpoint network: {0}")]
-    Layout(#[from] shared::mlp::MlpError),
+    Layout(shared::mlp::MlpError),
     /// safetensors refused the tensors.
     #[error("safetensors: {0}")]
-    Safetensors(#[from] safetensors::SafeTensorError),
+    Safetensors(safetensors::SafeTensorError),
     /// The file could not be written.
-    #[error("{path}: {source}")]
+    #[error("cannot write {path}: {error}")]
     Io {
         /// The file.
         path: String,
         /// Why.
-        #[source]
-        source: std::io::Error,
+        error: std::io::Error,
     },
+}
+
+impl From<shared::mlp::MlpError> for ExportError {
+    fn from(e: shared::mlp::MlpError) -> Self {
+        Self::Layout(e)
+    }
+}
+
+impl From<safetensors::SafeTensorError> for ExportError {
+    fn from(e: safetensors::SafeTensorError) -> Self {
+        Self::Safetensors(e)
+    }
 }
 
 /// The file formats `learner export` writes.
@@ -98,10 +113,18 @@ pub fn metadata(ck: &Checkpoint) -> Result<Vec<(String, String)>, ExportError> {
     let text = |v: &serde_json::Value| v.as_str().map(str::to_string);
     let algorithm = text(&config["train"]["dqn"]["algo"]).unwrap_or_else(|| "dqn".into());
     let sizes = layout.sizes().iter().map(usize::to_string).collect::<Vec<_>>().join(",");
+    let linear_layers = (0..layout.num_layers())
+        .map(|l| {
+            let s = layout.span(l);
+            format!("{}x{}", s.n_in, s.n_out)
+        })
+        .collect::<Vec<_>>()
+        .join(",");
     Ok(vec![
         ("format".into(), "zc-dqn-policy".into()),
         ("frames".into(), ck.frames.to_string()),
         ("sizes".into(), sizes),
+        ("linear_layers".into(), linear_layers),
         ("activation".into(), "relu".into()),
         ("dueling".into(), layout.is_dueling().to_string()),
         ("env_id".into(), ck.spec().name.to_string()),
@@ -151,7 +174,7 @@ pub fn export(ck: &Checkpoint, format: Format, out: &Path) -> Result<usize, Expo
         Format::Onnx => onnx_bytes(ck)?,
     };
     shared::files::atomic_write(out, &bytes)
-        .map_err(|source| ExportError::Io { path: out.display().to_string(), source })?;
+        .map_err(|error| ExportError::Io { path: out.display().to_string(), error })?;
     Ok(bytes.len())
 }
 
@@ -414,6 +437,38 @@ mod tests {
     use super::*;
     use rand::{rngs::StdRng, SeedableRng};
     use shared::mlp::{Mlp, Workspace};
+
+    /// `linear_layers` builds the `nn.Sequential` the file loads into: each layer's
+    /// `in x out` is its weight tensor's `[out, in]` transposed, a dueling head's
+    /// extra unit included, where `sizes` stays the widths with the actions last.
+    #[test]
+    fn the_metadata_names_each_linear_layer_the_file_holds() {
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            dqn: shared::config::DqnConfig,
+        }
+        let cfg = <Cli as clap::Parser>::parse_from(["x", "--batch", "4", "--buffer", "8"]).dqn;
+        for dueling in [false, true] {
+            let layout = Layout::new(4, &[64, 64], 2).unwrap().with_dueling(dueling).unwrap();
+            let net = Mlp::new(layout, &mut StdRng::seed_from_u64(1));
+            let learner = crate::dqn::DqnLearner::new(&cfg, 1, net.clone(), 3);
+            let ck = Checkpoint::of(&learner, net.params(), 1, false, crate::checkpoint::Meta::default());
+            let bytes = safetensors_bytes(&ck).unwrap();
+            let (_, meta) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
+            let meta = meta.metadata().clone().unwrap();
+            assert_eq!(meta["sizes"], "4,64,64,2", "dueling {dueling}: sizes as before");
+            let head = if dueling { 3 } else { 2 };
+            assert_eq!(meta["linear_layers"], format!("4x64,64x64,64x{head}"));
+            let file = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+            for (k, pair) in meta["linear_layers"].split(',').enumerate() {
+                let (inp, out) = pair.split_once('x').unwrap();
+                let (inp, out): (usize, usize) = (inp.parse().unwrap(), out.parse().unwrap());
+                assert_eq!(file.tensor(&format!("{}.weight", 2 * k)).unwrap().shape(), [out, inp]);
+                assert_eq!(file.tensor(&format!("{}.bias", 2 * k)).unwrap().shape(), [out]);
+            }
+        }
+    }
 
     /// The row-major layers compute what the network computes (a plain forward pass
     /// over them in f64 against ours), plain and dueling.

@@ -13,7 +13,7 @@
 //! (rewritten atomically), so no step is written twice.
 
 use std::fs::File;
-use std::io::{self, BufWriter, Read, Write};
+use std::io::{self, BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
 use prost::Message;
@@ -87,27 +87,85 @@ fn record(data: &[u8]) -> Vec<u8> {
 /// The events of a file, checksums checked; a torn last record (a killed run) ends
 /// the list, a bad checksum before it is an error.
 pub fn read_events(path: &Path) -> io::Result<Vec<Event>> {
-    let mut bytes = Vec::new();
-    File::open(path)?.read_to_end(&mut bytes)?;
-    let bad = |what: String| io::Error::new(io::ErrorKind::InvalidData, format!("{}: {what}", path.display()));
-    let (mut events, mut at) = (Vec::new(), 0usize);
-    while at + 12 <= bytes.len() {
-        let len_bytes = &bytes[at..at + 8];
-        let len = u64::from_le_bytes(len_bytes.try_into().expect("8 bytes")) as usize;
-        let crc = u32::from_le_bytes(bytes[at + 8..at + 12].try_into().expect("4 bytes"));
-        if crc != masked_crc(len_bytes) {
-            return Err(bad(format!("record at byte {at}: length checksum does not match")));
-        }
-        let Some(end) = (at + 12).checked_add(len).filter(|&e| e + 4 <= bytes.len()) else { break };
-        let data = &bytes[at + 12..end];
-        let crc = u32::from_le_bytes(bytes[end..end + 4].try_into().expect("4 bytes"));
-        if crc != masked_crc(data) {
-            return Err(bad(format!("record at byte {at}: data checksum does not match")));
-        }
-        events.push(Event::decode(data).map_err(|e| bad(format!("record at byte {at}: {e}")))?);
-        at = end + 4;
+    EventReader::open(path)?.collect()
+}
+
+/// The events of a file one record at a time ([`read_events`] without holding the
+/// file): a record is read, checked and decoded when asked for.
+#[derive(Debug)]
+pub struct EventReader {
+    input: BufReader<File>,
+    path: PathBuf,
+    /// Byte offset of the next record.
+    at: u64,
+    done: bool,
+}
+
+impl EventReader {
+    /// Reads the event file at `path`.
+    pub fn open(path: &Path) -> io::Result<Self> {
+        Ok(Self { input: BufReader::new(File::open(path)?), path: path.to_owned(), at: 0, done: false })
     }
-    Ok(events)
+
+    fn bad(&self, what: &str) -> io::Error {
+        io::Error::new(
+            io::ErrorKind::InvalidData,
+            format!("{}: record at byte {}: {what}", self.path.display(), self.at),
+        )
+    }
+
+    /// The next record, `None` at the end or at a torn last record.
+    fn next_event(&mut self) -> io::Result<Option<Event>> {
+        let mut head = [0u8; 12];
+        if !read_full(&mut self.input, &mut head)? {
+            return Ok(None);
+        }
+        let (len_bytes, crc) = head.split_at(8);
+        if u32::from_le_bytes(crc.try_into().expect("4 bytes")) != masked_crc(len_bytes) {
+            return Err(self.bad("length checksum does not match"));
+        }
+        let len = u64::from_le_bytes(len_bytes.try_into().expect("8 bytes"));
+        // Grown as the bytes arrive: a length no file holds allocates nothing.
+        let mut data = Vec::new();
+        (&mut self.input).take(len.saturating_add(4)).read_to_end(&mut data)?;
+        if (data.len() as u64) < len.saturating_add(4) {
+            return Ok(None);
+        }
+        let crc = data.split_off(data.len() - 4);
+        if u32::from_le_bytes(crc[..].try_into().expect("4 bytes")) != masked_crc(&data) {
+            return Err(self.bad("data checksum does not match"));
+        }
+        let event = Event::decode(&data[..]).map_err(|e| self.bad(&e.to_string()))?;
+        self.at += 12 + len + 4;
+        Ok(Some(event))
+    }
+}
+
+impl Iterator for EventReader {
+    type Item = io::Result<Event>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.done {
+            return None;
+        }
+        let next = self.next_event().transpose();
+        self.done = !matches!(next, Some(Ok(_)));
+        next
+    }
+}
+
+/// Fills `buf` from `input`: false if the input ended first (nothing or part of it read).
+fn read_full(input: &mut impl Read, buf: &mut [u8]) -> io::Result<bool> {
+    let mut got = 0;
+    while got < buf.len() {
+        match input.read(&mut buf[got..]) {
+            Ok(0) => return Ok(false),
+            Ok(n) => got += n,
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(true)
 }
 
 /// The event files in `dir`, oldest name first.
@@ -151,18 +209,24 @@ impl EventWriter {
     pub fn resume(dir: &Path, env_steps: u64) -> io::Result<Self> {
         let files = event_files(dir)?;
         let Some(path) = files.first().cloned() else { return Self::create(dir) };
-        let mut kept = Vec::new();
-        for f in &files {
-            for e in read_events(f)? {
-                if e.file_version.is_some() && !kept.is_empty() {
-                    continue;
-                }
-                if e.file_version.is_some() || e.step as u64 <= env_steps {
-                    kept.push(record(&e.encode_to_vec()));
+        // Streamed, record by record, into the file's replacement: the run's events
+        // are never all in memory however long it ran.
+        shared::files::atomic_write_with(&path, |out| {
+            let mut kept = 0u64;
+            for f in &files {
+                for e in EventReader::open(f)? {
+                    let e = e?;
+                    if e.file_version.is_some() && kept > 0 {
+                        continue;
+                    }
+                    if e.file_version.is_some() || e.step as u64 <= env_steps {
+                        out.write_all(&record(&e.encode_to_vec()))?;
+                        kept += 1;
+                    }
                 }
             }
-        }
-        shared::files::atomic_write(&path, &kept.concat())?;
+            Ok(())
+        })?;
         for f in &files[1..] {
             std::fs::remove_file(f)?;
         }
@@ -230,6 +294,44 @@ mod tests {
         bytes[n - 6] ^= 1;
         std::fs::write(&path, bytes).unwrap();
         assert!(read_events(&path).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// The reader streams: a torn last record (a killed run: part of its header or of
+    /// its data) ends the events before it, and a header whose (checksummed) length no
+    /// file holds reads as torn without allocating that length; a resume cuts such a
+    /// file record by record and drops the torn tail.
+    #[test]
+    fn torn_records_end_the_stream_and_a_resume_cuts_them() {
+        let dir =
+            std::env::temp_dir().join(format!("tb-torn-{}-{:?}", std::process::id(), std::thread::current().id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut w = EventWriter::create(&dir).unwrap();
+        for s in 0..5u64 {
+            w.scalar(1.0, s * 10, "loss", 0.5).unwrap();
+        }
+        w.flush().unwrap();
+        let path = w.path().to_owned();
+        drop(w);
+        let whole = std::fs::read(&path).unwrap();
+        let last = record(&Event::scalar(1.0, 40, "loss", 0.5).encode_to_vec()).len();
+        for cut in [1, 5, 12, last - 4, last - 1] {
+            std::fs::write(&path, &whole[..whole.len() - cut]).unwrap();
+            let steps: Vec<i64> = read_events(&path).unwrap()[1..].iter().map(|e| e.step).collect();
+            assert_eq!(steps, [0, 10, 20, 30], "cut {cut} bytes");
+        }
+        let huge = u64::MAX / 2;
+        let mut torn = whole.clone();
+        torn.extend_from_slice(&huge.to_le_bytes());
+        torn.extend_from_slice(&masked_crc(&huge.to_le_bytes()).to_le_bytes());
+        torn.extend_from_slice(b"partial");
+        std::fs::write(&path, &torn).unwrap();
+        assert_eq!(read_events(&path).unwrap().len(), 6, "the version record and 5 scalars");
+        let w = EventWriter::resume(&dir, 25).unwrap();
+        drop(w);
+        let steps: Vec<i64> = read_events(&path).unwrap()[1..].iter().map(|e| e.step).collect();
+        assert_eq!(steps, [0, 10, 20]);
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1, "no temp file left");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

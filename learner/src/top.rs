@@ -19,7 +19,13 @@ pub enum TopError {
     Transport(#[from] link::TransportError),
     /// The terminal could not be driven.
     #[error("terminal: {0}")]
-    Terminal(#[from] std::io::Error),
+    Terminal(std::io::Error),
+}
+
+impl From<std::io::Error> for TopError {
+    fn from(e: std::io::Error) -> Self {
+        Self::Terminal(e)
+    }
 }
 
 fn state_name(a: &ActorStatus) -> &'static str {

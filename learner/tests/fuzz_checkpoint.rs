@@ -6,11 +6,13 @@
 use std::path::{Path, PathBuf};
 
 use clap::Parser;
-use learner::checkpoint::{Checkpoint, Meta, RunProgress};
+use learner::checkpoint::{Checkpoint, Meta};
 use learner::dqn::DqnLearner;
+use learner::totals::RunProgress;
 use proptest::prelude::*;
 use rand::{rngs::StdRng, SeedableRng};
 use shared::config::DqnConfig;
+use shared::hash::fnv1a;
 use shared::mlp::{Layout, Mlp};
 use shared::transition::{Transition, TransitionMeta};
 
@@ -35,10 +37,6 @@ fn valid_bytes(dir: &Path) -> Vec<u8> {
     let path = dir.join("valid.bin");
     Checkpoint::of(&learner, learner.online().params(), 2, true, meta).save(&path).unwrap();
     std::fs::read(&path).unwrap()
-}
-
-fn fnv1a(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3))
 }
 
 /// A file with a correct header and checksum around `payload`: only the payload's

@@ -13,10 +13,10 @@ use std::cell::Cell;
 use std::path::PathBuf;
 
 use clap::Parser;
-use learner::checkpoint::RunProgress;
 use learner::dqn::DqnLearner;
-use learner::intake::Intake;
 use learner::output::{CsvLog, METRICS_HEADER};
+use learner::run::intake::Intake;
+use learner::totals::RunProgress;
 use link::validate::Rules;
 use link::wire::{BatchHeader, OwnedBatch, Plain, BATCH_FINAL, BATCH_HEADER_BYTES, MAX_SEND_BATCH};
 use proptest::prelude::*;

@@ -8,13 +8,12 @@ use crate::wire::PROTOCOL_VERSION;
 #[derive(Debug, thiserror::Error)]
 pub enum TransportError {
     /// An iceoryx2 call failed.
-    #[error("iceoryx2: {what}: {source}")]
+    #[error("iceoryx2: {what}: {error}")]
     Ipc {
         /// The operation.
         what: String,
         /// iceoryx2's error.
-        #[source]
-        source: Box<dyn std::error::Error + Send + Sync + 'static>,
+        error: Box<dyn std::error::Error + Send + Sync + 'static>,
     },
     /// No learner published a config for this run id in time.
     #[error("no learner for run id {run_id:?} within {waited:.1?}: start `learner train --run-id {run_id}` first, or check the run id (last attempt: {last})")]
@@ -57,5 +56,5 @@ pub(crate) fn ipc<E: std::error::Error + Send + Sync + 'static>(
     what: impl Into<String>,
 ) -> impl FnOnce(E) -> TransportError {
     let what = what.into();
-    move |e| TransportError::Ipc { what, source: Box::new(e) }
+    move |e| TransportError::Ipc { what, error: Box::new(e) }
 }

@@ -23,6 +23,7 @@
 //! ended, `next_obs` is the next episode's first observation and
 //! `infos["final_obs"]` the one the step reached, which the transition bootstraps
 //! from, so no transition spans two episodes.
+#![forbid(unsafe_code)]
 
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -58,7 +59,7 @@ fn py_err(e: ActorError) -> PyErr {
 
 /// A spec from its JSON text, validated (the error names the field).
 fn parse_spec(spec: &str) -> PyResult<EnvSpec> {
-    EnvSpec::from_json(spec).map_err(PyValueError::new_err)
+    EnvSpec::from_json(spec).map_err(|e| PyValueError::new_err(e.to_string()))
 }
 
 fn seconds(name: &str, s: f64) -> PyResult<Duration> {

@@ -17,12 +17,12 @@ pub(crate) static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
     /// A file could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         /// The file.
         path: PathBuf,
         /// Why.
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// A file is not what a run writes.
     #[error("{path}: {problem}")]
@@ -53,7 +53,7 @@ pub enum ReportError {
 impl ReportError {
     /// An I/O error on `path`, for `map_err`.
     pub fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Self + '_ {
-        move |source| Self::Io { path: path.to_owned(), source }
+        move |error| Self::Io { path: path.to_owned(), error }
     }
 }
 
@@ -66,12 +66,12 @@ pub(crate) fn read_json(path: &Path) -> Result<serde_json::Value, ReportError> {
 /// Writes the report file `dir/name` atomically.
 pub fn write_report_file(dir: &Path, name: &str, text: &str) -> Result<(), ReportError> {
     let path = dir.join(name);
-    shared::files::atomic_write(&path, text.as_bytes()).map_err(|source| ReportError::Io { path, source })
+    shared::files::atomic_write(&path, text.as_bytes()).map_err(|error| ReportError::Io { path, error })
 }
 
 /// Returns of every episode in `metrics.csv`, in file order (finish order).
 pub fn read_returns(path: &Path) -> Result<Vec<f64>, ReportError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ReportError::Io { path: path.to_owned(), source })?;
+    let text = std::fs::read_to_string(path).map_err(|error| ReportError::Io { path: path.to_owned(), error })?;
     let fmt = |problem: String| ReportError::Format { path: path.to_owned(), problem };
     let mut lines = text.lines();
     let header = lines.next().ok_or_else(|| fmt("empty file, expected a CSV header".into()))?;
@@ -198,6 +198,16 @@ pub fn learning_curve(metrics: &Path, out: &Path, title: &str, window: usize) ->
     learning_curve_with(metrics, out, title, window, &CurveExtras::default())
 }
 
+/// What drawing on a bitmap returns.
+type Drawn = Result<(), DrawingAreaErrorKind<<BitMapBackend<'static> as DrawingBackend>::ErrorType>>;
+
+/// The learning curve's chart: episodes on x, returns on y.
+type Curve<'a, 'b> = ChartContext<
+    'a,
+    BitMapBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
 /// [`learning_curve`] with the run's evaluations (markers with bars at the episode
 /// each ran) and the solve threshold and point.
 pub fn learning_curve_with(
@@ -208,7 +218,6 @@ pub fn learning_curve_with(
     extras: &CurveExtras,
 ) -> Result<(), ReportError> {
     let returns = read_returns(metrics)?;
-    let stats = running_stats(&returns, window);
     let draw_err = |e: String| ReportError::Draw { path: out.to_owned(), problem: e };
     // Registering twice is harmless; a failure only means text falls back to nothing.
     let _ = register_font("sans-serif", FontStyle::Normal, FONT);
@@ -234,6 +243,16 @@ pub fn learning_curve_with(
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(|e| draw_err(e.to_string()))?;
+    draw_episodes(&mut chart, &returns, window, (lo, hi)).map_err(|e| draw_err(e.to_string()))?;
+    draw_extras(&mut chart, extras, n, (lo, hi)).map_err(|e| draw_err(e.to_string()))?;
+    draw_legend(&mut chart, SeriesLabelPosition::UpperLeft).map_err(|e| draw_err(e.to_string()))?;
+    root.present().map_err(|e| draw_err(e.to_string()))
+}
+
+/// The episodes: each one's return, the running mean over `window` episodes and its
+/// ± std band (clipped to the y range `lo..hi`).
+fn draw_episodes(chart: &mut Curve<'_, '_>, returns: &[f64], window: usize, (lo, hi): (f64, f64)) -> Drawn {
+    let stats = running_stats(returns, window);
     let band: Vec<(f64, f64)> = stats
         .iter()
         .enumerate()
@@ -241,31 +260,33 @@ pub fn learning_curve_with(
         .chain(stats.iter().enumerate().rev().map(|(i, (m, s))| ((i + 1) as f64, (m - s).max(lo))))
         .collect();
     chart
-        .draw_series(std::iter::once(Polygon::new(band, BLUE.mix(0.18).filled())))
-        .map_err(|e| draw_err(e.to_string()))?
+        .draw_series(std::iter::once(Polygon::new(band, BLUE.mix(0.18).filled())))?
         .label(format!("running mean ± std ({window} episodes)"))
         .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 18, y + 5)], BLUE.mix(0.18).filled()));
     chart
         .draw_series(LineSeries::new(
             returns.iter().enumerate().map(|(i, r)| ((i + 1) as f64, *r)),
             RGBColor(150, 150, 150),
-        ))
-        .map_err(|e| draw_err(e.to_string()))?
+        ))?
         .label("return per episode")
         .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], RGBColor(150, 150, 150)));
     chart
         .draw_series(LineSeries::new(
             stats.iter().enumerate().map(|(i, (m, _))| ((i + 1) as f64, *m)),
             BLUE.stroke_width(2),
-        ))
-        .map_err(|e| draw_err(e.to_string()))?
+        ))?
         .label(format!("running mean ({window} episodes)"))
         .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], BLUE.stroke_width(2)));
+    Ok(())
+}
+
+/// The solve threshold over `n` episodes, the greedy evaluations (mean ± std bars
+/// clipped to `lo..hi`) and the solving point.
+fn draw_extras(chart: &mut Curve<'_, '_>, extras: &CurveExtras, n: usize, (lo, hi): (f64, f64)) -> Drawn {
     let orange = RGBColor(230, 120, 0);
     if let Some((threshold, _)) = extras.solve {
         chart
-            .draw_series(DashedLineSeries::new([(1.0, threshold), (n as f64, threshold)], 8, 6, BLACK.mix(0.5).into()))
-            .map_err(|e| draw_err(e.to_string()))?
+            .draw_series(DashedLineSeries::new([(1.0, threshold), (n as f64, threshold)], 8, 6, BLACK.mix(0.5).into()))?
             .label(format!("solve threshold ({threshold:.0})"))
             .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], BLACK.mix(0.5)));
     }
@@ -274,23 +295,20 @@ pub fn learning_curve_with(
             .evals
             .iter()
             .map(|e| ErrorBar::new_vertical(e.episode, e.low.max(lo), e.mean, e.high.min(hi), orange.filled(), 8));
-        chart.draw_series(bars).map_err(|e| draw_err(e.to_string()))?;
+        chart.draw_series(bars)?;
         chart
-            .draw_series(extras.evals.iter().map(|e| Circle::new((e.episode, e.mean), 4, orange.filled())))
-            .map_err(|e| draw_err(e.to_string()))?
+            .draw_series(extras.evals.iter().map(|e| Circle::new((e.episode, e.mean), 4, orange.filled())))?
             .label("greedy evaluation (mean ± std)")
             .legend(move |(x, y)| Circle::new((x + 9, y), 4, orange.filled()));
     }
     if let Some((threshold, Some(episode))) = extras.solve {
         let red = RGBColor(200, 0, 0);
         chart
-            .draw_series(std::iter::once(Cross::new((episode, threshold), 9, red.stroke_width(3))))
-            .map_err(|e| draw_err(e.to_string()))?
+            .draw_series(std::iter::once(Cross::new((episode, threshold), 9, red.stroke_width(3))))?
             .label(format!("solved (episode {episode:.0})"))
             .legend(move |(x, y)| Cross::new((x + 9, y), 6, red.stroke_width(2)));
     }
-    draw_legend(&mut chart, SeriesLabelPosition::UpperLeft).map_err(draw_err)?;
-    root.present().map_err(|e| draw_err(e.to_string()))
+    Ok(())
 }
 
 /// Draws `dir/learning_curve.png` from `dir/metrics.csv` (what `learner train` does
@@ -330,7 +348,7 @@ pub fn run_figures(dir: &Path, window: usize) -> Result<Vec<PathBuf>, ReportErro
 pub(crate) fn draw_legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
     chart: &mut ChartContext<'a, DB, CT>,
     pos: SeriesLabelPosition,
-) -> Result<(), String> {
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     chart
         .configure_series_labels()
         .position(pos)
@@ -338,7 +356,6 @@ pub(crate) fn draw_legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::Coor
         .border_style(BLACK)
         .label_font(("sans-serif", 14))
         .draw()
-        .map_err(|e| e.to_string())
 }
 
 /// Draws `out` (PNG) from a soak's `rss.csv` (`t_s,learner_pid,rss_kb`): the learner's
@@ -392,7 +409,7 @@ pub fn rss_curve(csv: &Path, out: &Path, title: &str) -> Result<(), ReportError>
         let name = if k == 0 { "learner".to_string() } else { format!("learner after resume {k}") };
         series.label(name).legend(move |(x, y)| PathElement::new([(x, y), (x + 18, y)], Palette99::pick(k)));
     }
-    draw_legend(&mut chart, SeriesLabelPosition::LowerRight).map_err(draw_err)?;
+    draw_legend(&mut chart, SeriesLabelPosition::LowerRight).map_err(|e| draw_err(e.to_string()))?;
     root.present().map_err(|e| draw_err(e.to_string()))
 }
 

@@ -105,9 +105,15 @@ fn color([r, g, b]: [u8; 3]) -> RGBColor {
 }
 
 /// Draws `picture` into `buf` (RGB, its size) with a step counter under `name`.
-fn draw_frame(buf: &mut [u8], name: &str, picture: &Picture, step: usize, total: usize) -> Result<(), String> {
+fn draw_frame(
+    buf: &mut [u8],
+    name: &str,
+    picture: &Picture,
+    step: usize,
+    total: usize,
+) -> Result<(), DrawingAreaErrorKind<<BitMapBackend<'static> as DrawingBackend>::ErrorType>> {
     let root = BitMapBackend::with_buffer(buf, picture.size).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    root.fill(&WHITE)?;
     for shape in &picture.shapes {
         match shape {
             Shape::Line { points, color: c, width } => {
@@ -123,13 +129,11 @@ fn draw_frame(buf: &mut [u8], name: &str, picture: &Picture, step: usize, total:
             Shape::Polygon { points, color: c } => {
                 root.draw(&Polygon::new(points.iter().copied().map(px).collect::<Vec<_>>(), color(*c).filled()))
             }
-        }
-        .map_err(|e| e.to_string())?;
+        }?;
     }
     let text = format!("{name} step {step} / {total}");
-    root.draw(&Text::new(text, (10, 10), ("sans-serif", 18).into_font().color(&RGBColor(60, 60, 60))))
-        .map_err(|e| e.to_string())?;
-    root.present().map_err(|e| e.to_string())
+    root.draw(&Text::new(text, (10, 10), ("sans-serif", 18).into_font().color(&RGBColor(60, 60, 60))))?;
+    root.present()
 }
 
 /// Writes `rec` to `out` as a looping GIF, one frame every `every` steps, played in
@@ -153,7 +157,7 @@ pub fn write_gif(rec: &Recording, out: &Path, every: usize) -> Result<(), Record
         if picture.size != (w, h) {
             return Err(err(format!("step {step} is drawn at {:?}, the episode at {:?}", picture.size, (w, h))));
         }
-        draw_frame(&mut rgb, &rec.env, picture, step, total).map_err(err)?;
+        draw_frame(&mut rgb, &rec.env, picture, step, total).map_err(|e| err(e.to_string()))?;
         let indices: Vec<u8> =
             rgb.chunks_exact(3).map(|p| *cache.entry([p[0], p[1], p[2]]).or_insert_with(|| nearest(p))).collect();
         let mut frame = gif::Frame::from_indexed_pixels(w as u16, h as u16, indices, None);

@@ -404,7 +404,7 @@ pub fn scaling_png(rows: &[Row], out: &Path, title: &str) -> Result<(), ReportEr
             .draw_series(pts.into_iter().map(|p| Circle::new(p, 4, colour.filled())))
             .map_err(|e| draw_err(e.to_string()))?;
     }
-    crate::plot::draw_legend(&mut chart, SeriesLabelPosition::MiddleRight).map_err(draw_err)?;
+    crate::plot::draw_legend(&mut chart, SeriesLabelPosition::MiddleRight).map_err(|e| draw_err(e.to_string()))?;
     root.present().map_err(|e| draw_err(e.to_string()))
 }
 

@@ -123,17 +123,50 @@ impl EnvSpec {
     }
 
     /// A spec from JSON text (unknown keys refused), validated.
-    pub fn from_json(text: &str) -> Result<Self, String> {
-        let spec: Self = serde_json::from_str(text).map_err(|e| format!("not an env spec: {e}"))?;
-        spec.validate().map_err(|e| e.to_string())?;
+    pub fn from_json(text: &str) -> Result<Self, SpecJsonError> {
+        let spec: Self = serde_json::from_str(text).map_err(SpecJsonError::NotASpec)?;
+        spec.validate()?;
         Ok(spec)
     }
 
     /// [`Self::from_json`] of the file at `path`; the error names the file.
-    pub fn from_json_file(path: &std::path::Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        Self::from_json(&text).map_err(|e| format!("{}: {e}", path.display()))
+    pub fn from_json_file(path: &std::path::Path) -> Result<Self, SpecFileError> {
+        let text =
+            std::fs::read_to_string(path).map_err(|error| SpecFileError::Read { path: path.to_owned(), error })?;
+        Self::from_json(&text).map_err(|error| SpecFileError::Spec { path: path.to_owned(), error })
     }
+}
+
+/// Why JSON text is not a usable env spec.
+#[derive(Debug, thiserror::Error)]
+pub enum SpecJsonError {
+    /// Not JSON of a spec's shape (or an unknown key).
+    #[error("not an env spec: {0}")]
+    NotASpec(serde_json::Error),
+    /// A spec whose values cannot run.
+    #[error(transparent)]
+    Invalid(#[from] SpecError),
+}
+
+/// Why a spec file (`--env-spec FILE`) is not usable; names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum SpecFileError {
+    /// It could not be read.
+    #[error("{}: {error}", path.display())]
+    Read {
+        /// The file.
+        path: std::path::PathBuf,
+        /// Why.
+        error: std::io::Error,
+    },
+    /// Its text is not a usable spec.
+    #[error("{}: {error}", path.display())]
+    Spec {
+        /// The file.
+        path: std::path::PathBuf,
+        /// Why.
+        error: SpecJsonError,
+    },
 }
 
 /// One environment with its time limit, stepped with discrete actions.
@@ -256,9 +289,9 @@ mod tests {
         let s = EnvSpec::from_json(&spec_json("{}")).unwrap();
         assert_eq!((s.name.as_ref(), s.obs_dim, s.num_actions, s.time_limit), ("MyEnv-v0", 6, 3, 500));
         assert_eq!((s.solved_return, s.return_range), (100.0, (0.0, 500.0)));
-        let e = EnvSpec::from_json(&spec_json(r#"{"colour": 1}"#)).unwrap_err();
+        let e = EnvSpec::from_json(&spec_json(r#"{"colour": 1}"#)).unwrap_err().to_string();
         assert!(e.contains("unknown field `colour`"), "{e}");
-        let e = EnvSpec::from_json(r#"{"name": "x"}"#).unwrap_err();
+        let e = EnvSpec::from_json(r#"{"name": "x"}"#).unwrap_err().to_string();
         assert!(e.contains("missing field"), "{e}");
     }
 
@@ -273,7 +306,7 @@ mod tests {
             (r#"{"return_range": [5.0, 1.0]}"#, "`return_range` is [5, 1]"),
             (r#"{"name": ""}"#, "`name`"),
         ] {
-            let e = EnvSpec::from_json(&spec_json(edit)).unwrap_err();
+            let e = EnvSpec::from_json(&spec_json(edit)).unwrap_err().to_string();
             assert!(e.contains(field), "{edit}: {e}");
         }
         // JSON has no infinity: a non-finite threshold comes from code.

@@ -96,13 +96,10 @@ impl EnvId {
 
     /// The env of a run's `config.json` (its `train.env`; none: CartPole, the only
     /// env of the runs from before there were others).
-    pub fn of_config(config: &serde_json::Value) -> Result<Self, String> {
+    pub fn of_config(config: &serde_json::Value) -> Result<Self, UnknownEnv> {
         match &config["train"]["env"] {
             serde_json::Value::Null => Ok(EnvId::CartPole),
-            v => serde_json::from_value(v.clone()).map_err(|_| {
-                let names: Vec<_> = Self::ALL.iter().map(|e| e.flag()).collect();
-                format!("config names env {v}, expected one of {}", names.join(", "))
-            }),
+            v => serde_json::from_value(v.clone()).map_err(|_| UnknownEnv(v.to_string())),
         }
     }
 
@@ -111,6 +108,11 @@ impl EnvId {
         Self::ALL.into_iter().find(|e| e.flag() == name || e.spec().name == name)
     }
 }
+
+/// A run's config names an env no registry here has (the name as JSON).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("config names env {0}, expected one of {names}", names = EnvId::ALL.map(EnvId::flag).join(", "))]
+pub struct UnknownEnv(pub String);
 
 impl std::fmt::Display for EnvId {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -144,7 +146,7 @@ mod tests {
         let of = |text: &str| EnvId::of_config(&serde_json::from_str(text).unwrap());
         assert_eq!(of(r#"{"train":{"seed":1}}"#), Ok(EnvId::CartPole));
         assert_eq!(of(r#"{"train":{"env":"mountaincar"}}"#), Ok(EnvId::MountainCar));
-        let e = of(r#"{"train":{"env":"pong"}}"#).unwrap_err();
+        let e = of(r#"{"train":{"env":"pong"}}"#).unwrap_err().to_string();
         assert!(e.contains("\"pong\"") && e.contains("cartpole, acrobot, mountaincar"), "{e}");
     }
 

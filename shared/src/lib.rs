@@ -22,6 +22,7 @@
 //! - [`config`]: [`config::TrainConfig`], the typed run configuration, one struct per
 //!   concern (network, exploration, dqn, run), each in its own file.
 //! - [`files`]: whole-file writes a crash cannot leave half done.
+//! - [`hash`]: FNV-1a, behind layout fingerprints and checkpoint checksums.
 //! - [`conformance`]: the reader and replayer of conformance fixtures, for every env.
 //!
 //! Data flow: an actor steps an `Env`, stacks frames, picks actions with its copy
@@ -37,6 +38,7 @@ pub mod env;
 pub mod envs;
 pub mod files;
 pub mod frames;
+pub mod hash;
 pub mod memory;
 pub mod mlp;
 pub mod mountain_car;

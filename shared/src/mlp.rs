@@ -168,15 +168,9 @@ impl Layout {
     /// weights and stored in checkpoints so mismatched layouts are refused. A plain
     /// layout's is that of its sizes alone (as before dueling heads existed).
     pub fn fingerprint(&self) -> u64 {
-        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
         let marker = self.dueling.then_some(u64::MAX as usize);
-        for &s in self.sizes.iter().chain(&marker) {
-            for byte in (s as u64).to_le_bytes() {
-                h ^= u64::from(byte);
-                h = h.wrapping_mul(0x0000_0100_0000_01b3);
-            }
-        }
-        h
+        let bytes: Vec<u8> = self.sizes.iter().chain(&marker).flat_map(|&s| (s as u64).to_le_bytes()).collect();
+        crate::hash::fnv1a(&bytes)
     }
 }
 

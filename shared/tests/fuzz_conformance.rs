@@ -43,7 +43,7 @@ proptest! {
                 let t = replay(state, &actions);
                 prop_assert!(t.states.len() <= actions.len());
             }
-            Err(e) => prop_assert!(!e.is_empty()),
+            Err(e) => prop_assert!(!e.to_string().is_empty()),
         }
     }
 
@@ -85,7 +85,7 @@ proptest! {
                     prop_assert!(actions.iter().all(|&a| (a as usize) < env.spec().num_actions));
                     replay_env(env, &state, &actions);
                 }
-                Err(e) => prop_assert!(!e.is_empty()),
+                Err(e) => prop_assert!(!e.to_string().is_empty()),
             }
         }
     }

@@ -1,6 +1,6 @@
 //! What every binary and script refuses or prints before it starts: duration flags
-//! no `Duration` holds, sizes no memory holds, `--help` texts, and where unsafe code
-//! may live.
+//! no `Duration` holds, sizes no memory holds, `--help` texts; the crates' layering.
+//! The rules over every crate's source are `house_rules.rs`.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -155,47 +155,6 @@ fn help_texts_say_what_the_code_does() {
     assert!(send_batch.contains("not at episode ends"), "a batch is not sent at episode ends: {train}");
 }
 
-/// Unsafe code lives only in `shared` (system calls) and `link` (the wire types'
-/// bytes), each block with a SAFETY comment; the other crates forbid it.
-#[test]
-fn unsafe_code_only_in_shared_and_link_and_each_block_explained() {
-    let root = workspace();
-    for krate in [
-        "actor/src/lib.rs",
-        "actor/src/main.rs",
-        "learner/src/lib.rs",
-        "learner/src/main.rs",
-        "bridge/src/lib.rs",
-        "bridge/src/main.rs",
-    ] {
-        let text = std::fs::read_to_string(root.join(krate)).unwrap();
-        assert!(text.contains("#![forbid(unsafe_code)]"), "{krate} does not forbid unsafe code");
-    }
-    let mut blocks = 0;
-    let files = ["shared/src", "link/src"].into_iter().flat_map(|d| std::fs::read_dir(root.join(d)).unwrap());
-    for e in files {
-        let p = e.unwrap().path();
-        if p.extension().is_none_or(|x| x != "rs") {
-            continue;
-        }
-        let text = std::fs::read_to_string(&p).unwrap();
-        let lines: Vec<&str> = text.lines().collect();
-        for (i, l) in lines.iter().enumerate() {
-            if l.contains("unsafe {") || l.trim_start().starts_with("unsafe impl") {
-                blocks += 1;
-                let before = &lines[i.saturating_sub(4)..i];
-                assert!(
-                    before.iter().chain(std::iter::once(l)).any(|b| b.contains("SAFETY")),
-                    "{}:{}: unsafe without a SAFETY comment",
-                    p.display(),
-                    i + 1
-                );
-            }
-        }
-    }
-    assert!(blocks >= 5, "{blocks} unsafe blocks found");
-}
-
 /// `report plot|study|scaling` and their `learner` aliases are the same commands:
 /// the same figure from the same run, the same refusal of a directory with nothing
 /// to report on (exit 1, naming the directory, no panic).
@@ -220,74 +179,6 @@ fn report_commands_and_their_learner_aliases_agree() {
         assert_eq!(out.status.code(), Some(1), "{name} {sub}: {err}");
         assert!(err.contains(&empty) && !err.contains("panicked"), "{name} {sub}: {err}");
     }
-}
-
-/// Lines of each function of `text` (from its `fn` line to its closing brace), with
-/// its name and first line. Strings and line comments are skipped when counting braces.
-fn function_lengths(text: &str) -> Vec<(String, usize, usize)> {
-    let lines: Vec<&str> = text.lines().collect();
-    let mut out = Vec::new();
-    for (i, l) in lines.iter().enumerate() {
-        let t = l.trim_start();
-        let head = t.trim_start_matches("pub ").trim_start_matches("pub(crate) ").trim_start_matches("const ");
-        let Some(rest) = head.strip_prefix("fn ") else { continue };
-        let name: String = rest.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect();
-        let (mut depth, mut opened) = (0i64, false);
-        for (j, line) in lines.iter().enumerate().skip(i) {
-            let code = line.split("//").next().unwrap_or("");
-            let mut in_str = false;
-            let mut prev = ' ';
-            for c in code.chars() {
-                match c {
-                    '"' if prev != '\\' => in_str = !in_str,
-                    '{' if !in_str => (depth, opened) = (depth + 1, true),
-                    '}' if !in_str => depth -= 1,
-                    _ => {}
-                }
-                prev = c;
-            }
-            if !opened && code.contains(';') {
-                break;
-            }
-            if opened && depth <= 0 {
-                out.push((name.clone(), i + 1, j - i + 1));
-                break;
-            }
-        }
-    }
-    out
-}
-
-/// No function of the roles, the transport or the launcher is longer than 80 lines:
-/// the loops read as phases.
-#[test]
-fn no_function_of_the_roles_is_longer_than_80_lines() {
-    let root = workspace();
-    let mut long = Vec::new();
-    let mut functions = 0;
-    let mut dirs: Vec<PathBuf> = ["actor/src", "learner/src", "link/src", "launcher/src"].map(|d| root.join(d)).into();
-    while let Some(d) = dirs.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                dirs.push(p);
-            } else if p.extension().is_some_and(|x| x == "rs") {
-                let text = std::fs::read_to_string(&p).unwrap();
-                // Unit tests are not the code this is about.
-                let code = text.split("#[cfg(test)]").next().unwrap_or("");
-                for (name, line, n) in function_lengths(code) {
-                    functions += 1;
-                    if n > 80 {
-                        long.push(format!("{}:{line}: {name} is {n} lines", p.display()));
-                    }
-                }
-            }
-        }
-    }
-    assert!(functions > 200, "only {functions} functions found: the scan is broken");
-    assert!(long.is_empty(), "{long:#?}");
-    let lengths = function_lengths("fn a() {\n    let s = \"}\";\n}\nfn b();\n");
-    assert_eq!(lengths, [("a".to_string(), 1, 3)]);
 }
 
 /// The crates' layering: `shared` has no IPC runtime, the reports read only files

@@ -302,7 +302,9 @@ fn shared_memory_of_a_run_is_private_to_its_user() {
                 }
                 let name = path.to_string_lossy().into_owned();
                 // The one machine-wide 16-byte counter iceoryx2 shares between all users.
-                let ours = meta.uid() == unsafe { libc::getuid() } && meta.modified().is_ok_and(|m| m >= since);
+                // SAFETY: `getuid` has no preconditions and cannot fail.
+                let uid = unsafe { libc::getuid() };
+                let ours = meta.uid() == uid && meta.modified().is_ok_and(|m| m >= since);
                 if !name.contains("iox2_") || name.ends_with(".global_mgmt") || !ours {
                     continue;
                 }

@@ -14,6 +14,7 @@
 //! policy mostly runs out of time (return about −0.4); the shortest path from any
 //! start returns at least `1 − 0.01 · (width + height − 3)`, so a mean greedy return
 //! of 0.9 on 5 × 5 means the agent walks to the goal from nearly every start.
+#![forbid(unsafe_code)]
 
 use std::borrow::Cow;
 
@@ -42,10 +43,20 @@ impl Default for Grid {
     }
 }
 
+/// A grid size that is not `WxH` with both at least 2 and `W·H` at most 256.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{}grid {text:?}, expected WxH with W, H >= 2 and W*H <= 256 (e.g. 5x5 or 8x16)", if *from_env { "GRIDWORLD: " } else { "" })]
+pub struct GridError {
+    /// What was given.
+    pub text: String,
+    /// It came from the `GRIDWORLD` environment variable.
+    pub from_env: bool,
+}
+
 impl Grid {
     /// A grid from `WxH` (e.g. `8x16`); both at least 2 and `W·H` at most 256 floats.
-    pub fn parse(text: &str) -> Result<Self, String> {
-        let bad = || format!("grid {text:?}, expected WxH with W, H >= 2 and W*H <= 256 (e.g. 5x5 or 8x16)");
+    pub fn parse(text: &str) -> Result<Self, GridError> {
+        let bad = || GridError { text: text.to_string(), from_env: false };
         let (w, h) = text.split_once('x').ok_or_else(bad)?;
         let (width, height) = (w.parse::<u32>().map_err(|_| bad())?, h.parse::<u32>().map_err(|_| bad())?);
         let ok = width >= 2 && height >= 2 && width * height <= shared::env::MAX_OBS_DIM as u32;
@@ -53,9 +64,9 @@ impl Grid {
     }
 
     /// The grid of the `GRIDWORLD` environment variable (`WxH`), or 5 × 5 if unset.
-    pub fn from_env() -> Result<Self, String> {
+    pub fn from_env() -> Result<Self, GridError> {
         match std::env::var("GRIDWORLD") {
-            Ok(v) => Self::parse(&v).map_err(|e| format!("GRIDWORLD: {e}")),
+            Ok(v) => Self::parse(&v).map_err(|e| GridError { from_env: true, ..e }),
             Err(_) => Ok(Self::default()),
         }
     }
@@ -206,7 +217,7 @@ mod tests {
         assert_eq!((big.obs_dim, big.time_limit), (128, 96));
         big.validate().unwrap();
         for bad in ["5", "1x5", "20x20", "axb", "5x"] {
-            assert!(Grid::parse(bad).unwrap_err().contains("expected WxH"), "{bad}");
+            assert!(Grid::parse(bad).unwrap_err().to_string().contains("expected WxH"), "{bad}");
         }
     }
 

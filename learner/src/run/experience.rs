@@ -8,9 +8,10 @@
 
 use std::time::Duration;
 
+use super::summary::RunError;
 use crate::dqn::DqnLearner;
 use crate::output::EpisodeLog;
-use crate::run::summary::{RunError, RunProgress};
+use crate::totals::RunProgress;
 
 /// What a run's experience adds to its summary.
 #[derive(Debug, Clone, Default)]

@@ -24,11 +24,12 @@ use shared::transition::Transitions;
 
 use super::evaluator::Evaluator;
 use super::experience::{Experience, Part};
-use super::summary::{io_err, RunError, RunProgress, Summary};
+use super::summary::{io_err, RunError, Summary};
 use super::train::{train, Options, Start};
 use crate::dqn::DqnLearner;
 use crate::output::{write_json, CsvLog, EpisodeLog, EpisodeRow, EvalLog, METRICS_HEADER};
 use crate::tensorboard::EventWriter;
+use crate::totals::RunProgress;
 
 /// One actor in this process and the queue between it and the learner.
 #[derive(Debug)]
@@ -168,7 +169,7 @@ pub fn run_inline(
     let mut actor = Actor::new(0, seed, &env, frames, online.clone(), schedule);
     actor.set_priorities(cfg.dqn.priority.actor_priorities().then_some(cfg.dqn.gamma));
     let learner = DqnLearner::new(&cfg.dqn, frames, online, seed_for(seed, Stream::ReplaySampling))
-        .with_beta_budget(cfg.run.env_step_limit().unwrap_or(100_000));
+        .with_beta_budget(cfg.run.env_step_limit().unwrap_or(shared::config::DEFAULT_ENV_STEPS));
     let evaluator = Evaluator::inline(layout, env, frames, cfg.run.eval_episodes, seed, 0);
     let start = Start { learner, evals, evaluator, prior: RunProgress::default() };
     let opts = Options { show_progress, collect_only: false };

@@ -19,11 +19,14 @@
 //! - [`experience`]: the seam between the loop and them.
 //! - [`evaluator`]: greedy evaluations, inline or on their own thread.
 //! - [`train`]: the loop itself, in phases.
-//! - [`summary`]: [`Summary`], [`Faults`], [`RunProgress`], [`StopReason`], [`RunError`].
+//! - [`intake`]: [`intake::Intake`], the checks and books every batch from an actor
+//!   process passes before anything of it is taken in.
+//! - [`summary`]: [`Summary`], [`StopReason`], [`RunError`].
 
 pub mod evaluator;
 pub mod experience;
 pub mod in_process;
+pub mod intake;
 pub mod shared_memory;
 pub mod summary;
 pub mod train;
@@ -32,5 +35,5 @@ pub use evaluator::Evaluator;
 pub use experience::{Experience, Part};
 pub use in_process::{default_out_dir, run_inline, InProcess};
 pub use shared_memory::{run_env, run_id, run_learner, wire_config, SharedMemory};
-pub use summary::{io_err, Faults, RunError, RunProgress, StopReason, Summary};
+pub use summary::{io_err, RunError, StopReason, Summary};
 pub use train::{train, Options, Start};

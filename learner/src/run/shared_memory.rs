@@ -31,13 +31,14 @@ use shared::seeds::{seed_for, Stream};
 
 use super::evaluator::Evaluator;
 use super::experience::{Experience, Part};
-use super::summary::{io_err, Faults, RunError, RunProgress, Summary};
+use super::intake::Intake;
+use super::summary::{io_err, RunError, Summary};
 use super::train::{train, Options, Start};
 use crate::checkpoint::Checkpoint;
 use crate::dqn::DqnLearner;
-use crate::intake::Intake;
 use crate::output::{write_json, CsvLog, EpisodeLog, EvalLog, METRICS_HEADER};
 use crate::tensorboard::EventWriter;
+use crate::totals::{Faults, RunProgress};
 
 /// Most batch samples taken in per round of the loop before control is published again.
 const MAX_BATCHES_PER_ROUND: usize = 256;
@@ -409,7 +410,7 @@ pub fn run_learner(
     std::fs::create_dir_all(out).map_err(io_err(out))?;
     let online = Mlp::new(layout.clone(), &mut StdRng::seed_from_u64(seed_for(seed, Stream::LearnerInit)));
     let mut learner = DqnLearner::new(&cfg.dqn, frames, online, seed_for(seed, Stream::ReplaySampling))
-        .with_beta_budget(cfg.run.env_step_limit().unwrap_or(100_000))
+        .with_beta_budget(cfg.run.env_step_limit().unwrap_or(shared::config::DEFAULT_ENV_STEPS))
         .with_envs_per_actor(dist.envs_per_actor as usize);
     let names = Names::new(run_id)?;
     // An actor blocked for credit sends its partial batch, so a window can span more

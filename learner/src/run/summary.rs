@@ -1,11 +1,13 @@
-//! What a run reports and where it stands: [`Summary`] (`summary.json`), [`Faults`],
-//! [`RunProgress`] (kept in every checkpoint), [`StopReason`], and [`RunError`], the
-//! one error of a training run.
+//! What a run reports: [`Summary`] (`summary.json`), [`StopReason`], and
+//! [`RunError`], the one error of a training run. Where a run stands and what faults
+//! cost it are [`crate::totals`].
 
 use std::path::{Path, PathBuf};
 
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use shared::config::Algo;
+
+use crate::totals::Faults;
 
 /// Why training stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -29,12 +31,12 @@ pub enum RunError {
     #[error(transparent)]
     Transport(#[from] link::TransportError),
     /// A file of the run directory could not be written.
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {path}: {error}")]
     Io {
         /// The file.
         path: PathBuf,
         /// Why.
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// The checkpoint to resume from does not fit the run.
     #[error("cannot resume: {0}")]
@@ -44,10 +46,22 @@ pub enum RunError {
     TooManyLayers(usize),
     /// The environment refused a step (a bug if it happens).
     #[error("environment: {0}")]
-    Env(#[from] shared::cartpole::StepError),
+    Env(shared::cartpole::StepError),
     /// Weights did not fit the actor's network (a bug if it happens).
     #[error("policy: {0}")]
-    Policy(#[from] shared::mlp::MlpError),
+    Policy(shared::mlp::MlpError),
+}
+
+impl From<shared::cartpole::StepError> for RunError {
+    fn from(e: shared::cartpole::StepError) -> Self {
+        Self::Env(e)
+    }
+}
+
+impl From<shared::mlp::MlpError> for RunError {
+    fn from(e: shared::mlp::MlpError) -> Self {
+        Self::Policy(e)
+    }
 }
 
 impl From<std::convert::Infallible> for RunError {
@@ -58,7 +72,7 @@ impl From<std::convert::Infallible> for RunError {
 
 /// Maps an I/O error on `path` to [`RunError::Io`].
 pub fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
-    move |source| RunError::Io { path: path.to_owned(), source }
+    move |error| RunError::Io { path: path.to_owned(), error }
 }
 
 /// What `summary.json` holds.
@@ -156,54 +170,4 @@ pub struct Summary {
     /// What crashes and restarts cost the run (all zero inline).
     #[serde(flatten)]
     pub faults: Faults,
-}
-
-/// Crashes, restarts and resumes of a multi-process run, over all its parts (kept in
-/// each checkpoint, so a resumed run goes on counting).
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct Faults {
-    /// Actor processes that took over an index from an earlier one that had sent to
-    /// the same learner process (a restart, as the learner saw it).
-    pub actor_restarts: u64,
-    /// Actor processes that ended without their final batch (killed, crashed): seen
-    /// when a new process takes over their index, or at the end.
-    pub actor_deaths: u64,
-    /// Of `transitions_dropped`, those sent by actor processes that died before their
-    /// final batch, beyond their refused and lost ones (dropped = malformed
-    /// transitions + transitions lost + these).
-    pub transitions_dropped_by_death: u64,
-    /// Transitions a resumed learner refused because the actor had sent them before it
-    /// saw that the learner was replaced (they belong to the killed learner's books;
-    /// not counted as sent, received or dropped).
-    pub stale_transitions: u64,
-    /// Times the run was resumed from a checkpoint (`--resume`).
-    pub learner_resumes: u64,
-    /// Episodes a killed learner had logged after its last checkpoint, removed from
-    /// metrics.csv on resume (the resumed run goes on from the checkpoint).
-    pub episodes_rolled_back: u64,
-}
-
-/// Where a run stood at a checkpoint, beyond the learner itself: totals over every
-/// part of a resumed run, so its summary covers the whole run.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct RunProgress {
-    /// Wall-clock seconds of training so far, over all parts.
-    pub wall_s: f64,
-    /// Per actor index: env steps taken in from it (its ε-schedule position).
-    pub actor_steps: Vec<u64>,
-    /// Transitions actors sent, as far as the learner knows (see `Summary`).
-    pub transitions_sent: u64,
-    /// Transitions taken in.
-    pub transitions_received: u64,
-    /// Restarts, deaths, resumes and what they cost, over all parts (what
-    /// `summary.json` reports).
-    pub faults: Faults,
-    /// Greedy evaluations done (the next one's seed stream follows).
-    pub evals_done: u64,
-    /// Best periodic evaluation so far.
-    pub best_eval: Option<f64>,
-    /// (wall s, env steps, episodes) of the first solving evaluation.
-    pub solved: Option<(f64, u64, u64)>,
-    /// Weight versions published.
-    pub weights_published: u64,
 }

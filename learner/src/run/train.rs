@@ -15,7 +15,8 @@ use crate::progress::{Progress, Status};
 
 use super::evaluator::Evaluator;
 use super::experience::Experience;
-use super::summary::{io_err, RunError, RunProgress, StopReason, Summary};
+use super::summary::{io_err, RunError, StopReason, Summary};
+use crate::totals::RunProgress;
 
 /// Longest the loop sleeps when a round did nothing. Actors wake it early when half
 /// their credit window is used, so this bounds only how long a partly filled window waits.
@@ -172,7 +173,7 @@ impl<E: Experience> Loop<'_, E> {
         let stats = EvalStats::of(&r.returns);
         let solved_now = match self.evals.record(wall, r.env_steps, updates, episodes, &stats) {
             Ok(solved) => solved,
-            Err(source) => return Err(RunError::Io { path: self.evals.path().to_owned(), source }),
+            Err(error) => return Err(RunError::Io { path: self.evals.path().to_owned(), error }),
         };
         self.status.last_eval = self.evals.last;
         self.exp.episodes().scalars(
@@ -271,13 +272,13 @@ impl<E: Experience> Loop<'_, E> {
     /// Writes what metrics.csv has buffered to disk.
     fn flush_episodes(&mut self) -> Result<(), RunError> {
         let log = self.exp.episodes();
-        log.flush().map_err(|source| RunError::Io { path: log.path().to_owned(), source })
+        log.flush().map_err(|error| RunError::Io { path: log.path().to_owned(), error })
     }
 
     /// Fails the run on the first write error of metrics.csv (or the stack record).
     fn check_io(&mut self) -> Result<(), RunError> {
         match self.exp.episodes().take_io_error() {
-            Some((path, source)) => Err(RunError::Io { path, source }),
+            Some((path, error)) => Err(RunError::Io { path, error }),
             None => Ok(()),
         }
     }

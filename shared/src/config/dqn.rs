@@ -78,7 +78,7 @@ mod threads_tests {
         assert_eq!(Threads::Count(3).resolve(64, 0, 16), 3, "a count is kept");
         assert_eq!("auto".parse::<Threads>(), Ok(auto));
         assert_eq!("4".parse::<Threads>(), Ok(Threads::Count(4)));
-        assert!("four".parse::<Threads>().unwrap_err().contains("'four'"));
+        assert!("four".parse::<Threads>().unwrap_err().to_string().contains("'four'"));
         assert_eq!(serde_json::to_string(&auto).unwrap(), "\"auto\"");
         assert_eq!(serde_json::from_str::<Threads>("2").unwrap(), Threads::Count(2));
     }
@@ -93,13 +93,18 @@ impl std::fmt::Display for Threads {
     }
 }
 
+/// `--learner-threads` given neither a count nor `auto` (the value given).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("'{0}' is not a thread count or auto")]
+pub struct ThreadsError(pub String);
+
 impl std::str::FromStr for Threads {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = ThreadsError;
+    fn from_str(s: &str) -> Result<Self, ThreadsError> {
         if s == "auto" {
             return Ok(Self::Auto(AutoTag::Auto));
         }
-        s.parse().map(Self::Count).map_err(|_| format!("'{s}' is not a thread count or auto"))
+        s.parse().map(Self::Count).map_err(|_| ThreadsError(s.to_string()))
     }
 }
 

@@ -22,14 +22,14 @@ pub use dqn::{Algo, AutoTag, DqnConfig, LossKind, OptimizerKind, TargetUpdate, T
 pub use exploration::{ExplorationConfig, APEX_ALPHA, APEX_BASE};
 pub use network::NetworkConfig;
 pub use priority::{PerInit, PriorityConfig};
-pub use run::RunConfig;
+pub use run::{RunConfig, DEFAULT_ENV_STEPS};
 
 use crate::env::EnvSpec;
 use crate::envs::EnvId;
 
 /// `--env-spec FILE`: the spec in the file, validated (the error names the file and
 /// the field).
-fn parse_env_spec(path: &str) -> Result<EnvSpec, String> {
+fn parse_env_spec(path: &str) -> Result<EnvSpec, crate::env::SpecFileError> {
     EnvSpec::from_json_file(std::path::Path::new(path))
 }
 use clap::parser::ValueSource;

@@ -54,6 +54,11 @@ pub struct RunConfig {
     pub out: Option<PathBuf>,
 }
 
+/// The run's env-step budget when no limit (`--env-steps`, `--episodes`,
+/// `--max-seconds`) is given, and the env steps over which prioritized replay's β is
+/// annealed when the run has no env-step limit; also the actor's local-mode default.
+pub const DEFAULT_ENV_STEPS: u64 = 100_000;
+
 fn default_checkpoint_every() -> f64 {
     60.0
 }
@@ -64,11 +69,12 @@ impl RunConfig {
         self.episodes.is_some_and(|n| episodes >= n) && env_steps >= self.min_env_steps
     }
 
-    /// The env-step limit in force: the given one, or 100000 when no limit was given.
+    /// The env-step limit in force: the given one, or [`DEFAULT_ENV_STEPS`] when no
+    /// limit was given.
     pub fn env_step_limit(&self) -> Option<u64> {
         match (self.env_steps, self.episodes, self.max_seconds) {
             (Some(n), _, _) => Some(n),
-            (None, None, None) => Some(100_000),
+            (None, None, None) => Some(DEFAULT_ENV_STEPS),
             _ => None,
         }
     }

@@ -1,5 +1,6 @@
 //! The grid world's actor process: the `actor` command line, stepping grid worlds
 //! (`GRIDWORLD=WxH`, default 5x5). `gridworld-actor --run-id ID --index I`.
+#![forbid(unsafe_code)]
 
 use std::process::ExitCode;
 

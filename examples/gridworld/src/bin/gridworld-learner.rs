@@ -1,6 +1,7 @@
 //! The grid world's learner process: the `learner` command line on grid worlds
 //! (`GRIDWORLD=WxH`, default 5x5), with in-process greedy evaluations.
 //! `gridworld-learner train --actors 2 --until-solved`.
+#![forbid(unsafe_code)]
 
 use std::process::ExitCode;
 

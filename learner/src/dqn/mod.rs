@@ -11,14 +11,18 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha12Rng;
 use serde::{Deserialize, Serialize};
 use shared::config::{Algo, DqnConfig, TargetUpdate};
-use shared::mlp::{Layout, Mlp, Workspace};
-use shared::optim::{clamp_gradients, Optimizer};
+use shared::mlp::{Layout, Mlp};
+use shared::optim::Optimizer;
 use shared::transition::Transition;
 
-use crate::ingest::Ingest;
-use crate::nstep::{NStepTransition, Step, Streams};
+use crate::replay::nstep::{NStepTransition, Step, Streams};
 use crate::replay::{Batch, ReplayBuffer, StackedRef};
-use crate::targets::{double_q_next_value, dqn_next_value, loss_and_grad, td_target};
+use stacking::Stacker;
+use update::{Tally, UpdateCtx, Workers};
+
+pub mod stacking;
+pub mod targets;
+mod update;
 
 /// What one update did.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -27,31 +31,6 @@ pub struct UpdateStats {
     pub loss: f32,
     /// Mean Q(s, a) over the batch.
     pub mean_q: f32,
-}
-
-/// Sums over updates: their losses and |TD errors|.
-#[derive(Debug, Clone, Copy, Default)]
-struct Tally {
-    updates: u64,
-    loss: f64,
-    abs_td: f64,
-    samples: u64,
-}
-
-impl Tally {
-    fn add(&mut self, loss: f32, abs_td: f64, samples: usize) {
-        self.updates += 1;
-        self.loss += f64::from(loss);
-        self.abs_td += abs_td;
-        self.samples += samples as u64;
-    }
-
-    fn means(self) -> Option<TallyMeans> {
-        (self.updates > 0).then(|| TallyMeans {
-            loss: self.loss / self.updates as f64,
-            abs_td: self.abs_td / self.samples.max(1) as f64,
-        })
-    }
 }
 
 /// Means over a stretch of updates.
@@ -109,7 +88,7 @@ pub struct DqnLearner {
     selector: Option<Mlp>,
     opt: Optimizer,
     replay: ReplayBuffer,
-    ingest: Ingest,
+    stacks: Stacker,
     /// n-step windows, one per stream (actor, env).
     nstep: Streams,
     /// Env steps over which β is annealed to its end value.
@@ -130,83 +109,8 @@ pub struct DqnLearner {
     abs_td: Vec<f32>,
     /// The updates since [`Self::take_tally`] last read them.
     tally: Tally,
-    /// One per learner thread; shard `k` computes the gradient of the `k`-th slice of the batch.
-    shards: Vec<Shard>,
-    /// The learner's other threads (`--learner-threads N`: N − 1 of them, started once);
-    /// `None` with one thread.
-    pool: Option<rayon::ThreadPool>,
-}
-
-/// The fewest parameters one thread's slice of the gradient sum and optimizer step gets
-/// (smaller slices cost more to hand out than to compute).
-const MIN_PARAMS_PER_SLICE: usize = 16 * 1024;
-
-/// Per-thread scratch for one slice of the batch: workspaces and its gradient.
-#[derive(Debug, Default)]
-struct Shard {
-    ws_q: Workspace,
-    ws_next_target: Workspace,
-    ws_next_online: Workspace,
-    grad: Vec<f32>,
-    d_out: Vec<f32>,
-    delta: Vec<f32>,
-    d_delta: Vec<f32>,
-    loss: f32,
-    q_sum: f32,
-}
-
-/// What every shard needs to know about the update, shared read-only.
-#[derive(Clone, Copy)]
-struct UpdateCtx<'a> {
-    online: &'a Mlp,
-    /// The network that chooses the next action for Double DQN.
-    chooser: &'a Mlp,
-    boot: &'a Mlp,
-    algo: Algo,
-    loss: shared::config::LossKind,
-    batch: &'a Batch,
-}
-
-impl Shard {
-    /// Loss and gradient (into `self.grad`) of samples `range` of the batch.
-    fn compute(&mut self, cx: UpdateCtx<'_>, range: std::ops::Range<usize>) {
-        let b = cx.batch;
-        let n_total = b.len();
-        let d = cx.online.layout().input();
-        let na = cx.online.layout().output();
-        let n = range.len();
-        let (lo, hi) = (range.start, range.end);
-        let next_obs = &b.next_obs[lo * d..hi * d];
-        let q_next = cx.boot.forward(next_obs, n, &mut self.ws_next_target);
-        let q_next_online = match cx.algo {
-            Algo::Ddqn | Algo::DdqnOriginal => Some(cx.chooser.forward(next_obs, n, &mut self.ws_next_online)),
-            Algo::Dqn => None,
-        };
-        let q = cx.online.forward(&b.obs[lo * d..hi * d], n, &mut self.ws_q);
-        self.delta.clear();
-        self.q_sum = 0.0;
-        for (k, i) in range.clone().enumerate() {
-            let next_t = &q_next[k * na..(k + 1) * na];
-            let next_value = match q_next_online {
-                Some(qo) => double_q_next_value(&qo[k * na..(k + 1) * na], next_t),
-                None => dqn_next_value(next_t),
-            };
-            let y = td_target(b.rewards[i], b.discounts[i], next_value);
-            let qa = q[k * na + usize::from(b.actions[i])];
-            self.q_sum += qa;
-            self.delta.push(qa - y);
-        }
-        self.d_delta.resize(n, 0.0);
-        let weights = b.weights.get(range.clone());
-        self.loss = loss_and_grad(cx.loss, &self.delta, weights, n_total, &mut self.d_delta);
-        self.d_out.clear();
-        self.d_out.resize(n * na, 0.0);
-        for (k, i) in range.enumerate() {
-            self.d_out[k * na + usize::from(b.actions[i])] = self.d_delta[k];
-        }
-        self.grad.resize(cx.online.params().len(), 0.0);
-        cx.online.backward(&mut self.ws_q, &self.d_out, &mut self.grad);
-    }
+    /// The learner's threads and their slices of each update.
+    workers: Workers,
 }
 
 impl DqnLearner {
@@ -235,9 +139,9 @@ impl DqnLearner {
             selector: (cfg.algo == Algo::DdqnOriginal).then(|| online.clone()),
             opt: Optimizer::new(cfg.optimizer_spec(), n),
             replay,
-            ingest: Ingest::new(frames, obs_dim / frames.max(1)),
+            stacks: Stacker::new(frames, obs_dim / frames.max(1)),
             nstep: Streams::new(cfg.n_step, cfg.gamma),
-            beta_budget: 100_000,
+            beta_budget: shared::config::DEFAULT_ENV_STEPS,
             rng: ChaCha12Rng::seed_from_u64(seed),
             updates: 0,
             transitions: 0,
@@ -251,20 +155,13 @@ impl DqnLearner {
             emitted: Vec::new(),
             abs_td: Vec::new(),
             tally: Tally::default(),
-            shards: (0..threads.max(1)).map(|_| Shard { grad: vec![0.0; n], ..Shard::default() }).collect(),
-            pool: (threads > 1).then(|| {
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(threads - 1)
-                    .thread_name(|i| format!("learner-{}", i + 1))
-                    .build()
-                    .expect("start the learner's threads")
-            }),
+            workers: Workers::new(threads, n),
             online,
         }
     }
 
     /// Anneals prioritized replay's β from its start to its end value over `env_steps`
-    /// transitions taken in (the run's budget; 100000 unless set).
+    /// transitions taken in (the run's budget; [`shared::config::DEFAULT_ENV_STEPS`] unless set).
     pub fn with_beta_budget(mut self, env_steps: u64) -> Self {
         self.beta_budget = env_steps;
         self
@@ -273,7 +170,7 @@ impl DqnLearner {
     /// Takes transitions of actors that step `envs` environments each: frame stacks
     /// and n-step windows are kept per (actor, env) stream.
     pub fn with_envs_per_actor(mut self, envs: usize) -> Self {
-        self.ingest = std::mem::replace(&mut self.ingest, Ingest::new(1, 1)).with_envs(envs);
+        self.stacks = std::mem::replace(&mut self.stacks, Stacker::new(1, 1)).with_envs(envs);
         self
     }
 
@@ -315,7 +212,7 @@ impl DqnLearner {
             return Err(fail("negative or non-finite replay credit"));
         }
         if let Some(r) = &state.replay {
-            r.check(layout.input()).map_err(|d| fail(&d))?;
+            r.check(layout.input(), layout.output()).map_err(|e| fail(&e.to_string()))?;
             if r.capacity() != self.replay.capacity() {
                 return Err(fail("the saved replay buffer has another capacity than --buffer"));
             }
@@ -385,7 +282,7 @@ impl DqnLearner {
 
     /// Transitions skipped because their frame stack could not be rebuilt.
     pub fn skipped(&self) -> u64 {
-        self.ingest.skipped()
+        self.stacks.skipped()
     }
 
     /// Steps dropped from n-step windows by gaps in their actor's stream.
@@ -445,7 +342,7 @@ impl DqnLearner {
             self.transitions += 1;
             self.lag_sum += self.updates.saturating_sub(t.policy_version) as f64;
             self.lag_count += 1;
-            if self.ingest.stack(&t, &mut self.obs, &mut self.next_obs) {
+            if self.stacks.stack(&t, &mut self.obs, &mut self.next_obs) {
                 let terminated = t.terminated != 0 || (self.cfg.truncation_as_terminal && t.truncated != 0);
                 let step = Step {
                     obs: &self.obs,
@@ -456,9 +353,9 @@ impl DqnLearner {
                     truncated: !terminated && t.truncated != 0,
                     priority: t.priority,
                 };
-                self.nstep.push(t.stream(self.ingest.envs()), t.episode, t.step, step, &mut emitted);
+                self.nstep.push(t.stream(self.stacks.envs()), t.episode, t.step, step, &mut emitted);
             } else {
-                self.nstep.gap(t.stream(self.ingest.envs()));
+                self.nstep.gap(t.stream(self.stacks.envs()));
             }
             if self.uses_each_once() {
                 // Each stored transition may train (and on the target the episode
@@ -600,14 +497,12 @@ impl DqnLearner {
         let (loss, q_sum) = self.gradient();
         if self.replay.is_prioritized() {
             self.abs_td.clear();
-            let parts = self.parts();
-            self.abs_td.extend(self.shards[..parts].iter().flat_map(|s| s.delta.iter().map(|d| d.abs())));
+            self.abs_td.extend(self.workers.deltas().map(f32::abs));
             self.replay.update_priorities(&self.batch.slots, &self.abs_td);
         }
-        let parts = self.parts();
-        let abs_td: f64 = self.shards[..parts].iter().flat_map(|s| &s.delta).map(|d| f64::from(d.abs())).sum();
+        let abs_td: f64 = self.workers.deltas().map(|d| f64::from(d.abs())).sum();
         self.tally.add(loss, abs_td, n);
-        self.step_optimizer();
+        self.workers.step_optimizer(&mut self.opt, self.online.params_mut(), self.cfg.grad_clamp);
         self.updates += 1;
         if let TargetUpdate::Updates(every) = self.target_rule {
             if self.updates.is_multiple_of(every) {
@@ -618,9 +513,8 @@ impl DqnLearner {
     }
 
     /// The loss of the minibatch in `self.batch` and its gradient with respect to the
-    /// online parameters, left in `self.shards[0].grad`; returns (loss, Σ Q(s, a)).
+    /// online parameters, left in the workers' shards; returns (loss, Σ Q(s, a)).
     fn gradient(&mut self) -> (f32, f32) {
-        let n = self.batch.len();
         let boot = if self.target_rule == TargetUpdate::None { &self.online } else { &self.target };
         let chooser = self.selector.as_ref().unwrap_or(&self.online);
         let cx = UpdateCtx {
@@ -631,65 +525,7 @@ impl DqnLearner {
             loss: self.cfg.loss,
             batch: &self.batch,
         };
-        // Split the batch into one contiguous slice per thread; shard 0 runs here.
-        // The gradients are summed in shard order, so a run is reproducible for a
-        // given thread count.
-        let parts = self.parts();
-        let (first, rest) = self.shards.split_at_mut(1);
-        let range = |k: usize| k * n / parts..(k + 1) * n / parts;
-        match &self.pool {
-            Some(pool) if parts > 1 => pool.in_place_scope(|scope| {
-                for (k, shard) in rest.iter_mut().enumerate().take(parts - 1) {
-                    scope.spawn(move |_| shard.compute(cx, range(k + 1)));
-                }
-                first[0].compute(cx, range(0));
-            }),
-            // One thread, or the same slices one after another (what the pool computes).
-            _ => self.shards[..parts].iter_mut().enumerate().for_each(|(k, shard)| shard.compute(cx, range(k))),
-        }
-        let used = &self.shards[..parts];
-        (used.iter().map(|s| s.loss).sum(), used.iter().map(|s| s.q_sum).sum())
-    }
-
-    /// Shards the batch in `self.batch` is split over: one per thread, at most one per sample.
-    fn parts(&self) -> usize {
-        self.shards.len().min(self.batch.len()).max(1)
-    }
-
-    /// Sums the shards' gradients (in shard order, into shard 0's), clamps them and
-    /// takes the optimizer step, split over the pool by slices of the parameters.
-    fn step_optimizer(&mut self) {
-        let parts = self.parts();
-        let (first, rest) = self.shards.split_at_mut(1);
-        let others = &rest[..parts - 1];
-        let clamp = self.cfg.grad_clamp;
-        let n = first[0].grad.len();
-        let threads = self.pool.as_ref().map_or(1, |p| p.current_num_threads() + 1);
-        let chunk = n.div_ceil(threads).max(MIN_PARAMS_PER_SLICE).min(n.max(1));
-        let slices = self.opt.slices(self.online.params_mut(), chunk);
-        let work = |mut slice: shared::optim::OptSlice<'_>, g: &mut [f32]| {
-            let r = slice.range();
-            for shard in others {
-                for (a, b) in g.iter_mut().zip(&shard.grad[r.clone()]) {
-                    *a += b;
-                }
-            }
-            if clamp > 0.0 {
-                clamp_gradients(g, clamp);
-            }
-            slice.apply_own(g);
-        };
-        let mut jobs = slices.into_iter().zip(first[0].grad.chunks_mut(chunk));
-        match &self.pool {
-            Some(pool) if n > chunk => pool.in_place_scope(|scope| {
-                let Some((s0, g0)) = jobs.next() else { return };
-                for (slice, g) in jobs {
-                    scope.spawn(move |_| work(slice, g));
-                }
-                work(s0, g0);
-            }),
-            _ => jobs.for_each(|(slice, g)| work(slice, g)),
-        }
+        self.workers.gradient(cx)
     }
 }
 
@@ -959,7 +795,7 @@ mod tests {
             l.observe(&t.view());
             l.train_pending();
         }
-        let q = l.online().forward(&[0.0; 4], 1, &mut Workspace::default()).to_vec();
+        let q = l.online().forward(&[0.0; 4], 1, &mut shared::mlp::Workspace::default()).to_vec();
         assert!((q[0] + 1.0).abs() < 0.05 && (q[1] - 2.0).abs() < 0.05, "{q:?}");
     }
 
@@ -1002,8 +838,8 @@ mod tests {
                     l.batch = batch.clone();
                     let (loss, _) = l.gradient();
                     // The shards' gradients, summed in shard order (as the optimizer step does).
-                    let mut g = l.shards[0].grad.clone();
-                    for shard in &l.shards[1..] {
+                    let mut g = l.workers.shards[0].grad.clone();
+                    for shard in &l.workers.shards[1..] {
                         g.iter_mut().zip(&shard.grad).for_each(|(a, b)| *a += b);
                     }
                     grads.push((loss, g));
@@ -1047,8 +883,8 @@ mod tests {
             };
             let mut pooled = learner_with(&args, layout.clone(), 1);
             let mut serial = learner_with(&args, layout.clone(), 1);
-            serial.pool = None;
-            assert!(pooled.pool.is_some());
+            serial.workers.pool = None;
+            assert!(pooled.workers.pool.is_some());
             fill(&mut pooled);
             fill(&mut serial);
             let before = pooled.online.params().to_vec();
@@ -1151,7 +987,7 @@ mod tests {
         // 2(Q − y), d loss / d b_1 = 0 (DQN, y = 5.5).
         let mut l = constant_q([1.0, 3.0], [5.0, 2.0], &args(&["--algo", "dqn"]));
         loss_of(&mut l, &step(false, false));
-        assert_eq!(&l.shards[0].grad[8..], &[2.0 * (1.0 - 5.5), 0.0]);
+        assert_eq!(&l.workers.shards[0].grad[8..], &[2.0 * (1.0 - 5.5), 0.0]);
     }
 
     /// The hand-written backward pass against finite differences of the whole loss
@@ -1176,7 +1012,7 @@ mod tests {
                     l.batch.weights = (0..8).map(|k| 1.0 / (1.0 + k as f32)).collect();
                 }
                 l.gradient();
-                let grad = l.shards[0].grad.clone();
+                let grad = l.workers.shards[0].grad.clone();
                 let at = l.online.params().to_vec();
                 let eps = 1e-3f32;
                 let mut worst = 0f32;
@@ -1255,7 +1091,7 @@ mod tests {
         assert!((l.beta() - (0.4 + 0.6 * 0.08)).abs() < 1e-12);
         l.update();
         assert_eq!(l.batch.weights.len(), 8);
-        let deltas: Vec<f32> = l.shards[0].delta.iter().map(|d| d.abs()).collect();
+        let deltas: Vec<f32> = l.workers.deltas().map(f32::abs).collect();
         for (&slot, d) in l.batch.slots.iter().zip(&deltas) {
             let p = (f64::from(*d) + 0.01).sqrt();
             assert!((l.replay.priority(slot).unwrap() - p).abs() < 1e-9, "slot {slot}");

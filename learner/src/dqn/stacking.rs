@@ -21,7 +21,7 @@ struct ActorStack {
 
 /// Per-actor frame stacks.
 #[derive(Debug)]
-pub struct Ingest {
+pub struct Stacker {
     frames: usize,
     /// Floats of one observation.
     obs_dim: usize,
@@ -32,7 +32,7 @@ pub struct Ingest {
     skipped: u64,
 }
 
-impl Ingest {
+impl Stacker {
     /// Stacks of `frames` observations of `obs_dim` floats.
     pub fn new(frames: usize, obs_dim: usize) -> Self {
         Self { frames, obs_dim, envs: 1, actors: Vec::new(), skipped: 0 }
@@ -108,7 +108,7 @@ mod tests {
 
     #[test]
     fn rebuilds_stacks_per_actor() {
-        let mut ing = Ingest::new(2, 4);
+        let mut ing = Stacker::new(2, 4);
         let (mut o, mut n) = ([0.0; 8], [0.0; 8]);
         assert!(ing.stack(&t(0, 0, 0, 1.0).view(), &mut o, &mut n));
         assert_eq!((o, n), ([1.0; 8], [1., 1., 1., 1., 2., 2., 2., 2.]));
@@ -123,7 +123,7 @@ mod tests {
     /// skipped, never stacked.
     #[test]
     fn rebuilds_stacks_per_env_stream() {
-        let mut ing = Ingest::new(2, 4).with_envs(2);
+        let mut ing = Stacker::new(2, 4).with_envs(2);
         let (mut o, mut n) = ([0.0; 8], [0.0; 8]);
         let env = |e: u8, mut x: OwnedTransition| {
             x.meta.env = e;
@@ -141,7 +141,7 @@ mod tests {
 
     #[test]
     fn gap_skips_until_next_episode() {
-        let mut ing = Ingest::new(3, 4);
+        let mut ing = Stacker::new(3, 4);
         let (mut o, mut n) = ([0.0; 12], [0.0; 12]);
         assert!(ing.stack(&t(0, 0, 0, 1.0).view(), &mut o, &mut n));
         assert!(!ing.stack(&t(0, 0, 2, 3.0).view(), &mut o, &mut n));
@@ -153,7 +153,7 @@ mod tests {
 
     #[test]
     fn single_frame_never_skips() {
-        let mut ing = Ingest::new(1, 4);
+        let mut ing = Stacker::new(1, 4);
         let (mut o, mut n) = ([0.0; 4], [0.0; 4]);
         assert!(ing.stack(&t(0, 0, 5, 3.0).view(), &mut o, &mut n));
         assert_eq!((o, n), ([3.0; 4], [4.0; 4]));
@@ -162,7 +162,7 @@ mod tests {
     /// are the three observations, oldest first, each exactly as sent.
     fn stacks_observations_of(d: usize) {
         let obs = |k: usize| -> Vec<f32> { (0..d).map(|i| (k * 1000 + i) as f32).collect() };
-        let mut ing = Ingest::new(3, d);
+        let mut ing = Stacker::new(3, d);
         let (mut o, mut n) = (vec![0.0; 3 * d], vec![0.0; 3 * d]);
         for step in 0..3u32 {
             let k = step as usize;

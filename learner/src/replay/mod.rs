@@ -8,7 +8,20 @@
 
 use rand::Rng;
 
-use crate::sum_tree::{importance_weight, SumTree};
+use sum_tree::{importance_weight, SumTree};
+
+pub mod nstep;
+pub mod sum_tree;
+
+/// A saved replay buffer that does not hold together (see [`ReplayBuffer::check`]).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("replay buffer does not fit its capacity {capacity} and observation width {obs_dim}")]
+pub struct ReplayMismatch {
+    /// The buffer's capacity.
+    pub capacity: usize,
+    /// The observation width it was checked against.
+    pub obs_dim: usize,
+}
 
 /// One stacked transition as the learner trains on it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -137,8 +150,9 @@ impl ReplayBuffer {
     }
 
     /// Checks a restored buffer (a checkpoint's) holds together: sizes match its
-    /// capacity and `obs_dim`, and its cursors are in range.
-    pub fn check(&self, obs_dim: usize) -> Result<(), String> {
+    /// capacity and `obs_dim`, its cursors are in range, and its actions are below
+    /// `num_actions`.
+    pub fn check(&self, obs_dim: usize, num_actions: usize) -> Result<(), ReplayMismatch> {
         let c = self.capacity;
         let ok = c >= 1
             && self.obs_dim == obs_dim
@@ -149,14 +163,14 @@ impl ReplayBuffer {
             && self.rewards.len() == c
             && self.discounts.len() == c
             && self.discounts.iter().all(|d| (0.0..=1.0).contains(d))
-            && self.actions.iter().all(|&a| a < 2)
+            && self.actions.iter().all(|&a| usize::from(a) < num_actions)
             && self.priorities.as_ref().is_none_or(|p| {
                 p.tree.capacity() == c && p.max.is_finite() && p.max > 0.0 && p.tree.total().is_finite()
             });
         if ok {
             Ok(())
         } else {
-            Err(format!("replay buffer does not fit its capacity {c} and observation width {obs_dim}"))
+            Err(ReplayMismatch { capacity: c, obs_dim })
         }
     }
 
@@ -314,6 +328,18 @@ mod tests {
             let discount = if k % 3 == 0 { 0.0 } else { 0.9 };
             buf.push(StackedRef { obs: &o, next_obs: &n, action: (k % 2) as u8, reward: k as f32, discount }, None);
         }
+    }
+
+    /// A saved buffer is checked against the network's actions, not CartPole's two:
+    /// an Acrobot run's (3 actions) resumes with its replay.
+    #[test]
+    fn a_saved_buffer_is_checked_against_the_envs_actions() {
+        let mut buf = ReplayBuffer::new(4, 2);
+        let (o, n) = ([0.0f32, 1.0], [1.0f32, 2.0]);
+        buf.push(StackedRef { obs: &o, next_obs: &n, action: 2, reward: -1.0, discount: 0.99 }, None);
+        assert_eq!(buf.check(2, 3), Ok(()));
+        assert_eq!(buf.check(2, 2), Err(ReplayMismatch { capacity: 4, obs_dim: 2 }));
+        assert!(buf.check(3, 3).is_err(), "another observation width");
     }
 
     /// A batch insert is the same pushes one by one, uniform or prioritized, with and

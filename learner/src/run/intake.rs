@@ -35,7 +35,7 @@ use shared::transition::Transition;
 
 use crate::dqn::DqnLearner;
 use crate::output::{CsvLog, EpisodeLog, EpisodeRow};
-use crate::run::summary::{Faults, RunProgress};
+use crate::totals::{Faults, RunProgress};
 
 /// Refusals whose reason is printed; the rest are only counted.
 const REASONS_PRINTED: u64 = 5;

@@ -1,0 +1,310 @@
+//! The study's runs: read from their directories (`metrics.csv`, `evals.csv`,
+//! `summary.json`) or from the committed `study.csv`, `long.csv` and `curves.csv`,
+//! and those CSVs written from them.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use serde_json::Value;
+
+use super::{CURVES_HEADER, LONG, OSCILLATION_EPISODES, STUDY_HEADER, WINDOW};
+use crate::plot::{read_json, ReportError};
+use crate::stats::{mean, std};
+
+/// Means of the full [`WINDOW`]-episode windows of `returns`: entry i is the mean of
+/// episodes i+1 ..= i+WINDOW (none for fewer than WINDOW episodes).
+pub fn full_window_means(returns: &[f64]) -> Vec<f64> {
+    returns.windows(WINDOW).map(mean).collect()
+}
+
+/// One finished run.
+#[derive(Debug, Clone)]
+pub struct Run {
+    /// Experiment name.
+    pub experiment: String,
+    /// Condition name.
+    pub condition: String,
+    /// Seed.
+    pub seed: u64,
+    /// Episodes the run finished in all.
+    pub episodes: u64,
+    /// Env steps of the whole run.
+    pub env_steps: u64,
+    /// Return of each episode in finish order.
+    pub returns: Vec<f64>,
+    /// Length of each episode.
+    pub lengths: Vec<u64>,
+    /// Greedy evaluation at the end of the run.
+    pub eval_mean_return: f64,
+    /// First solving evaluation, if any.
+    pub solved_at_env_steps: Option<u64>,
+    /// The run's episode budget (`--episodes`).
+    pub episode_budget: usize,
+    /// The run's env-step budget (`--min-env-steps`).
+    pub step_budget: u64,
+}
+
+impl Run {
+    /// Mean return of the last [`WINDOW`] of the first `episode_budget` episodes.
+    pub fn score_episodes(&self) -> f64 {
+        let n = self.returns.len().min(self.episode_budget);
+        mean(&self.returns[n.saturating_sub(WINDOW)..n])
+    }
+
+    /// Oscillation: standard deviation of the per-episode return over the last
+    /// [`OSCILLATION_EPISODES`] episodes of the episode budget.
+    pub fn oscillation(&self) -> f64 {
+        let n = self.returns.len().min(self.episode_budget);
+        std(&self.returns[n.saturating_sub(OSCILLATION_EPISODES)..n])
+    }
+
+    /// Forgetting: the best full [`WINDOW`]-episode running mean within the episode
+    /// budget minus the final one (0 for a run that ends at its best; NaN for a run of
+    /// fewer than WINDOW episodes).
+    pub fn forgetting(&self) -> f64 {
+        let means = self.window_means();
+        let peak = means.iter().copied().fold(f64::NAN, f64::max);
+        means.last().map_or(f64::NAN, |last| peak - last)
+    }
+
+    /// First episode (1-based) at which a full [`WINDOW`]-episode running mean
+    /// reaches `level` (so never before episode WINDOW).
+    pub fn episodes_to(&self, level: f64) -> Option<usize> {
+        self.window_means().iter().position(|m| *m >= level).map(|i| i + WINDOW)
+    }
+
+    /// [`full_window_means`] of the episode budget's returns.
+    pub fn window_means(&self) -> Vec<f64> {
+        full_window_means(&self.returns[..self.returns.len().min(self.episode_budget)])
+    }
+
+    /// Mean return of the last [`WINDOW`] episodes finished within `step_budget` env
+    /// steps (NaN without a step budget, or if no episode finished within it).
+    pub fn score_steps(&self) -> f64 {
+        if self.step_budget == 0 {
+            return f64::NAN;
+        }
+        let mut total = 0u64;
+        let n = self
+            .lengths
+            .iter()
+            .take_while(|&&l| {
+                total += l;
+                total <= self.step_budget
+            })
+            .count();
+        mean(&self.returns[n.saturating_sub(WINDOW)..n])
+    }
+}
+
+fn read_metrics(path: &Path) -> Result<(Vec<f64>, Vec<u64>), ReportError> {
+    let text = std::fs::read_to_string(path).map_err(ReportError::io(path))?;
+    let fmt = |problem: String| ReportError::Format { path: path.to_owned(), problem };
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().ok_or_else(|| fmt("empty".into()))?.split(',').collect();
+    let col = |name: &str| header.iter().position(|c| *c == name).ok_or_else(|| fmt(format!("no {name:?} column")));
+    let (rc, lc) = (col("return")?, col("length")?);
+    let (mut returns, mut lengths) = (Vec::new(), Vec::new());
+    for (i, l) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let f: Vec<&str> = l.split(',').collect();
+        let bad = || fmt(format!("line {}: {l:?}", i + 2));
+        returns.push(f.get(rc).and_then(|v| v.parse().ok()).ok_or_else(bad)?);
+        lengths.push(f.get(lc).and_then(|v| v.parse().ok()).ok_or_else(bad)?);
+    }
+    Ok((returns, lengths))
+}
+
+/// Reads one run directory.
+pub fn read_run(dir: &Path, experiment: &str, condition: &str, seed: u64) -> Result<Run, ReportError> {
+    let sp = dir.join("summary.json");
+    let s = read_json(&sp)?;
+    let cp = dir.join("config.json");
+    let c = read_json(&cp)?;
+    let (returns, lengths) = read_metrics(&dir.join("metrics.csv"))?;
+    let u = |v: &Value, path: &Path, k: &[&str]| {
+        let mut cur = v;
+        for key in k {
+            cur = cur.get(key).unwrap_or(&Value::Null);
+        }
+        cur.as_u64()
+            .ok_or_else(|| ReportError::Format { path: path.to_owned(), problem: format!("no {}", k.join(".")) })
+    };
+    Ok(Run {
+        experiment: experiment.into(),
+        condition: condition.into(),
+        seed,
+        episodes: u(&s, &sp, &["episodes"])?,
+        env_steps: u(&s, &sp, &["env_steps"])?,
+        returns,
+        lengths,
+        eval_mean_return: s.get("eval_mean_return").and_then(Value::as_f64).unwrap_or(f64::NAN),
+        solved_at_env_steps: s.get("solved_at_env_steps").and_then(Value::as_u64),
+        episode_budget: u(&c, &cp, &["train", "run", "episodes"]).unwrap_or(u64::MAX) as usize,
+        step_budget: u(&c, &cp, &["train", "run", "min_env_steps"]).unwrap_or(0),
+    })
+}
+
+/// Every finished run under `dir`, sorted by experiment, condition (numbers in
+/// numeric order), seed; without run directories, the runs of the report's own
+/// `study.csv` and `curves.csv` there.
+pub fn read_study(dir: &Path) -> Result<Vec<Run>, ReportError> {
+    let mut runs = Vec::new();
+    let subdirs = |p: &Path| -> Result<Vec<(String, PathBuf)>, ReportError> {
+        let mut v: Vec<(String, PathBuf)> = std::fs::read_dir(p)
+            .map_err(ReportError::io(p))?
+            .flatten()
+            .filter(|e| e.path().is_dir())
+            .map(|e| (e.file_name().to_string_lossy().into_owned(), e.path()))
+            .collect();
+        v.sort();
+        Ok(v)
+    };
+    for (e, ep) in subdirs(dir)? {
+        for (c, cp) in subdirs(&ep)? {
+            for (s, sp) in subdirs(&cp)? {
+                let Some(seed) = s.strip_prefix("seed-").and_then(|n| n.parse().ok()) else { continue };
+                if sp.join("summary.json").exists() {
+                    runs.push(read_run(&sp, &e, &c, seed)?);
+                }
+            }
+        }
+    }
+    if runs.is_empty() && dir.join("curves.csv").exists() {
+        runs = read_report_csvs(dir)?;
+    }
+    if runs.is_empty() {
+        return Err(ReportError::Empty {
+            path: dir.to_owned(),
+            expected: "finished runs (<experiment>/<condition>/seed-<n>/summary.json)",
+        });
+    }
+    runs.sort_by(|a, b| {
+        (&a.experiment, natural(&a.condition), a.seed).cmp(&(&b.experiment, natural(&b.condition), b.seed))
+    });
+    Ok(runs)
+}
+
+/// Sort key that orders `buf-300` before `buf-1300` and `eps-0.05` before `eps-0.2`.
+fn natural(s: &str) -> (String, u64) {
+    let num: String = s.chars().skip_while(|c| !c.is_ascii_digit()).collect();
+    let prefix: String = s.chars().take_while(|c| !c.is_ascii_digit()).collect();
+    let v = num.parse::<f64>().map_or(u64::MAX, |x| (x * 1e6) as u64);
+    (prefix, v)
+}
+
+/// `study.csv` (the runs of every experiment but [`LONG`]) or with `long`, `long.csv`
+/// (the runs of [`LONG`]).
+pub fn study_csv(runs: &[Run], long: bool) -> String {
+    let mut s = format!("{STUDY_HEADER}\n");
+    for r in runs.iter().filter(|r| (r.experiment == LONG) == long) {
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{:.2},{:.2},{},{},{:.2},{}",
+            r.experiment,
+            r.condition,
+            r.seed,
+            r.episodes,
+            r.env_steps,
+            r.score_episodes(),
+            r.eval_mean_return,
+            r.solved_at_env_steps.map_or(String::new(), |v| v.to_string()),
+            r.step_budget,
+            r.score_steps(),
+            r.episode_budget
+        );
+    }
+    s
+}
+
+/// Episodes a run's scores and curves use: the episode budget, or more if the
+/// env-step budget spans more.
+fn episodes_used(r: &Run) -> usize {
+    let mut total = 0u64;
+    let within = r.lengths.iter().take_while(|&&l| {
+        total += l;
+        total <= r.step_budget
+    });
+    within.count().max(r.episode_budget).min(r.returns.len())
+}
+
+/// `curves.csv`: the episodes of every run that the scores and figures use.
+pub fn curves_csv(runs: &[Run]) -> String {
+    let mut s = format!("{CURVES_HEADER}\n");
+    for r in runs {
+        for (ret, len) in r.returns.iter().zip(&r.lengths).take(episodes_used(r)) {
+            let _ = writeln!(s, "{},{},{},{},{}", r.experiment, r.condition, r.seed, ret, len);
+        }
+    }
+    s
+}
+
+/// Rebuilds the runs from a report's own `study.csv` and `curves.csv` (when the run
+/// directories are not there, e.g. in `docs/study/`).
+pub fn read_report_csvs(dir: &Path) -> Result<Vec<Run>, ReportError> {
+    let read = |name: &str| {
+        let path = dir.join(name);
+        std::fs::read_to_string(&path).map_err(ReportError::io(&path)).map(|t| (path, t))
+    };
+    let mut tables = vec![read("study.csv")?];
+    if dir.join("long.csv").exists() {
+        tables.push(read("long.csv")?);
+    }
+    let (cp, curves) = read("curves.csv")?;
+    let bad = |path: &Path, line: usize, text: &str| ReportError::Format {
+        path: path.to_owned(),
+        problem: format!("line {line}: {text:?}"),
+    };
+    let mut runs = Vec::new();
+    for (sp, study) in &tables {
+        for (i, l) in study.lines().enumerate().skip(1).filter(|(_, l)| !l.is_empty()) {
+            let f: Vec<&str> = l.split(',').collect();
+            let num = |k: usize| f.get(k).and_then(|v| v.parse::<u64>().ok());
+            let (Some(seed), Some(episodes), Some(env_steps), Some(step_budget), Some(episode_budget)) =
+                (num(2), num(3), num(4), num(8), num(10))
+            else {
+                return Err(bad(sp, i + 1, l));
+            };
+            runs.push(Run {
+                experiment: f[0].into(),
+                condition: f[1].into(),
+                seed,
+                episodes,
+                env_steps,
+                returns: Vec::new(),
+                lengths: Vec::new(),
+                eval_mean_return: f.get(6).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN),
+                solved_at_env_steps: num(7),
+                episode_budget: episode_budget as usize,
+                step_budget,
+            });
+        }
+    }
+    for (i, l) in curves.lines().enumerate().skip(1).filter(|(_, l)| !l.is_empty()) {
+        let f: Vec<&str> = l.split(',').collect();
+        let (Some(seed), Some(ret), Some(len)) = (
+            f.get(2).and_then(|v| v.parse::<u64>().ok()),
+            f.get(3).and_then(|v| v.parse::<f64>().ok()),
+            f.get(4).and_then(|v| v.parse::<u64>().ok()),
+        ) else {
+            return Err(bad(&cp, i + 1, l));
+        };
+        let run = runs
+            .iter_mut()
+            .find(|r| r.experiment == f[0] && r.condition == f[1] && r.seed == seed)
+            .ok_or_else(|| bad(&cp, i + 1, l))?;
+        run.returns.push(ret);
+        run.lengths.push(len);
+    }
+    Ok(runs)
+}
+
+/// The experiments of `runs` in order, each once.
+pub(super) fn experiments(runs: &[Run]) -> Vec<&str> {
+    let mut v: Vec<&str> = Vec::new();
+    for r in runs {
+        if !v.contains(&r.experiment.as_str()) {
+            v.push(&r.experiment);
+        }
+    }
+    v
+}
