@@ -319,14 +319,22 @@ fn eval(args: &EvalArgs, own: Option<&EnvMaker>) -> Result<ExitCode> {
         Err(e) => return usage_error(e),
     };
     let ev = actor::evaluate(&net, &env, ck.frames, args.episodes, args.seed);
-    let line = serde_json::json!({
-        "checkpoint": args.checkpoint.display().to_string(),
-        "env": env.spec().name,
-        "episodes": args.episodes,
-        "mean_return": (ev.mean() * 100.0).round() / 100.0,
-        "updates": ck.learner.updates,
-    });
-    println!("{line}");
+    #[derive(serde::Serialize)]
+    struct Line<'a> {
+        checkpoint: String,
+        env: &'a str,
+        episodes: u32,
+        mean_return: f64,
+        updates: u64,
+    }
+    let line = Line {
+        checkpoint: args.checkpoint.display().to_string(),
+        env: &env.spec().name,
+        episodes: args.episodes,
+        mean_return: (ev.mean() * 100.0).round() / 100.0,
+        updates: ck.learner.updates,
+    };
+    println!("{}", serde_json::to_string(&line)?);
     Ok(ExitCode::SUCCESS)
 }
 
@@ -345,12 +353,15 @@ fn record(args: &RecordArgs, own: Option<&EnvMaker>) -> Result<ExitCode> {
         Err(e) => return usage_error(e),
     };
     report::record::write_gif(&rec, &args.out, args.every)?;
-    let line = serde_json::json!({
-        "out": args.out.display().to_string(),
-        "steps": rec.pictures.len() - 1,
-        "return": rec.ret,
-    });
-    println!("{line}");
+    #[derive(serde::Serialize)]
+    struct Line {
+        out: String,
+        steps: usize,
+        #[serde(rename = "return")]
+        ret: f32,
+    }
+    let line = Line { out: args.out.display().to_string(), steps: rec.pictures.len() - 1, ret: rec.ret };
+    println!("{}", serde_json::to_string(&line)?);
     Ok(ExitCode::SUCCESS)
 }
 
@@ -400,8 +411,14 @@ fn export(args: &ExportArgs) -> Result<ExitCode> {
         Format::Safetensors => "safetensors",
         Format::Onnx => "onnx",
     };
-    let line = serde_json::json!({"out": args.out.display().to_string(), "format": name, "bytes": bytes});
-    println!("{line}");
+    #[derive(serde::Serialize)]
+    struct Line<'a> {
+        out: String,
+        format: &'a str,
+        bytes: usize,
+    }
+    let line = Line { out: args.out.display().to_string(), format: name, bytes };
+    println!("{}", serde_json::to_string(&line)?);
     Ok(ExitCode::SUCCESS)
 }
 
