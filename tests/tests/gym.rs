@@ -77,8 +77,36 @@ fn python_actor(run_id: &str, index: u32) -> Vec<u32> {
     pids
 }
 
+/// `learner top --once` of run `run_id`: its text, empty while none answers.
+fn top_once(run_id: &str) -> String {
+    let top = Command::new(bin("learner")).args(["top", "--once", "--run-id", run_id, "--wait", "1"]).output();
+    top.map(|o| String::from_utf8_lossy(&o.stdout).into_owned()).unwrap_or_default()
+}
+
+/// The cells of actor `index`'s row in a `learner top --once` frame.
+fn actor_cells<'a>(top: &'a str, index: &str) -> Option<Vec<&'a str>> {
+    top.lines().map(|l| l.split_whitespace().collect::<Vec<_>>()).find(|c| c.len() == 7 && c[0] == index)
+}
+
+/// Sends `signal` to `pid` (ignoring a process already gone).
+fn signal(name: &str, pid: u32) {
+    let _ = Command::new("kill").args([&format!("-{name}"), &pid.to_string()]).status();
+}
+
+/// A process held with SIGSTOP, let go with SIGCONT when dropped (a failing
+/// assertion cannot leave it stopped).
+struct Held(u32);
+
+impl Drop for Held {
+    fn drop(&mut self) {
+        signal("CONT", self.0);
+    }
+}
+
 /// A Python actor killed with SIGKILL mid-run is started again with its index and
-/// rejoins; `learner top` lists both Python actors; the run still solves.
+/// rejoins (its restart shown by `learner top`); the run still solves. The other
+/// actor is held with SIGSTOP from before the kill until the restart is counted, so
+/// no transition reaches the learner meanwhile and the run cannot solve first.
 #[test]
 fn a_killed_python_actor_is_restarted_and_the_run_still_solves() {
     let Some(py) = python() else { return };
@@ -86,33 +114,36 @@ fn a_killed_python_actor_is_restarted_and_the_run_still_solves() {
     let (out, run_id) = (dir.join("run"), unique_run_id("gym-kill"));
     let child = launch_train(&py)
         .args(["--gym", "CartPole-v1", "--actors", "2", "--run-id", &run_id, "--out", &out, "--quiet"])
-        // Long enough to kill an actor before it can solve.
         .args(["--until-solved", "--env-steps", "100000", "--learning-starts", "6000"])
         .stderr(std::process::Stdio::piped())
         .spawn()
         .expect("spawn launch");
     let child = integration_tests::Proc { child };
     let start = Instant::now();
-    let first = loop {
-        let top = Command::new(bin("learner")).args(["top", "--once", "--run-id", &run_id, "--wait", "1"]).output();
-        let top = top.map(|o| String::from_utf8_lossy(&o.stdout).into_owned()).unwrap_or_default();
-        let pids = python_actor(&run_id, 0);
-        let alive = |i: &str| top.lines().any(|l| l.split_whitespace().take(2).eq([i, "alive"]));
-        if pids.len() == 1 && alive("0") && alive("1") {
-            break pids[0];
+    let (first, other) = loop {
+        let top = top_once(&run_id);
+        let (p0, p1) = (python_actor(&run_id, 0), python_actor(&run_id, 1));
+        let alive = |i: &str| actor_cells(&top, i).is_some_and(|c| c[1] == "alive");
+        if p0.len() == 1 && p1.len() == 1 && alive("0") && alive("1") {
+            break (p0[0], p1[0]);
         }
         assert!(start.elapsed() < Duration::from_secs(30), "the Python actors did not join: {top}");
         std::thread::sleep(Duration::from_millis(100));
     };
-    let _ = Command::new("kill").args(["-KILL", &first.to_string()]).status();
-    let restarted = loop {
-        if let Some(&p) = python_actor(&run_id, 0).iter().find(|&&p| p != first) {
-            break p;
+    signal("STOP", other);
+    let held = Held(other);
+    signal("KILL", first);
+    let restarts = |top: &str| actor_cells(top, "0").and_then(|c| c[6].parse::<u64>().ok()).unwrap_or(0);
+    loop {
+        let top = top_once(&run_id);
+        if restarts(&top) >= 1 {
+            break;
         }
-        assert!(start.elapsed() < Duration::from_secs(60), "actor 0 was not restarted");
+        assert!(start.elapsed() < Duration::from_secs(60), "actor 0 was not restarted: {top}");
         std::thread::sleep(Duration::from_millis(100));
-    };
-    assert_ne!(restarted, first);
+    }
+    assert!(python_actor(&run_id, 0).iter().all(|&p| p != first), "actor 0's killed process is still there");
+    drop(held);
     let (status, _) = child.wait(Duration::from_secs(120));
     assert!(status.success(), "launch failed");
     let s = read_json(&Path::new(&out).join("summary.json"));
