@@ -80,6 +80,82 @@ pub struct Estimate {
     pub hi: f64,
 }
 
+/// The bootstrap resamples of one set of runs, drawn once and then shared by every
+/// statistic and comparison of that set, so the set has one interval for a measure
+/// however many tables show it. Row `r` lists the runs (by index, with replacement)
+/// of resample `r`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Draws {
+    n: usize,
+    idx: Vec<usize>,
+}
+
+impl Draws {
+    /// `reps` resamples of `n` runs from `seed`.
+    pub fn new(n: usize, reps: usize, seed: u64) -> Self {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let idx = if n < 2 { Vec::new() } else { (0..reps * n).map(|_| rng.random_range(0..n)).collect() };
+        Self { n, idx }
+    }
+
+    /// Runs per resample.
+    pub fn runs(&self) -> usize {
+        self.n
+    }
+
+    /// Resample `r` of `xs` (one value a run) into `buf`.
+    fn fill(&self, r: usize, xs: &[f64], buf: &mut Vec<f64>) {
+        buf.clear();
+        buf.extend(self.idx[r * self.n..(r + 1) * self.n].iter().map(|&i| xs[i]));
+    }
+
+    fn reps(&self) -> usize {
+        self.idx.len().checked_div(self.n).unwrap_or(0)
+    }
+
+    /// `stat` of `xs` (one value a run, in the runs' order) with a 95% CI over these resamples.
+    ///
+    /// # Panics
+    /// If `xs` does not hold one value for each of the runs.
+    pub fn estimate(&self, xs: &[f64], stat: impl Fn(&[f64]) -> f64) -> Estimate {
+        assert_eq!(xs.len(), self.n, "one value a run");
+        let value = stat(xs);
+        if self.reps() == 0 {
+            return Estimate { value, lo: value, hi: value };
+        }
+        let mut buf = Vec::with_capacity(self.n);
+        let mut stats: Vec<f64> = (0..self.reps())
+            .map(|r| {
+                self.fill(r, xs, &mut buf);
+                stat(&buf)
+            })
+            .collect();
+        stats.sort_by(f64::total_cmp);
+        Estimate { value, lo: quantile(&stats, 0.025), hi: quantile(&stats, 0.975) }
+    }
+
+    /// [`prob_improvement`] of `a` (these runs) over `b` (the runs of `theirs`), with a
+    /// 95% CI over resample pairs: resample `r` of each side's own draws.
+    pub fn prob_improvement(&self, a: &[f64], theirs: &Draws, b: &[f64]) -> Estimate {
+        assert!(a.len() == self.n && b.len() == theirs.n, "one value a run");
+        let value = prob_improvement(a, b);
+        let reps = self.reps().min(theirs.reps());
+        if reps == 0 {
+            return Estimate { value, lo: value, hi: value };
+        }
+        let (mut ra, mut rb) = (Vec::with_capacity(a.len()), Vec::with_capacity(b.len()));
+        let mut stats: Vec<f64> = (0..reps)
+            .map(|r| {
+                self.fill(r, a, &mut ra);
+                theirs.fill(r, b, &mut rb);
+                prob_improvement(&ra, &rb)
+            })
+            .collect();
+        stats.sort_by(f64::total_cmp);
+        Estimate { value, lo: quantile(&stats, 0.025), hi: quantile(&stats, 0.975) }
+    }
+}
+
 /// `stat` of `xs` with a 95% CI from `reps` resamples of the runs with replacement.
 pub fn bootstrap(xs: &[f64], stat: impl Fn(&[f64]) -> f64, reps: usize, seed: u64) -> Estimate {
     let value = stat(xs);
@@ -234,6 +310,25 @@ pub fn curve_band(runs: &[Vec<f64>], reps: usize, seed: u64) -> Vec<Estimate> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Shared draws give one interval: the same values and draws give the same
+    /// estimate whichever comparison asks, and P(a > b) over paired draws stays in
+    /// [0, 1] around the point value; with one run the interval is the point.
+    #[test]
+    fn shared_draws_give_one_interval_per_set_of_runs() {
+        let a: Vec<f64> = (0..10).map(|i| f64::from(i) * 3.0).collect();
+        let b: Vec<f64> = (0..10).map(|i| f64::from(i) * 2.0 + 1.0).collect();
+        let (da, db) = (Draws::new(10, 2000, 5), Draws::new(10, 2000, 6));
+        assert_eq!(da.estimate(&a, iqm), da.estimate(&a, iqm));
+        assert_eq!(Draws::new(10, 2000, 5), da, "the same seed, the same draws");
+        let e = da.estimate(&a, iqm);
+        assert!(e.lo <= e.value && e.value <= e.hi && e.lo < e.hi, "{e:?}");
+        let p = da.prob_improvement(&a, &db, &b);
+        assert_eq!(p.value, prob_improvement(&a, &b));
+        assert!(0.0 <= p.lo && p.lo <= p.value && p.value <= p.hi && p.hi <= 1.0, "{p:?}");
+        let one = Draws::new(1, 2000, 5).estimate(&[4.0], iqm);
+        assert_eq!((one.lo, one.value, one.hi), (4.0, 4.0, 4.0));
+    }
 
     #[test]
     fn median_takes_the_middle_or_the_mean_of_the_middle_two() {

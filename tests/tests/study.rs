@@ -85,6 +85,17 @@ fn study_runs_resumes_shares_and_reports() {
         let score: f64 = r[5].parse().unwrap();
         assert!(episodes >= 6 && steps >= 1200 && (8.0..=500.0).contains(&score), "{r:?}");
     }
+    // The columns the write-up's facts come from: the seed a run used (aa/b's are
+    // offset), its update count as its summary has it.
+    let col = |name: &str| header.split(',').position(|h| h == name).unwrap_or_else(|| panic!("{name}: {header}"));
+    let (seed_used, updates_col) = (col("seed_used"), col("updates"));
+    for r in &rows {
+        let seed: u64 = r[2].parse().unwrap();
+        let offset = if (r[0], r[1]) == ("aa", "b") { 1000 } else { 0 };
+        assert_eq!(r[seed_used].parse::<u64>().ok(), Some(seed + offset), "{r:?}");
+        let (u, _) = updates(&format!("{}/{}/seed-{seed}", r[0], r[1]));
+        assert_eq!(r[updates_col].parse::<u64>().ok(), Some(u), "{r:?}");
+    }
     for png in ["replay.png", "aa.png"] {
         let bytes = std::fs::read(out.join(png)).unwrap();
         assert!(bytes.starts_with(b"\x89PNG") && bytes.len() > 5000, "{png}");

@@ -4,7 +4,7 @@
 
 use super::read::{experiments, Run};
 use super::{ALPHA, BOOTSTRAP_REPS, NON_INFERIORITY_MARGIN};
-use crate::stats::{holm, mann_whitney_p, prob_improvement_ci, Estimate};
+use crate::stats::{holm, mann_whitney_p, Draws, Estimate};
 
 /// The runs of `experiment` by condition, the reference condition first.
 pub(super) fn by_condition<'a>(runs: &'a [Run], experiment: &str) -> Vec<(String, Vec<&'a Run>)> {
@@ -129,13 +129,29 @@ impl Comparison {
     }
 }
 
+/// The bootstrap draws of a set of runs, seeded by the runs themselves (the seed each
+/// was started with and the returns its scores and curves use, which `curves.csv`
+/// keeps): the same runs get the same draws in every table and comparison that uses
+/// them, so a condition has one interval, whether read from run directories or
+/// from the committed CSVs.
+pub fn draws_of(rs: &[&Run]) -> Draws {
+    let mut bytes = Vec::new();
+    for r in rs {
+        bytes.extend(r.seed_used.unwrap_or(r.seed).to_le_bytes());
+        let used = &r.returns[..super::read::episodes_used(r)];
+        bytes.extend(used.iter().flat_map(|x| x.to_bits().to_le_bytes()));
+    }
+    Draws::new(rs.len(), BOOTSTRAP_REPS, shared::hash::fnv1a(&bytes))
+}
+
 /// Every comparison of a condition with its experiment's reference, on each measure
 /// the runs have, with P(>ref), the exact p-value and the Holm-corrected p-value
 /// within the measure's family over the whole study (every score row of the
 /// comparisons table is one family, every forgetting and oscillation row the other).
 pub fn comparisons(runs: &[Run]) -> Vec<Comparison> {
     let mut out = Vec::new();
-    let mut compare = |e: &str, c: &str, rs: &[&Run], reference: String, refs: &[&Run], seed: u64| {
+    let mut compare = |e: &str, c: &str, rs: &[&Run], reference: String, refs: &[&Run]| {
+        let (mine_draws, their_draws) = (draws_of(rs), draws_of(refs));
         for measure in Measure::ALL {
             let mine: Vec<f64> = rs.iter().map(|r| measure.of(r)).collect();
             let theirs: Vec<f64> = refs.iter().map(|r| measure.of(r)).collect();
@@ -148,26 +164,26 @@ pub fn comparisons(runs: &[Run]) -> Vec<Comparison> {
                 reference: reference.clone(),
                 measure,
                 runs: (rs.len(), refs.len()),
-                p_improvement: prob_improvement_ci(&mine, &theirs, BOOTSTRAP_REPS, seed + 100 * measure as u64),
+                p_improvement: mine_draws.prob_improvement(&mine, &their_draws, &theirs),
                 p_value: mann_whitney_p(&mine, &theirs),
                 p_holm: f64::NAN,
             });
         }
     };
-    for (k, e) in experiments(runs).iter().enumerate() {
+    for e in experiments(runs) {
         let groups = by_condition(runs, e);
         let refc = reference(e);
         let Some((_, refs)) = groups.iter().find(|(c, _)| c == refc) else { continue };
-        for (i, (c, rs)) in groups.iter().enumerate().filter(|(_, (c, _))| c != refc) {
-            compare(e, c, rs, refc.to_string(), refs, 1000 * k as u64 + i as u64 + 7);
+        for (c, rs) in groups.iter().filter(|(c, _)| c != refc) {
+            compare(e, c, rs, refc.to_string(), refs);
         }
     }
     // Across experiments: the multi-process system against the one-process loop.
-    for (i, c) in ["dqn", "ddqn"].iter().enumerate() {
-        let of = |e: &str| runs.iter().filter(|r| r.experiment == e && r.condition == *c).collect::<Vec<_>>();
+    for c in ["dqn", "ddqn"] {
+        let of = |e: &str| runs.iter().filter(|r| r.experiment == e && r.condition == c).collect::<Vec<_>>();
         let (multi, inline) = (of("algo"), of("inline"));
         if !multi.is_empty() && !inline.is_empty() {
-            compare("algo", c, &multi, format!("inline/{c}"), &inline, 90_000 + 10 * i as u64);
+            compare("algo", c, &multi, format!("inline/{c}"), &inline);
         }
     }
     for family in ["score", "shape"] {

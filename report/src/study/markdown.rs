@@ -3,10 +3,10 @@
 
 use std::fmt::Write as _;
 
-use super::compare::{by_condition, comparisons, reference, Comparison, Measure};
+use super::compare::{by_condition, comparisons, draws_of, reference, Comparison, Measure};
 use super::read::{experiments, Run};
-use super::{ALPHA, BOOTSTRAP_REPS, LEVEL, NON_INFERIORITY_MARGIN, OSCILLATION_EPISODES, WINDOW};
-use crate::stats::{bootstrap, iqm, mean, std, Estimate};
+use super::{ALPHA, LEVEL, NON_INFERIORITY_MARGIN, OSCILLATION_EPISODES, WINDOW};
+use crate::stats::{iqm, mean, median, std, Estimate};
 
 fn fmt_est(e: Estimate) -> String {
     if e.value.is_nan() {
@@ -31,10 +31,11 @@ fn fmt_p(p: f64) -> String {
 pub fn study_md(runs: &[Run]) -> String {
     let all = comparisons(runs);
     let mut s = method(&all);
-    for (k, e) in experiments(runs).iter().enumerate() {
-        experiment_table(&mut s, runs, &all, k, e);
+    for e in experiments(runs) {
+        experiment_table(&mut s, runs, &all, e);
     }
     noise_floor(&mut s, runs, &all);
+    run_shapes(&mut s, runs);
     verdicts(&mut s, &all);
     s
 }
@@ -63,8 +64,8 @@ fn cell(all: &[Comparison], e: &str, c: &str, b: Measure) -> (String, String) {
     }
 }
 
-/// Experiment `e` (the `k`-th): its heading and one row per condition.
-fn experiment_table(s: &mut String, runs: &[Run], all: &[Comparison], k: usize, e: &str) {
+/// Experiment `e`: its heading and one row per condition.
+fn experiment_table(s: &mut String, runs: &[Run], all: &[Comparison], e: &str) {
     let groups = by_condition(runs, e);
     let ep_budget = groups.first().and_then(|g| g.1.first()).map_or(0, |r| r.episode_budget);
     let st_budget = groups.first().and_then(|g| g.1.first()).map_or(0, |r| r.step_budget);
@@ -77,14 +78,15 @@ fn experiment_table(s: &mut String, runs: &[Run], all: &[Comparison], k: usize, 
          {ep_budget} episodes | final greedy eval (mean ± std) | solved |\n\
          |---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     );
-    for (i, (c, rs)) in groups.iter().enumerate() {
-        condition_row(s, all, e, c, rs, 1000 * k as u64 + i as u64);
+    for (c, rs) in &groups {
+        condition_row(s, all, e, c, rs);
     }
 }
 
-/// The row of condition `c` of experiment `e` (its runs `rs`); `seed` seeds its
-/// intervals' bootstrap.
-fn condition_row(s: &mut String, all: &[Comparison], e: &str, c: &str, rs: &[&Run], seed: u64) {
+/// The row of condition `c` of experiment `e` (its runs `rs`), its intervals from the
+/// runs' own draws ([`draws_of`]).
+fn condition_row(s: &mut String, all: &[Comparison], e: &str, c: &str, rs: &[&Run]) {
+    let draws = draws_of(rs);
     let ep: Vec<f64> = rs.iter().map(|r| r.score_episodes()).collect();
     let st: Vec<f64> = rs.iter().map(|r| r.score_steps()).collect();
     let (ep_pi, ep_p) = cell(all, e, c, Measure::Episodes);
@@ -98,17 +100,16 @@ fn condition_row(s: &mut String, all: &[Comparison], e: &str, c: &str, rs: &[&Ru
     let reached = if reached.is_empty() {
         format!("0/{}", rs.len())
     } else {
-        let mut v = reached.clone();
-        v.sort_unstable();
-        format!("{}/{} (median episode {})", v.len(), rs.len(), v[(v.len() - 1) / 2])
+        let episodes: Vec<f64> = reached.iter().map(|&e| e as f64).collect();
+        format!("{}/{} (median episode {})", reached.len(), rs.len(), median(&episodes))
     };
     let _ = writeln!(
         s,
         "| {c} | {} | {} | {ep_pi} | {ep_p} | {} | {st_pi} | {st_p} | {:.1} | {:.1} | {reached} | {:.0} | \
          {:.1} ± {:.1} | {}/{} |",
         rs.len(),
-        fmt_est(bootstrap(&ep, iqm, BOOTSTRAP_REPS, seed)),
-        fmt_est(bootstrap(&st, iqm, BOOTSTRAP_REPS, seed + 1)),
+        fmt_est(draws.estimate(&ep, iqm)),
+        fmt_est(draws.estimate(&st, iqm)),
         iqm(&osc),
         iqm(&forget),
         mean(&steps_in_budget),
@@ -152,6 +153,79 @@ fn noise_floor(s: &mut String, runs: &[Run], all: &[Comparison]) {
         }
         s.push_str("\nAn effect no larger than these is within this study's noise.\n");
     }
+}
+
+/// The greedy return of a policy that always pushes the same way, on the reference
+/// setting's runs: the band a final evaluation of a collapsed agent falls in.
+pub const ONE_ACTION_BAND: (f64, f64) = (9.25, 9.5);
+/// A final running mean below this is a run that ended collapsed.
+pub const ENDED_LOW: f64 = 15.0;
+
+/// ε at or above this at a run's peak is more exploration than any constant-ε
+/// condition of the study gives (the largest is 0.3).
+pub const EXPLORING: f64 = 0.3;
+
+/// Per condition, the counts the claims about peaks and collapses quote: the best
+/// full running mean, the runs that passed [`LEVEL`] (and of them, those that ended
+/// below [`ENDED_LOW`]), that ended below it, whose final evaluation is in
+/// [`ONE_ACTION_BAND`], that solved once (a greedy evaluation ≥ 475, and of them,
+/// those that ended below [`ENDED_LOW`]), and the updates and ε the runs logged.
+fn run_shapes(s: &mut String, runs: &[Run]) {
+    let _ = write!(
+        s,
+        "\n### Run shapes\n\nWithin each run's episode budget: the best full {WINDOW}-episode running mean of any \
+         run; the runs whose running mean passed {LEVEL:.0}, and of those the runs that then ended below \
+         {ENDED_LOW:.0}; the runs that ended below {ENDED_LOW:.0} (a final running mean below it); whose final \
+         greedy evaluation is {:.2}–{:.2} (one action); that solved once (a greedy evaluation ≥ 475), and of those \
+         the runs that ended below {ENDED_LOW:.0}; the median and range of a run's updates; the range of ε at 2000 \
+         env steps and at the episode that ends the best running mean (the peak), and the runs whose ε at the peak \
+         was at least {EXPLORING} (more exploration than any constant-ε condition). Each experiment's last row, `all`, counts all its runs.\n\n| experiment | condition | \
+         runs | best running mean | passed {LEVEL:.0} | passed {LEVEL:.0}, ended below {ENDED_LOW:.0} | ended below \
+         {ENDED_LOW:.0} | final eval one action | solved once | solved once, ended below {ENDED_LOW:.0} | updates \
+         (median) | updates (range) | ε at 2000 env steps | ε at the peak | peak at ε ≥ {EXPLORING} \
+         |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        ONE_ACTION_BAND.0, ONE_ACTION_BAND.1
+    );
+    for e in experiments(runs) {
+        for (c, rs) in by_condition(runs, e) {
+            let _ = writeln!(s, "| {e} | {c} | {} |", shape_cells(&rs).join(" | "));
+        }
+        let all: Vec<&Run> = runs.iter().filter(|r| r.experiment == e).collect();
+        let _ = writeln!(s, "| {e} | all | {} |", shape_cells(&all).join(" | "));
+    }
+}
+
+/// The cells of one condition's row of [`run_shapes`], from its run count on.
+fn shape_cells(rs: &[&Run]) -> Vec<String> {
+    let n = rs.len();
+    let count = |f: &dyn Fn(&Run) -> bool| format!("{}/{n}", rs.iter().filter(|r| f(r)).count());
+    let passed = |r: &Run| r.episodes_to(LEVEL).is_some();
+    let ended_low = |r: &Run| r.window_means().last().is_some_and(|&m| m < ENDED_LOW);
+    let solved = |r: &Run| r.solved_at_env_steps.is_some();
+    let one_action = |r: &Run| (ONE_ACTION_BAND.0..=ONE_ACTION_BAND.1).contains(&r.eval_mean_return);
+    let range =
+        |v: &[f64], digits: usize| match (v.iter().copied().reduce(f64::min), v.iter().copied().reduce(f64::max)) {
+            (Some(lo), Some(hi)) => format!("{lo:.digits$}–{hi:.digits$}"),
+            _ => "–".into(),
+        };
+    let updates: Vec<f64> = rs.iter().filter_map(|r| r.updates).map(|u| u as f64).collect();
+    let eps: Vec<f64> = rs.iter().filter_map(|r| r.epsilon_at_steps).collect();
+    let peak: Vec<f64> = rs.iter().filter_map(|r| r.epsilon_at_peak).collect();
+    vec![
+        n.to_string(),
+        format!("{:.1}", rs.iter().flat_map(|r| r.window_means()).fold(f64::NAN, f64::max)),
+        count(&passed),
+        count(&|r| passed(r) && ended_low(r)),
+        count(&ended_low),
+        count(&one_action),
+        count(&solved),
+        count(&|r| solved(r) && ended_low(r)),
+        if updates.is_empty() { "–".to_string() } else { format!("{:.0}", median(&updates)) },
+        range(&updates, 0),
+        range(&eps, 2),
+        range(&peak, 2),
+        count(&|r| r.epsilon_at_peak.is_some_and(|e| e >= EXPLORING)),
+    ]
 }
 
 /// Every comparison with the verdicts its rules give, scores and run shapes apart.

@@ -49,7 +49,7 @@ pub const OSCILLATION_EPISODES: usize = 50;
 /// Running-mean return counted as "reaching a high return" (episodes-to-level column).
 pub const LEVEL: f64 = 100.0;
 /// Header of `study.csv`.
-pub const STUDY_HEADER: &str = "experiment,condition,seed,episodes,env_steps,mean_return_last_20,eval_mean_return,solved_at_env_steps,budget_env_steps,mean_return_last_20_at_budget,budget_episodes";
+pub const STUDY_HEADER: &str = "experiment,condition,seed,episodes,env_steps,mean_return_last_20,eval_mean_return,solved_at_env_steps,budget_env_steps,mean_return_last_20_at_budget,budget_episodes,updates,seed_used,epsilon_at_2000_env_steps,epsilon_at_peak";
 /// Header of `curves.csv`: every episode the figures use, so they can be redrawn
 /// without the run directories.
 pub const CURVES_HEADER: &str = "experiment,condition,seed,return,length";
@@ -97,6 +97,10 @@ mod tests {
             solved_at_env_steps: None,
             episode_budget: 200,
             step_budget: 5000,
+            updates: Some(1000),
+            seed_used: Some(seed),
+            epsilon_at_steps: Some(0.09),
+            epsilon_at_peak: Some(0.09),
         }
     }
 

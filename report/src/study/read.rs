@@ -42,7 +42,21 @@ pub struct Run {
     pub episode_budget: usize,
     /// The run's env-step budget (`--min-env-steps`).
     pub step_budget: u64,
+    /// Updates the learner made over the whole run (`summary.json`).
+    pub updates: Option<u64>,
+    /// The seed the run was started with (`config.json`'s `train.seed`: the A/A
+    /// pair's `b` runs use seeds 1001 on while their directories say seed-1 on).
+    pub seed_used: Option<u64>,
+    /// ε logged with the first episode that ended at or past
+    /// [`EPSILON_AT_ENV_STEPS`] env steps of the run.
+    pub epsilon_at_steps: Option<f64>,
+    /// ε logged with the episode that ends the run's best full running mean (the
+    /// peak that forgetting is measured from).
+    pub epsilon_at_peak: Option<f64>,
 }
+
+/// The env step at which the study reports each run's ε (`epsilon_at_2000_env_steps`).
+pub const EPSILON_AT_ENV_STEPS: u64 = 2000;
 
 impl Run {
     /// Mean return of the last [`WINDOW`] of the first `episode_budget` episodes.
@@ -97,21 +111,46 @@ impl Run {
     }
 }
 
-fn read_metrics(path: &Path) -> Result<(Vec<f64>, Vec<u64>), ReportError> {
+/// A run's `metrics.csv`, a row an episode in finish order.
+#[derive(Debug, Default)]
+struct Metrics {
+    returns: Vec<f64>,
+    lengths: Vec<u64>,
+    /// ε at each episode's end.
+    epsilons: Vec<f64>,
+    /// The run's env steps at each episode's end.
+    env_steps: Vec<u64>,
+}
+
+fn read_metrics(path: &Path) -> Result<Metrics, ReportError> {
     let text = std::fs::read_to_string(path).map_err(ReportError::io(path))?;
     let fmt = |problem: String| ReportError::Format { path: path.to_owned(), problem };
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().ok_or_else(|| fmt("empty".into()))?.split(',').collect();
     let col = |name: &str| header.iter().position(|c| *c == name).ok_or_else(|| fmt(format!("no {name:?} column")));
-    let (rc, lc) = (col("return")?, col("length")?);
-    let (mut returns, mut lengths) = (Vec::new(), Vec::new());
+    let (rc, lc, ec, sc) = (col("return")?, col("length")?, col("epsilon")?, col("env_steps")?);
+    let mut m = Metrics::default();
     for (i, l) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
         let f: Vec<&str> = l.split(',').collect();
         let bad = || fmt(format!("line {}: {l:?}", i + 2));
-        returns.push(f.get(rc).and_then(|v| v.parse().ok()).ok_or_else(bad)?);
-        lengths.push(f.get(lc).and_then(|v| v.parse().ok()).ok_or_else(bad)?);
+        m.returns.push(f.get(rc).and_then(|v| v.parse().ok()).ok_or_else(bad)?);
+        m.lengths.push(f.get(lc).and_then(|v| v.parse().ok()).ok_or_else(bad)?);
+        m.epsilons.push(f.get(ec).and_then(|v| v.parse().ok()).ok_or_else(bad)?);
+        m.env_steps.push(f.get(sc).and_then(|v| v.parse().ok()).ok_or_else(bad)?);
     }
-    Ok((returns, lengths))
+    Ok(m)
+}
+
+/// ε of the first episode that ended at or past `env_steps`, and of the episode that
+/// ends the best full running mean within the first `budget` episodes.
+fn epsilons_of(m: &Metrics, budget: usize) -> (Option<f64>, Option<f64>) {
+    let at_steps = m.env_steps.iter().position(|&s| s >= EPSILON_AT_ENV_STEPS).map(|i| m.epsilons[i]);
+    let means = full_window_means(&m.returns[..m.returns.len().min(budget)]);
+    let peak = means.iter().enumerate().fold(None, |best: Option<(usize, f64)>, (i, &v)| match best {
+        Some((_, b)) if b >= v => best,
+        _ => Some((i, v)),
+    });
+    (at_steps, peak.map(|(i, _)| m.epsilons[i + WINDOW - 1]))
 }
 
 /// Reads one run directory.
@@ -120,7 +159,7 @@ pub fn read_run(dir: &Path, experiment: &str, condition: &str, seed: u64) -> Res
     let s = read_json(&sp)?;
     let cp = dir.join("config.json");
     let c = read_json(&cp)?;
-    let (returns, lengths) = read_metrics(&dir.join("metrics.csv"))?;
+    let m = read_metrics(&dir.join("metrics.csv"))?;
     let u = |v: &Value, path: &Path, k: &[&str]| {
         let mut cur = v;
         for key in k {
@@ -129,18 +168,24 @@ pub fn read_run(dir: &Path, experiment: &str, condition: &str, seed: u64) -> Res
         cur.as_u64()
             .ok_or_else(|| ReportError::Format { path: path.to_owned(), problem: format!("no {}", k.join(".")) })
     };
+    let episode_budget = u(&c, &cp, &["train", "run", "episodes"]).unwrap_or(u64::MAX) as usize;
+    let (epsilon_at_steps, epsilon_at_peak) = epsilons_of(&m, episode_budget);
     Ok(Run {
         experiment: experiment.into(),
         condition: condition.into(),
         seed,
         episodes: u(&s, &sp, &["episodes"])?,
         env_steps: u(&s, &sp, &["env_steps"])?,
-        returns,
-        lengths,
+        returns: m.returns,
+        lengths: m.lengths,
         eval_mean_return: s.get("eval_mean_return").and_then(Value::as_f64).unwrap_or(f64::NAN),
         solved_at_env_steps: s.get("solved_at_env_steps").and_then(Value::as_u64),
-        episode_budget: u(&c, &cp, &["train", "run", "episodes"]).unwrap_or(u64::MAX) as usize,
+        episode_budget,
         step_budget: u(&c, &cp, &["train", "run", "min_env_steps"]).unwrap_or(0),
+        updates: u(&s, &sp, &["updates"]).ok(),
+        seed_used: u(&c, &cp, &["train", "run", "seed"]).ok(),
+        epsilon_at_steps,
+        epsilon_at_peak,
     })
 }
 
@@ -197,9 +242,11 @@ fn natural(s: &str) -> (String, u64) {
 pub fn study_csv(runs: &[Run], long: bool) -> String {
     let mut s = format!("{STUDY_HEADER}\n");
     for r in runs.iter().filter(|r| (r.experiment == LONG) == long) {
+        let opt = |v: Option<u64>| v.map_or(String::new(), |v| v.to_string());
+        let eps = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.4}"));
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{:.2},{:.2},{},{},{:.2},{}",
+            "{},{},{},{},{},{:.2},{:.2},{},{},{:.2},{},{},{},{},{}",
             r.experiment,
             r.condition,
             r.seed,
@@ -207,10 +254,14 @@ pub fn study_csv(runs: &[Run], long: bool) -> String {
             r.env_steps,
             r.score_episodes(),
             r.eval_mean_return,
-            r.solved_at_env_steps.map_or(String::new(), |v| v.to_string()),
+            opt(r.solved_at_env_steps),
             r.step_budget,
             r.score_steps(),
-            r.episode_budget
+            r.episode_budget,
+            opt(r.updates),
+            opt(r.seed_used),
+            eps(r.epsilon_at_steps),
+            eps(r.epsilon_at_peak),
         );
     }
     s
@@ -218,7 +269,7 @@ pub fn study_csv(runs: &[Run], long: bool) -> String {
 
 /// Episodes a run's scores and curves use: the episode budget, or more if the
 /// env-step budget spans more.
-fn episodes_used(r: &Run) -> usize {
+pub(super) fn episodes_used(r: &Run) -> usize {
     let mut total = 0u64;
     let within = r.lengths.iter().take_while(|&&l| {
         total += l;
@@ -264,6 +315,7 @@ pub fn read_report_csvs(dir: &Path) -> Result<Vec<Run>, ReportError> {
             else {
                 return Err(bad(sp, i + 1, l));
             };
+            let float = |k: usize| f.get(k).and_then(|v| v.parse::<f64>().ok());
             runs.push(Run {
                 experiment: f[0].into(),
                 condition: f[1].into(),
@@ -272,10 +324,14 @@ pub fn read_report_csvs(dir: &Path) -> Result<Vec<Run>, ReportError> {
                 env_steps,
                 returns: Vec::new(),
                 lengths: Vec::new(),
-                eval_mean_return: f.get(6).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN),
+                eval_mean_return: float(6).unwrap_or(f64::NAN),
                 solved_at_env_steps: num(7),
                 episode_budget: episode_budget as usize,
                 step_budget,
+                updates: num(11),
+                seed_used: num(12),
+                epsilon_at_steps: float(13),
+                epsilon_at_peak: float(14),
             });
         }
     }
@@ -307,4 +363,36 @@ pub(super) fn experiments(runs: &[Run]) -> Vec<&str> {
         }
     }
     v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// ε is read at the first episode that ends at or past 2 000 env steps, and at the
+    /// episode that ends the best full running mean of the episode budget.
+    #[test]
+    fn epsilon_is_read_at_the_fixed_points() {
+        let n = 60;
+        let mut m = Metrics::default();
+        for i in 0..n {
+            // A hump: returns rise to episode 30 and fall; ε falls by 0.01 an episode.
+            m.returns.push(if i < 30 { i as f64 } else { (60 - i) as f64 });
+            m.lengths.push(50);
+            m.epsilons.push(1.0 - 0.01 * i as f64);
+            m.env_steps.push(50 * (i as u64 + 1));
+        }
+        let (at_steps, at_peak) = epsilons_of(&m, n);
+        // 2 000 env steps are reached at the end of episode 40 (index 39).
+        assert_eq!(at_steps, Some(1.0 - 0.01 * 39.0));
+        // The best 20-episode window ends at the hump's top.
+        let means = full_window_means(&m.returns);
+        // The first of equal best windows (the hump is symmetric).
+        let top = means.iter().copied().fold(f64::MIN, f64::max);
+        let best = means.iter().position(|&v| v == top).unwrap();
+        assert_eq!(at_peak, Some(m.epsilons[best + WINDOW - 1]));
+        // A run that never reaches 2 000 env steps has no ε there.
+        let short = Metrics { env_steps: vec![10; n], ..m };
+        assert_eq!(epsilons_of(&short, n).0, None);
+    }
 }
