@@ -124,14 +124,13 @@ impl Draws {
             return Estimate { value, lo: value, hi: value };
         }
         let mut buf = Vec::with_capacity(self.n);
-        let mut stats: Vec<f64> = (0..self.reps())
+        let stats: Vec<f64> = (0..self.reps())
             .map(|r| {
                 self.fill(r, xs, &mut buf);
                 stat(&buf)
             })
             .collect();
-        stats.sort_by(f64::total_cmp);
-        Estimate { value, lo: quantile(&stats, 0.025), hi: quantile(&stats, 0.975) }
+        percentile_interval(value, stats)
     }
 
     /// [`prob_improvement`] of `a` (these runs) over `b` (the runs of `theirs`), with a
@@ -144,36 +143,27 @@ impl Draws {
             return Estimate { value, lo: value, hi: value };
         }
         let (mut ra, mut rb) = (Vec::with_capacity(a.len()), Vec::with_capacity(b.len()));
-        let mut stats: Vec<f64> = (0..reps)
+        let stats: Vec<f64> = (0..reps)
             .map(|r| {
                 self.fill(r, a, &mut ra);
                 theirs.fill(r, b, &mut rb);
                 prob_improvement(&ra, &rb)
             })
             .collect();
-        stats.sort_by(f64::total_cmp);
-        Estimate { value, lo: quantile(&stats, 0.025), hi: quantile(&stats, 0.975) }
+        percentile_interval(value, stats)
     }
 }
 
-/// `stat` of `xs` with a 95% CI from `reps` resamples of the runs with replacement.
-pub fn bootstrap(xs: &[f64], stat: impl Fn(&[f64]) -> f64, reps: usize, seed: u64) -> Estimate {
-    let value = stat(xs);
-    if xs.len() < 2 {
-        return Estimate { value, lo: value, hi: value };
-    }
-    let mut rng = StdRng::seed_from_u64(seed);
-    let mut buf = vec![0.0; xs.len()];
-    let mut stats: Vec<f64> = (0..reps)
-        .map(|_| {
-            for b in buf.iter_mut() {
-                *b = xs[rng.random_range(0..xs.len())];
-            }
-            stat(&buf)
-        })
-        .collect();
+/// `value` with the 2.5% and 97.5% quantiles of its bootstrap replicates `stats`.
+fn percentile_interval(value: f64, mut stats: Vec<f64>) -> Estimate {
     stats.sort_by(f64::total_cmp);
     Estimate { value, lo: quantile(&stats, 0.025), hi: quantile(&stats, 0.975) }
+}
+
+/// `stat` of `xs` with a 95% CI from `reps` resamples of the runs with replacement
+/// ([`Draws`] of its own, drawn from `seed`).
+pub fn bootstrap(xs: &[f64], stat: impl Fn(&[f64]) -> f64, reps: usize, seed: u64) -> Estimate {
+    Draws::new(xs.len(), reps, seed).estimate(xs, stat)
 }
 
 /// P(X > Y) for a random run X of `a` and Y of `b` (ties count half): the
@@ -206,15 +196,14 @@ pub fn prob_improvement_ci(a: &[f64], b: &[f64], reps: usize, seed: u64) -> Esti
     }
     let mut rng = StdRng::seed_from_u64(seed);
     let (mut ra, mut rb) = (vec![0.0; a.len()], vec![0.0; b.len()]);
-    let mut stats: Vec<f64> = (0..reps)
+    let stats: Vec<f64> = (0..reps)
         .map(|_| {
             ra.iter_mut().for_each(|v| *v = a[rng.random_range(0..a.len())]);
             rb.iter_mut().for_each(|v| *v = b[rng.random_range(0..b.len())]);
             prob_improvement(&ra, &rb)
         })
         .collect();
-    stats.sort_by(f64::total_cmp);
-    Estimate { value, lo: quantile(&stats, 0.025), hi: quantile(&stats, 0.975) }
+    percentile_interval(value, stats)
 }
 
 /// Two-sided exact permutation p-value of the Mann–Whitney (Wilcoxon rank-sum) test
@@ -286,23 +275,13 @@ pub fn holm(p: &[f64]) -> Vec<f64> {
 /// indices every run has: the learning-curve band.
 pub fn curve_band(runs: &[Vec<f64>], reps: usize, seed: u64) -> Vec<Estimate> {
     let len = runs.iter().map(Vec::len).min().unwrap_or(0);
-    let mut rng = StdRng::seed_from_u64(seed);
-    // One set of resampled run indices per replicate, shared by every episode, so the
-    // band is that of whole curves.
-    let picks: Vec<Vec<usize>> =
-        (0..reps).map(|_| (0..runs.len()).map(|_| rng.random_range(0..runs.len())).collect()).collect();
+    // One set of resampled runs per replicate, shared by every episode, so the band
+    // is that of whole curves.
+    let draws = Draws::new(runs.len(), reps, seed);
     (0..len)
         .map(|i| {
             let col: Vec<f64> = runs.iter().map(|r| r[i]).collect();
-            let mut stats: Vec<f64> =
-                picks.iter().map(|p| p.iter().map(|&k| col[k]).sum::<f64>() / p.len() as f64).collect();
-            stats.sort_by(f64::total_cmp);
-            let value = mean(&col);
-            if runs.len() < 2 {
-                Estimate { value, lo: value, hi: value }
-            } else {
-                Estimate { value, lo: quantile(&stats, 0.025), hi: quantile(&stats, 0.975) }
-            }
+            draws.estimate(&col, mean)
         })
         .collect()
 }

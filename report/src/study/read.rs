@@ -44,7 +44,7 @@ pub struct Run {
     pub step_budget: u64,
     /// Updates the learner made over the whole run (`summary.json`).
     pub updates: Option<u64>,
-    /// The seed the run was started with (`config.json`'s `train.seed`: the A/A
+    /// The seed the run was started with (`config.json`'s `train.run.seed`: the A/A
     /// pair's `b` runs use seeds 1001 on while their directories say seed-1 on).
     pub seed_used: Option<u64>,
     /// ε logged with the first episode that ended at or past
