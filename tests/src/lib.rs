@@ -194,3 +194,13 @@ pub fn python() -> Option<PathBuf> {
 pub fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
 }
+
+/// The actor rows of a `learner top --once` frame, each as its 7 cells (actor, state,
+/// env steps, steps/s, ε, version, restarts).
+pub fn top_actor_rows(frame: &str) -> Vec<Vec<String>> {
+    frame
+        .lines()
+        .map(|l| l.split_whitespace().map(str::to_string).collect::<Vec<_>>())
+        .filter(|f| f.len() == 7 && f[0].parse::<u32>().is_ok())
+        .collect()
+}

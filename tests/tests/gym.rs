@@ -84,8 +84,8 @@ fn top_once(run_id: &str) -> String {
 }
 
 /// The cells of actor `index`'s row in a `learner top --once` frame.
-fn actor_cells<'a>(top: &'a str, index: &str) -> Option<Vec<&'a str>> {
-    top.lines().map(|l| l.split_whitespace().collect::<Vec<_>>()).find(|c| c.len() == 7 && c[0] == index)
+fn actor_cells(top: &str, index: &str) -> Option<Vec<String>> {
+    integration_tests::top_actor_rows(top).into_iter().find(|c| c[0] == index)
 }
 
 /// Sends `signal` to `pid` (ignoring a process already gone).

@@ -526,13 +526,7 @@ fn learner_top_shows_a_live_run_and_the_restart_of_a_killed_actor() {
         assert!(o.status.success(), "learner top failed: {}", String::from_utf8_lossy(&o.stderr));
         String::from_utf8(o.stdout).unwrap()
     };
-    let rows = |frame: &str| -> Vec<Vec<String>> {
-        frame
-            .lines()
-            .map(|l| l.split_whitespace().map(str::to_string).collect::<Vec<_>>())
-            .filter(|f| f.len() == 7 && f[0].parse::<u32>().is_ok())
-            .collect()
-    };
+    let rows = integration_tests::top_actor_rows;
     let first = top();
     assert_eq!(rows(&first).len(), 3, "{first}");
     assert!(rows(&first).iter().all(|r| r[1] == "alive" && r[6] == "0"), "{first}");
