@@ -33,7 +33,8 @@ fn assert_books_exact(s: &serde_json::Value) {
 }
 
 /// Gymnasium's own CartPole-v1, two Python actors and the Python evaluator: solved
-/// (greedy mean >= 475 over the evaluator's episodes), with exact books.
+/// (an evaluation's greedy mean >= 475 over the evaluator's episodes), then a final
+/// evaluation of the policy the run ended with, with exact books.
 #[test]
 fn gymnasium_cartpole_is_solved_by_python_actors_with_exact_books() {
     let Some(py) = python() else { return };
@@ -46,7 +47,11 @@ fn gymnasium_cartpole_is_solved_by_python_actors_with_exact_books() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let s = read_json(&Path::new(&out).join("summary.json"));
     assert_eq!((s["env"].as_str(), s["stop_reason"].as_str()), (Some("CartPole-v1"), Some("solved")), "{s}");
-    assert!(s["eval_mean_return"].as_f64().is_some_and(|m| m >= 475.0), "{s}");
+    // The evaluation that solved it; the final one (of the policy trained on until
+    // the stop, on other episodes) may fall short of 475, as learning.rs allows too.
+    assert!(s["best_eval_mean_return"].as_f64().is_some_and(|m| m >= 475.0), "{s}");
+    assert!(s["solved_at_env_steps"].as_u64().is_some_and(|n| n <= s["env_steps"].as_u64().unwrap()), "{s}");
+    assert!(s["eval_mean_return"].as_f64().is_some_and(|m| (0.0..=500.0).contains(&m)), "{s}");
     assert_books_exact(&s);
     let spec = read_json(&Path::new(&out).join("env-spec.json"));
     assert_eq!((spec["obs_dim"].as_u64(), spec["time_limit"].as_u64()), (Some(4), Some(500)), "{spec}");
