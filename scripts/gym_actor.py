@@ -25,8 +25,10 @@ Needs the venv of scripts/python_env.sh (Gymnasium, the zcdqn package).
 """
 
 import argparse
+import contextlib
 import importlib
 import json
+import logging
 import signal
 import sys
 
@@ -101,7 +103,8 @@ def register(gym, env_id):
         if module:
             importlib.import_module(module)
         if family(name) == "minatar" and name not in gym.registry:
-            import minatar.gym
+            with without_rendering_imports():
+                import minatar.gym
 
             minatar.gym.register_envs()
         if family(name) == "atari":
@@ -111,6 +114,29 @@ def register(gym, env_id):
     except ModuleNotFoundError as e:
         raise Refused(f"unknown Gymnasium env id {env_id!r}: no module {e.name} (scripts/python_env.sh installs minatar and ale-py)") from None
     return name
+
+
+@contextlib.contextmanager
+def without_rendering_imports():
+    """MinAtar imports matplotlib and seaborn (and so SciPy and pandas) when it is
+    imported, to draw the game, which an actor never does: 2.5 s of every process's
+    start. Inside this block those imports fail at once, which MinAtar takes in its
+    stride (rendering is then unavailable in this process), and the warning it logs
+    about it is kept quiet."""
+    blocked = [m for m in ("matplotlib", "seaborn") if m not in sys.modules]
+    for m in blocked:
+        sys.modules[m] = None
+    root = logging.getLogger()
+    handlers, disabled = list(root.handlers), root.manager.disable
+    logging.disable(logging.WARNING)
+    try:
+        yield
+    finally:
+        logging.disable(disabled)
+        # logging.warning() configures the root logger when it has no handler.
+        root.handlers[:] = handlers
+        for m in blocked:
+            del sys.modules[m]
 
 
 def time_limit_of(registered, time_limit):
@@ -227,7 +253,9 @@ class Envs:
     and infos["final_obs"] the one the step reached. Stepped here rather than through
     gymnasium.vector: its per-step info merging costs about as much as a cheap env.
     Observations are written into two preallocated arrays of the run's type, used in
-    turn, so the array a step returned stays as it was while the next is written."""
+    turn, so the array a step returned stays as it was while the next is written. A
+    bool Box (MinAtar's planes) is written through a bool view of the uint8 arrays
+    (its bytes are the 0/1 the learner gets, with no conversion)."""
 
     def __init__(self, np, make, m, spec):
         dtype = np.float32 if spec["obs_dtype"] == "f32" else np.uint8
@@ -235,6 +263,14 @@ class Envs:
         self.envs = [make() for _ in range(m)]
         self.bufs = [np.zeros(shape, dtype) for _ in range(2)]
         self.final = np.zeros(shape, dtype)
+        # The arrays the envs' observations are written into: a bool view where the
+        # env gives bools, its own shape where it gives (H, W) for (H, W, 1).
+        space = self.envs[0].observation_space
+        view = (lambda a: a.view(np.bool_)) if space.dtype == np.bool_ else (lambda a: a)
+        if tuple(space.shape) != tuple(shape[1:]):
+            view = (lambda v: lambda a: v(a).reshape((m, *space.shape)))(view)
+        self.views = [view(b) for b in self.bufs]
+        self.final_view = view(self.final)
         self.rewards = np.zeros(m, np.float64)
         self.terminated = np.zeros(m, np.bool_)
         self.truncated = np.zeros(m, np.bool_)
@@ -243,26 +279,31 @@ class Envs:
     def reset(self, seed):
         """Every env from `seed + i` (as gymnasium.make_vec seeds them), modulo 2**32:
         some envs seed NumPy's legacy RandomState (MinAtar), which takes no more."""
-        obs = self.bufs[self.k]
+        obs = self.views[self.k]
         for i, env in enumerate(self.envs):
-            obs[i] = env.reset(seed=(seed + i) % 2**32)[0].reshape(obs.shape[1:])
-        return obs
+            obs[i] = env.reset(seed=(seed + i) % 2**32)[0]
+        return self.bufs[self.k]
 
     def step(self, actions):
         self.k ^= 1
-        obs = self.bufs[self.k]
-        shape = obs.shape[1:]
+        obs, final = self.views[self.k], self.final_view
+        rewards, terminated, truncated = [], [], []
         ended = False
         for i, (env, a) in enumerate(zip(self.envs, actions.tolist())):
-            o, r, terminated, truncated, _ = env.step(a)
-            self.rewards[i], self.terminated[i], self.truncated[i] = r, terminated, truncated
-            if terminated or truncated:
-                self.final[i] = o.reshape(shape)
+            o, r, term, trunc, _ = env.step(a)
+            rewards.append(r)
+            terminated.append(term)
+            truncated.append(trunc)
+            if term or trunc:
+                final[i] = o
                 o, _ = env.reset()
                 ended = True
-            obs[i] = o.reshape(shape)
+            obs[i] = o
+        self.rewards[:] = rewards
+        self.terminated[:] = terminated
+        self.truncated[:] = truncated
         infos = {"final_obs": self.final} if ended else {}
-        return obs, self.rewards, self.terminated, self.truncated, infos
+        return self.bufs[self.k], self.rewards, self.terminated, self.truncated, infos
 
     def close(self):
         for env in self.envs:

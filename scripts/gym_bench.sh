@@ -8,7 +8,9 @@
 # transport): a plain `env.step` loop on one env and on 8, and gymnasium.make_vec of 8;
 # then the Python actors (scripts/gym_actor.py) with the learner in --collect-only,
 # 1 and 2 actors, --envs-per-actor 1 and 8, N env steps (default 40000; half for
-# LunarLander and ALE games). Ours is reported two ways: steady state (each actor's env
+# LunarLander and ALE games), acting with the default ε schedule (mostly greedy after
+# its 10 000 steps: a forward pass of the network every step) and, 1 actor, with
+# random actions as the bare loop's (--epsilon 1: ours_random). Ours is reported two ways: steady state (each actor's env
 # steps over its own wall time, from joining to exit, summed over the actors) and end to
 # end (the run's env steps over the whole `launch train` command's wall time, start-up
 # included, as a user sees it). Unless --no-sb3, also Stable-Baselines3 DQN's own
@@ -43,11 +45,11 @@ fi
 mkdir -p "$dir"
 tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT
 rate() { "$py" -c "import json,sys; print(round(json.loads(sys.stdin.readline())['env_steps_per_s']))"; }
-ours() { # env actors envs steps: "steady,end_to_end"
+ours() { # env actors envs steps [learner flags...]: "steady,end_to_end"
   local out=$tmp/run-$RANDOM t0 t1
   t0=$(date +%s.%N)
   ZCDQN_PYTHON=$py target/release/launch train --gym "$1" --actors "$2" --envs-per-actor "$3" \
-    --collect-only --env-steps "$4" --quiet --out "$out" >/dev/null 2>&1
+    --collect-only --env-steps "$4" "${@:5}" --quiet --out "$out" >/dev/null 2>&1
   t1=$(date +%s.%N)
   "$py" -c "
 import glob, json
@@ -71,6 +73,11 @@ for round in $(seq "$rounds"); do
         echo "$round,$e,ours,$a,$m,$steady" >> "$csv.tmp"
         echo "$round,$e,ours_end_to_end,$a,$m,$whole" >> "$csv.tmp"
       done
+      # Random actions as the bare loop's (ε = 1: the actor never runs its network).
+      echo "gym_bench.sh: round $round, $e, 1 actor of $m env(s), random actions" >&2
+      IFS=, read -r steady whole <<<"$(ours "$e" 1 "$m" "$n" --epsilon 1)"
+      echo "$round,$e,ours_random,1,$m,$steady" >> "$csv.tmp"
+      echo "$round,$e,ours_random_end_to_end,1,$m,$whole" >> "$csv.tmp"
     done
     if (( sb3 )) && [[ $e == CartPole-v1 || $e == LunarLander-v3 ]]; then
       echo "$round,$e,sb3,1,1,$("$bench" scripts/peers/sb3_dqn.py --env "$e" --collect "$n" | rate)" >> "$csv.tmp"

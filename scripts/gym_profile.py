@@ -1,9 +1,11 @@
 #!/usr/bin/env python3
-"""Where a Python actor's time goes: act(), the vector env's step and observe(), timed
-per vector step against a collect-only learner (docs/gym.md, "What limits it").
+"""Where a Python actor's time goes: act(), the envs' step and observe(), timed per
+lockstep step of the actor's own loop (scripts/gym_actor.py's Envs) against a
+collect-only learner (docs/gym.md, "What limits it"; docs/pixels.md).
 
-  gym_profile.py ENV_ID ENVS [STEPS]      (from the checkout, with the venv of
-                                           scripts/python_env.sh; default 40000 steps)
+  gym_profile.py ENV_ID ENVS [STEPS] [--epsilon E]
+      (from the checkout, with the venv of scripts/python_env.sh; default 40000 steps;
+      --epsilon 1: random actions, no forward pass, as a bare loop's)
 
 Prints one line: microseconds per vector step of each part, and the share of the
 loop the env's own step takes (what the actor keeps of a bare loop on a free core).
@@ -17,16 +19,23 @@ import time
 
 import gymnasium as gym
 import numpy as np
-from gymnasium.vector import AutoresetMode
 
 import zcdqn
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import gym_actor  # noqa: E402  (the actors' own envs: make_env, Envs, registrations)
+
 
 def main():
-    if len(sys.argv) not in (3, 4):
+    args = sys.argv[1:]
+    epsilon = []
+    if "--epsilon" in args:
+        at = args.index("--epsilon")
+        epsilon, args = ["--epsilon", args[at + 1]], args[:at] + args[at + 2 :]
+    if len(args) not in (2, 3):
         sys.exit(__doc__)
-    env_id, envs = sys.argv[1], int(sys.argv[2])
-    steps = int(sys.argv[3]) if len(sys.argv) == 4 else 40_000
+    env_id, envs = args[0], int(args[1])
+    steps = int(args[2]) if len(args) == 3 else 40_000
     spec = subprocess.check_output([sys.executable, "scripts/gym_actor.py", "--env", env_id, "--spec"], text=True)
     run_id = f"profile-{os.getpid()}-{time.time_ns()}"
     out = f"/tmp/zcdqn-{run_id}"
@@ -36,17 +45,16 @@ def main():
     learner = subprocess.Popen(
         ["target/release/learner", "train", "--run-id", run_id, "--out", f"{out}/run", "--quiet"]
         + ["--env-spec", f"{out}/spec.json", "--actors", "1", "--envs-per-actor", str(envs)]
-        + ["--collect-only", "--env-steps", str(steps)],
+        + ["--collect-only", "--env-steps", str(steps)] + epsilon,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
     try:
         with zcdqn.Actor(run_id, 0, spec) as actor:
-            vec = gym.make_vec(
-                env_id, num_envs=envs, vectorization_mode="sync", vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP}
-            )
-            obs, _ = vec.reset(seed=0)
-            obs = np.asarray(obs, dtype=np.float32)
+            parsed = json.loads(spec)
+            make = lambda: gym_actor.make_env(gym, env_id, {}, parsed["time_limit"])  # noqa: E731
+            vec = gym_actor.Envs(np, make, actor.envs, parsed)
+            obs = vec.reset(actor.seed)
             t_act = t_step = t_observe = 0.0
             n = 0
             while True:
@@ -56,7 +64,6 @@ def main():
                 if actions is None:
                     break
                 next_obs, rewards, term, trunc, infos = vec.step(actions)
-                next_obs = np.asarray(next_obs, dtype=np.float32)
                 t2 = time.perf_counter()
                 actor.observe(obs, actions, rewards, term, trunc, next_obs, infos)
                 t3 = time.perf_counter()

@@ -7,8 +7,8 @@
 //! count and the seed), plays [`crate::evaluate_view`] on a copy of those weights
 //! (the same function the learner's own evaluator runs, so both give the same
 //! returns for the same weights and seed), and answers on `eval-results`. It exits on
-//! SIGINT/SIGTERM, once the learner has stopped the run and gone quiet, or when the
-//! learner has been silent for [`LEARNER_SILENT`].
+//! SIGINT/SIGTERM (in the middle of an evaluation too), once the learner has stopped
+//! the run and gone quiet, or when the learner has been silent for [`LEARNER_SILENT`].
 
 use std::time::{Duration, Instant};
 
@@ -62,7 +62,12 @@ pub fn serve(run_id: &str, expect: &Expect, opts: &RemoteOptions) -> Result<Eval
                 match MlpView::new(&layout, &params).ok().filter(|_| fits) {
                     Some(policy) => {
                         let played = Instant::now();
-                        let ev = crate::evaluate_view(policy, &env, frames, req.episodes, req.seed);
+                        // SIGTERM in the middle of an evaluation (the launcher winding down
+                        // after the learner ended) ends it: no answer, and the loop exits.
+                        let stop = || !server.termination_requested();
+                        let Some(ev) = crate::evaluate_until(policy, &env, frames, req.episodes, req.seed, stop) else {
+                            break;
+                        };
                         server.answer(&req, &ev.returns)?;
                         report.evaluations += 1;
                         report.episodes += u64::from(req.episodes);

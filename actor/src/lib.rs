@@ -826,15 +826,38 @@ pub fn evaluate(policy: &Mlp, env: &EnvMaker, frames: usize, episodes: u32, seed
 
 /// [`evaluate`] on weights held elsewhere.
 pub fn evaluate_view(policy: MlpView<'_>, env: &EnvMaker, frames: usize, episodes: u32, seed: u64) -> Evaluation {
+    // Never stopped: it plays every episode.
+    evaluate_until(policy, env, frames, episodes, seed, || true).unwrap_or(Evaluation { returns: Vec::new() })
+}
+
+/// Steps between two looks at [`evaluate_until`]'s `keep_going`.
+const EVAL_CHECK_STEPS: u64 = 256;
+
+/// [`evaluate_view`] that asks `keep_going` every [`EVAL_CHECK_STEPS`] steps and gives
+/// up (`None`) once it says no: an evaluator process told to stop in the middle of
+/// long episodes (an untrained policy can play an Atari game to its 27 000-step cap).
+pub fn evaluate_until(
+    policy: MlpView<'_>,
+    env: &EnvMaker,
+    frames: usize,
+    episodes: u32,
+    seed: u64,
+    mut keep_going: impl FnMut() -> bool,
+) -> Option<Evaluation> {
     let mut rng = StdRng::seed_from_u64(seed);
     let mut ws = Workspace::default();
     let mut env = env.make();
     let mut stack = FrameStack::scaled(frames, env.spec().obs_dim, env.spec().scale());
     let mut returns = Vec::with_capacity(episodes as usize);
+    let mut steps = 0u64;
     for _ in 0..episodes {
         stack.reset(env.reset(&mut rng));
         let mut ret = 0.0;
         loop {
+            steps += 1;
+            if steps.is_multiple_of(EVAL_CHECK_STEPS) && !keep_going() {
+                return None;
+            }
             let a = policy.argmax(stack.as_slice(), &mut ws) as u32;
             // The loop leaves at the episode's end, so step cannot fail here.
             let Ok(s) = env.step(a) else { break };
@@ -846,7 +869,7 @@ pub fn evaluate_view(policy: MlpView<'_>, env: &EnvMaker, frames: usize, episode
         }
         returns.push(ret);
     }
-    Evaluation { returns }
+    Some(Evaluation { returns })
 }
 
 #[cfg(test)]
@@ -933,6 +956,24 @@ mod tests {
         let e2 = evaluate_view(a.policy(), &EnvId::CartPole.maker(), 1, 5, 3);
         assert_eq!(e1, e2);
         assert!(e1.returns.iter().all(|&r| (1.0..=500.0).contains(&r)));
+    }
+
+    /// An evaluation asked to stop gives up within a check's steps; one never asked
+    /// plays what `evaluate_view` plays.
+    #[test]
+    fn an_evaluation_told_to_stop_gives_up() {
+        // An untrained policy plays MountainCar's 200 steps an episode.
+        let net = Mlp::new(Layout::new(2, &[8], 3).unwrap(), &mut StdRng::seed_from_u64(0));
+        let env = EnvId::MountainCar.maker();
+        let mut looks = 0;
+        let stopped = evaluate_until(net.view(), &env, 1, 20, 3, || {
+            looks += 1;
+            looks < 3
+        });
+        // 20 episodes of 200 steps would take 15 looks.
+        assert_eq!((stopped, looks), (None, 3));
+        let played = evaluate_until(net.view(), &env, 1, 3, 3, || true);
+        assert_eq!(played, Some(evaluate_view(net.view(), &env, 1, 3, 3)));
     }
 
     #[test]

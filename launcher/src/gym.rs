@@ -53,7 +53,7 @@ pub fn prepare(plan: &mut Plan, bin: &Path) -> Result<(), UsageError> {
     let mut command = vec![python.display().to_string(), script.display().to_string()];
     command.extend(gym.env_args());
     plan.actor_command = Some(command);
-    plan.evaluator = true;
+    plan.evaluator = !plan.collect_only;
     if plan.learner_args.iter().any(|a| a == "--resume") {
         return Ok(());
     }

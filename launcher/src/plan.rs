@@ -149,6 +149,9 @@ pub struct Plan {
     /// process`, or by default with `--env-spec`): the launcher starts `actor
     /// --evaluate` and restarts it when it dies.
     pub evaluator: bool,
+    /// `--collect-only`: the learner takes transitions in and neither trains nor
+    /// evaluates (so no evaluator process, even for `--gym` or `--env-spec`).
+    pub collect_only: bool,
     /// `--actor-bin PATH`: the actor binary to run for the actors and the evaluator
     /// (an env's own, `actor::cli::main` with its maker) instead of the stock `actor`.
     pub actor_bin: Option<PathBuf>,
@@ -329,7 +332,9 @@ impl Plan {
         let max_restarts = whole("--max-restarts", &g.max_restarts, 0)?;
         let (run_id, out, actors, resumed_evaluator, mut learner_args) =
             run_of(&g, actors, remote.as_ref(), default_run_id)?;
-        let evaluator = evaluator_process(&m) || resumed_evaluator;
+        // A collect-only run never evaluates: it needs no evaluator process.
+        let collect_only = m.get_flag("collect_only");
+        let evaluator = (evaluator_process(&m) || resumed_evaluator) && !collect_only;
         let given = |id: &str| m.value_source(id) == Some(ValueSource::CommandLine);
         let mut rest = learner_args_of(&m);
         if g.resume.is_none() && !shared::config::STOP_FLAGS.iter().any(|id| given(id)) {
@@ -357,6 +362,7 @@ impl Plan {
             quiet,
             pin,
             evaluator,
+            collect_only,
             actor_bin,
             gym,
             actor_command: None,
@@ -400,12 +406,15 @@ mod tests {
     }
 
     /// The evaluator process is the launcher's to start with `--evaluator process`, and
-    /// by default with `--env-spec`; `--actor-bin` names the actors' binary (and must exist).
+    /// by default with `--env-spec`, but never for a collect-only run (nothing to
+    /// evaluate); `--actor-bin` names the actors' binary (and must exist).
     #[test]
     fn an_evaluator_process_and_another_actor_binary_are_planned() {
         assert!(!plan(&[]).unwrap().evaluator);
         assert!(plan(&["--evaluator", "process"]).unwrap().evaluator);
         assert!(plan(&["--evaluator=process"]).unwrap().evaluator);
+        let collect = plan(&["--evaluator", "process", "--collect-only"]).unwrap();
+        assert!(collect.collect_only && !collect.evaluator);
         let dir = std::env::temp_dir().join(format!("zc-dqn-plan-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let spec = dir.join("s.json");

@@ -391,6 +391,9 @@ fn ale_pong_runs_by_name_with_the_dqn_preprocessing_and_exact_books() {
     let s = read_json(&Path::new(&out).join("summary.json"));
     assert!(s["env_steps"].as_u64().is_some_and(|n| n >= 5000), "{s}");
     assert_books_exact(&s);
+    // Collect-only: nothing trained, nothing evaluated, no evaluator process started.
+    assert!(s["eval_mean_return"].is_null(), "{s}");
+    assert!(!Path::new(&out).join("evaluator.json").exists(), "an evaluator process ran");
     assert_eq!(s["transitions_dropped"].as_u64(), Some(0), "{s}");
     let (returns, _) = returns_and_range(&out);
     assert!(!returns.is_empty() && returns.iter().all(|r| (-21.0..=21.0).contains(r)), "{returns:?}");

@@ -372,11 +372,13 @@ impl<E: Experience> Loop<'_, E> {
             None => online.clone(),
         };
         let frames = self.cfg.network.frames;
-        // Played here or by the evaluator process; none at all: NaN (`null` in summary.json).
-        let final_eval = self
-            .evaluator
-            .final_returns(&policy, self.learner.updates())
-            .map_or(f64::NAN, |r| actor::Evaluation { returns: r }.mean());
+        // Played here or by the evaluator process; none at all (nor in a collect-only
+        // run, whose policy never trained): NaN (`null` in summary.json).
+        let final_eval = match self.opts.collect_only {
+            true => None,
+            false => self.evaluator.final_returns(&policy, self.learner.updates()),
+        };
+        let final_eval = final_eval.map_or(f64::NAN, |r| actor::Evaluation { returns: r }.mean());
         self.publish_status(true)?;
         let mut summary = self.summary(&run, stop, wall_s, train_cpu, final_eval);
         summary.checkpoint_written = self.checkpoints.write_final(&self.learner, policy.params(), frames, run);
