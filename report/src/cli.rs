@@ -1,4 +1,4 @@
-//! The report commands: `report plot|scaling|study|soak|tune`, and the same
+//! The report commands: `report plot|scaling|study|soak|tune|curves`, and the same
 //! commands under `learner` (its `Command` flattens [`Command`] in).
 
 use std::path::PathBuf;
@@ -19,6 +19,8 @@ pub enum Command {
     Soak(crate::soak::SoakArgs),
     /// Report of a settings sweep (scripts/tune.sh): DIR/tune.{csv,md,png} from DIR/<candidate>/seed-<n>/.
     Tune(TuneArgs),
+    /// Runs compared at equal env steps: DIR/curves.{csv,md,png} from DIR/<group>/seed-<n>/ (training return and greedy evaluations, mean ± std over seeds).
+    Curves(CurvesArgs),
 }
 
 impl Command {
@@ -30,6 +32,7 @@ impl Command {
             Command::Study(a) => a.execute(),
             Command::Soak(a) => a.execute(),
             Command::Tune(a) => a.execute(),
+            Command::Curves(a) => a.execute(),
         }
     }
 }
@@ -99,6 +102,22 @@ impl TuneArgs {
     /// Writes the report files and prints the Markdown table.
     pub fn execute(&self) -> Result<(), ReportError> {
         print!("{}", crate::tune::write_report(&self.dir)?);
+        Ok(())
+    }
+}
+
+/// `curves`: runs compared at equal env steps.
+#[derive(Debug, clap::Args)]
+pub struct CurvesArgs {
+    /// The directory of runs, DIR/<group>/seed-<n>/ (groups in the order of DIR/groups.txt if present).
+    #[arg(long, value_name = "DIR")]
+    pub dir: PathBuf,
+}
+
+impl CurvesArgs {
+    /// Writes the report files and prints the Markdown table.
+    pub fn execute(&self) -> Result<(), ReportError> {
+        print!("{}", crate::curves::write_report(&self.dir)?);
         Ok(())
     }
 }

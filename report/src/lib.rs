@@ -9,6 +9,8 @@
 //! - [`scaling`]: the report of an actor-count sweep (`scripts/scale_actors.sh`).
 //! - [`soak`]: the report of a soak under kills (`scripts/soak.sh`).
 //! - [`tune`]: the report of a settings sweep by time-to-solve (`scripts/tune.sh`).
+//! - [`curves`]: runs compared at equal env steps, mean ± std over seeds (MinAtar,
+//!   Atari: episodes of every length).
 //! - [`stats`]: IQM, bootstrap confidence intervals, probability of improvement.
 //! - [`record`]: a greedy episode of a policy network as an animated GIF.
 //! - [`cli`]: the report commands, shared by the `report` binary and `learner`'s aliases.
@@ -18,6 +20,7 @@
 #![forbid(unsafe_code)]
 
 pub mod cli;
+pub mod curves;
 pub mod plot;
 pub mod record;
 pub mod scaling;

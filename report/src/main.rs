@@ -5,6 +5,7 @@
 //! report scaling --dir DIR    # report of scripts/scale_actors.sh
 //! report study --dir DIR      # report of scripts/experiments.sh
 //! report soak --run DIR ...    # report of scripts/soak.sh
+//! report curves --dir DIR     # runs compared at equal env steps
 //! ```
 //! `learner plot|scaling|study` are the same commands.
 #![forbid(unsafe_code)]

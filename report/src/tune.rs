@@ -9,7 +9,7 @@
 //! solves in fewer seconds than one of the reference (the first candidate).
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
@@ -91,47 +91,8 @@ pub fn read_tune_run(dir: &Path, candidate: &str, seed: u64) -> Result<TuneRun, 
 /// (written by the script; else by name), seeds ascending. A seed directory without
 /// a summary (a run in progress or killed) is left out.
 pub fn read_tune(dir: &Path) -> Result<Vec<TuneRun>, ReportError> {
-    let mut names: Vec<String> = match std::fs::read_to_string(dir.join("candidates.txt")) {
-        Ok(text) => text.lines().map(str::trim).filter(|l| !l.is_empty()).map(String::from).collect(),
-        Err(_) => {
-            let mut found = Vec::new();
-            for e in std::fs::read_dir(dir).map_err(ReportError::io(dir))? {
-                let e = e.map_err(ReportError::io(dir))?;
-                if e.path().is_dir() {
-                    found.push(e.file_name().to_string_lossy().into_owned());
-                }
-            }
-            found.sort();
-            found
-        }
-    };
-    names.dedup();
-    let mut runs = Vec::new();
-    for name in &names {
-        let cdir = dir.join(name);
-        let Ok(entries) = std::fs::read_dir(&cdir) else { continue };
-        let mut seeds: Vec<(u64, PathBuf)> = Vec::new();
-        for e in entries {
-            let e = e.map_err(ReportError::io(&cdir))?;
-            let file = e.file_name().to_string_lossy().into_owned();
-            if let Some(seed) = file.strip_prefix("seed-").and_then(|s| s.parse().ok()) {
-                if e.path().join("summary.json").is_file() {
-                    seeds.push((seed, e.path()));
-                }
-            }
-        }
-        seeds.sort();
-        for (seed, path) in seeds {
-            runs.push(read_tune_run(&path, name, seed)?);
-        }
-    }
-    if runs.is_empty() {
-        return Err(ReportError::Empty {
-            path: dir.to_owned(),
-            expected: "<candidate>/seed-<n>/summary.json run directories",
-        });
-    }
-    Ok(runs)
+    let seeds = crate::curves::seed_dirs(dir, "candidates.txt", "<candidate>/seed-<n>/summary.json run directories")?;
+    seeds.iter().map(|(name, seed, path)| read_tune_run(path, name, *seed)).collect()
 }
 
 /// `tune.csv`: the columns of [`TUNE_HEADER`].

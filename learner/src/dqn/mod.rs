@@ -909,6 +909,18 @@ mod tests {
         }
     }
 
+    /// The spec of a `u8` image env of `[h, w, c]` bytes (CartPole's actions and range).
+    fn image_spec([h, w, c]: [usize; 3], obs_high: f32, time_limit: u32) -> shared::env::EnvSpec {
+        shared::env::EnvSpec {
+            obs_dim: h * w * c,
+            obs_shape: shared::obs::Shape::Image { h, w, c },
+            obs_dtype: shared::obs::Dtype::U8,
+            obs_high,
+            time_limit,
+            ..shared::cartpole::SPEC.clone()
+        }
+    }
+
     /// Frames stored once, stacks built when sampled, against a naive reference that
     /// keeps every episode whole: random episodes of three interleaved streams (ending
     /// in terminations and truncations, some one step long), through a ring that wraps
@@ -919,17 +931,9 @@ mod tests {
     #[test]
     fn image_replay_stacks_match_a_naive_reference_stacker() {
         use rand::Rng;
-        use shared::obs::{Dtype, Shape};
         const D: usize = 6;
         const LIMIT: u32 = 9;
-        let spec = shared::env::EnvSpec {
-            obs_dim: D,
-            obs_shape: Shape::Image { h: 1, w: 2, c: 3 },
-            obs_dtype: Dtype::U8,
-            obs_high: 255.0,
-            time_limit: LIMIT,
-            ..shared::cartpole::SPEC.clone()
-        };
+        let spec = image_spec([1, 2, 3], 255.0, LIMIT);
         // A frame names its stream, episode and step; the rest is noise.
         let frame = |stream: usize, episode: u64, step: u32, rng: &mut StdRng| -> Vec<u8> {
             let mut f = vec![stream as u8, (episode % 256) as u8, step as u8, 0, 0, 0];
@@ -1038,6 +1042,79 @@ mod tests {
             let (held, capacity) = l.replay_fill();
             assert!(capacity == 64 && held > 32 && held <= 64, "held {held}");
         }
+    }
+
+    /// An image run's state with its replay (`--checkpoint-replay`) holds the frames as
+    /// the bytes they crossed as, each once: MinAtar-sized frames (10 × 10 × 4) in a ring
+    /// of 256 serialize to about 256 frames' bytes, where the stacked `f32` states and
+    /// next states would be eight times that at k = 2. A learner restored from it (after
+    /// a bincode round trip, as a checkpoint takes it) samples, updates and refreshes its
+    /// target exactly as the original does on the same new episodes.
+    #[test]
+    fn an_image_replay_is_saved_as_bytes_and_restored_to_continue_identically() {
+        use rand::Rng;
+        const D: usize = 400;
+        const K: usize = 2;
+        const CAPACITY: usize = 256;
+        let spec = image_spec([10, 10, 4], 1.0, 50);
+        let c = cfg(&["--batch", "8", "--learning-starts", "8", "--buffer", "256", "--target-update-steps", "7"]);
+        let make = |seed: u64| {
+            let layout = Layout::new(D * K, &[16], 2).unwrap();
+            DqnLearner::new(&c, K, Mlp::new(layout, &mut StdRng::seed_from_u64(seed)), seed).with_spec(&spec, K)
+        };
+        // Episodes of 1 to 20 steps, each ending in a termination, whose first frame crosses
+        // with the first step of the process (a start record) or with the termination
+        // before it; the frames are MinAtar's 0/1 channels.
+        let episodes = |l: &mut DqnLearner, incarnation: u64, first_episode: u64, steps: usize, seed: u64| {
+            let mut rng = StdRng::seed_from_u64(seed);
+            let mut frame = || -> Vec<u8> { (0..D).map(|_| u8::from(rng.random_bool(0.2))).collect() };
+            let lengths = &mut StdRng::seed_from_u64(seed + 1);
+            let (mut episode, mut step, mut len) = (first_episode, 0u32, lengths.random_range(1..=20u32));
+            let mut start = Some(frame());
+            for t in 0..steps {
+                let terminated = step + 1 == len;
+                let meta = TransitionMeta {
+                    episode,
+                    step,
+                    reward: (t % 3) as f32,
+                    action: (t % 2) as u8,
+                    terminated: u8::from(terminated),
+                    ..Default::default()
+                };
+                let obs = frame();
+                let start_frame = start.take();
+                l.observe_from(
+                    incarnation,
+                    [Transition { meta, start: start_frame.as_deref().map(Obs::U8), obs: Obs::U8(&obs) }],
+                );
+                l.train_pending();
+                if terminated {
+                    (episode, step, len) = (episode + 1, 0, lengths.random_range(1..=20));
+                } else {
+                    step += 1;
+                }
+            }
+        };
+        let mut a = make(1);
+        episodes(&mut a, 1, 0, 600, 11);
+        let (held, capacity) = a.replay_fill();
+        assert!(capacity == CAPACITY && held > CAPACITY / 2, "held {held} of {capacity}");
+        let replay = bincode::serialize(&a.memory.saved()).unwrap().len();
+        assert!((CAPACITY * D..=CAPACITY * (D + 100)).contains(&replay), "{replay} bytes for {CAPACITY} frames of {D}");
+        assert!(replay * 6 < CAPACITY * 2 * D * K * 4, "{replay} bytes: not stored once as bytes");
+        let saved: LearnerState = bincode::deserialize(&bincode::serialize(&a.state(true)).unwrap()).unwrap();
+        assert!(matches!(saved.replay, Some(Replay::Frames(_))));
+        let mut b = make(9);
+        b.restore(saved).unwrap();
+        assert_eq!((b.updates(), b.transitions(), b.replay_fill()), (a.updates(), a.transitions(), a.replay_fill()));
+        // The stream positions are not saved: the resumed run's actors rejoin as new
+        // processes and start fresh episodes.
+        episodes(&mut a, 2, 1_000, 200, 12);
+        episodes(&mut b, 2, 1_000, 200, 12);
+        assert!(a.updates() > 700, "{}", a.updates());
+        assert_eq!(a.online().params(), b.online().params());
+        assert_eq!(a.target().params(), b.target().params());
+        assert_eq!(a.optimizer(), b.optimizer());
     }
 
     /// A linear network 4 → 2 whose Q-values are its biases, whatever the state.
