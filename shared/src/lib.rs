@@ -14,6 +14,8 @@
 //! - [`memory`]: what a configuration needs in memory, checked before allocating.
 //! - [`mlp`]: [`mlp::Mlp`], a ReLU MLP on nalgebra whose parameters are one flat `f32`
 //!   buffer, with a hand-written backward pass.
+//! - [`conv`]: [`conv::Conv2d`], a 2-D convolution (channels last, valid padding, any
+//!   stride) on the same matrix product (im2col), forward and backward.
 //! - [`optim`]: [`optim::Optimizer`] (RMSprop, Adam) and gradient clamping.
 //! - [`schedule`]: exploration schedules as pure functions.
 //! - [`seeds`]: every random stream of a run, named in one place.
@@ -34,6 +36,7 @@ pub mod acrobot;
 pub mod cartpole;
 pub mod config;
 pub mod conformance;
+pub mod conv;
 pub mod env;
 pub mod envs;
 pub mod files;

@@ -231,7 +231,7 @@ const SMALL_BATCH: usize = 4;
 /// network's 2-wide output layer and 4-wide input layer (the profile in
 /// docs/benchmarks.md) and, in 0.33, mis-handles a left operand with a row stride
 /// above 1. Calling the kernel directly serves every shape the same way.
-fn gemm<SA, SB, SC>(
+pub(crate) fn gemm<SA, SB, SC>(
     alpha: f32,
     a: &Matrix<f32, Dyn, Dyn, SA>,
     b: &Matrix<f32, Dyn, Dyn, SB>,
