@@ -16,6 +16,9 @@
 //!   buffer, with a hand-written backward pass.
 //! - [`conv`]: [`conv::Conv2d`], a 2-D convolution (channels last, valid padding, any
 //!   stride) on the same matrix product (im2col), forward and backward.
+//! - [`net`]: [`net::NetSpec`], a Q-network's layer stack as `--net` text
+//!   (`conv16k3s1,fc128`, the `minatar` and `nature` presets), checked against the
+//!   observation's shape.
 //! - [`optim`]: [`optim::Optimizer`] (RMSprop, Adam) and gradient clamping.
 //! - [`schedule`]: exploration schedules as pure functions.
 //! - [`seeds`]: every random stream of a run, named in one place.
@@ -45,6 +48,7 @@ pub mod hash;
 pub mod memory;
 pub mod mlp;
 pub mod mountain_car;
+pub mod net;
 pub mod obs;
 pub mod optim;
 pub mod picture;
