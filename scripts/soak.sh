@@ -112,10 +112,14 @@ wait "$train_pid" || train_status=$?
 # The books: soak.json and soak.md, from the run's files (no JSON parsing here).
 [[ -f "$out/summary.json" ]] || { echo "soak.sh: no summary.json (train.sh exit $train_status); see $log" >&2; exit 1; }
 restarts=$(grep -c "train.sh: actor .* restarting it" "$log" || true)
+# Restarts after an exit other than SIGKILL's 137 are not the soak's kills: an actor
+# that ended on its own. They are listed, and counted apart.
+grep "train.sh: actor .* restarting it" "$log" | grep -v "exited with status 137;" >"$out/other_exits.txt" || true
+other=$(grep -c . "$out/other_exits.txt" || true)
 books=0
 target/release/report soak --run "$out" --minutes "$minutes" --actors "$actors" \
   --actor-kill-every "$actor_every" --learner-kill-every "$learner_every" --actor-kills "$actor_kills" \
-  --learner-kills "$learner_kills" --actor-restarts "$restarts" --train-exit "$train_status" || books=$?
+  --learner-kills "$learner_kills" --actor-restarts "$restarts" --actor-other-exits "$other" --train-exit "$train_status" || books=$?
 target/release/learner plot --run "$out" >/dev/null || echo "soak.sh: could not draw the figures" >&2
 (( train_status == 0 || train_status == 130 )) || { echo "soak.sh: train.sh failed (exit $train_status); see $log" >&2; exit 1; }
 (( books == 0 )) || { echo "soak.sh: the books do not add up (see above)" >&2; exit 1; }

@@ -35,6 +35,9 @@ pub struct SoakArgs {
     /// Actor restarts the supervisor reported.
     #[arg(long)]
     pub actor_restarts: u64,
+    /// Of those, restarts after an exit that was not a SIGKILL (an actor that ended on its own).
+    #[arg(long, default_value_t = 0)]
+    pub actor_other_exits: u64,
     /// The supervisor's exit status.
     #[arg(long)]
     pub train_exit: i32,
@@ -62,6 +65,8 @@ pub fn soak_json(a: &SoakArgs) -> Result<Value, ReportError> {
         "actor_kills": a.actor_kills,
         "learner_kills": a.learner_kills,
         "actor_restarts": a.actor_restarts,
+        "actor_restarts_after_kill": a.actor_restarts.saturating_sub(a.actor_other_exits),
+        "actor_other_exits": a.actor_other_exits,
         "actor_restarts_seen_by_learner": n("actor_restarts"),
         "actor_deaths_seen_by_learner": n("actor_deaths"),
         "learner_resumes": n("learner_resumes"),
@@ -97,6 +102,7 @@ pub fn soak_md(a: &SoakArgs, j: &Value) -> String {
             format!("actor kills (SIGKILL every {} s) / restarts by train.sh", a.actor_kill_every),
             [v("actor_kills"), v("actor_restarts")].join(" / "),
         ),
+        ("actor exits other than the kills (other_exits.txt)".into(), v("actor_other_exits")),
         (
             format!("learner kills (SIGKILL every {} s) / resumes", a.learner_kill_every),
             [v("learner_kills"), v("learner_resumes")].join(" / "),

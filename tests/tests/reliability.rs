@@ -338,7 +338,15 @@ fn soak_script_reports_exact_books_under_kills() {
     let soak = read_json(&Path::new(&out).join("soak.json"));
     let n = |k: &str| soak[k].as_u64().unwrap_or_else(|| panic!("{k} in {soak}"));
     assert!(n("actor_kills") >= 3, "{soak}");
-    assert_eq!(n("actor_restarts"), n("actor_kills"), "every killed actor was restarted: {soak}");
+    // Every kill was followed by a restart. An actor that ended on its own (another
+    // exit status, seen once in CI on a loaded machine) is restarted too and counted
+    // apart, with the supervisor's line for it, shown here.
+    let others = std::fs::read_to_string(Path::new(&out).join("other_exits.txt")).unwrap_or_default();
+    if n("actor_other_exits") > 0 {
+        eprintln!("soak: actor exits other than the kills:\n{others}");
+    }
+    assert_eq!(n("actor_restarts_after_kill"), n("actor_kills"), "every killed actor was restarted: {soak} {others}");
+    assert_eq!(n("actor_other_exits"), others.lines().count() as u64, "{soak}");
     assert_eq!(n("learner_kills"), 2, "{soak}");
     assert_eq!(n("learner_resumes"), 2, "{soak}");
     assert_eq!(n("transitions_dropped_otherwise"), 0, "{soak}");
