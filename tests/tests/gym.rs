@@ -288,8 +288,12 @@ fn lunar_lander_runs_a_fixed_budget_with_evaluations() {
     let returns: Vec<f64> = metrics.lines().skip(1).map(|l| l.split(',').nth(col).unwrap().parse().unwrap()).collect();
     assert!(returns.len() >= 10, "{} episodes", returns.len());
     assert!(returns.iter().all(|r| (lo..=hi).contains(r)), "returns outside [{lo}, {hi}]: {returns:?}");
+    // The evaluations every 4 000 steps that finished before the run's end (the one
+    // asked at 8 000 may still be playing when a fast run reaches 12 000: an
+    // evaluation unanswered at the end is not written), and the final one.
     let evals = std::fs::read_to_string(Path::new(&out).join("evals.csv")).unwrap();
-    assert!(evals.lines().count() >= 3, "{evals}");
+    assert!(evals.lines().count() >= 2, "{evals}");
+    assert!(s["eval_mean_return"].as_f64().is_some_and(|r| (lo..=hi).contains(&r)), "final evaluation: {s}");
 }
 
 /// The returns of `out`'s metrics.csv, and its spec's return range.
