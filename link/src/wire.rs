@@ -150,12 +150,16 @@ impl<'a> Batch<'a> {
     /// `count` is beyond [`MAX_BATCH_RECORDS`], the format is none, or the payload
     /// holds fewer records.
     pub fn used_words(&self) -> Option<&'a [u64]> {
-        let h = self.header;
-        if h.count as usize > MAX_BATCH_RECORDS {
+        self.words_of(&self.header.format()?)
+    }
+
+    /// [`Self::used_words`] at `format` (the header's, as the caller knows).
+    fn words_of(&self, format: &ObsFormat) -> Option<&'a [u64]> {
+        let count = self.header.count as usize;
+        if count > MAX_BATCH_RECORDS {
             return None;
         }
-        let format = h.format()?;
-        self.records.get(..h.count as usize * record_words(format.bytes()))
+        self.records.get(..count * record_words(format.bytes()))
     }
 
     /// The transitions of the first `count` records, in place, each with the index of
@@ -171,10 +175,7 @@ impl<'a> Batch<'a> {
     /// the caller: the run's), without working it out again.
     pub fn transitions_of(&self, format: &ObsFormat) -> Option<impl Iterator<Item = (usize, Transition<'a>)> + 'a> {
         let w = record_words(format.bytes());
-        let words = self
-            .records
-            .get(..self.header.count as usize * w)
-            .filter(|_| self.header.count as usize <= MAX_BATCH_RECORDS)?;
+        let words = self.words_of(format)?;
         let format = *format;
         let n = words.len() / w;
         let mut start = None;
@@ -202,12 +203,11 @@ impl<'a> Batch<'a> {
     }
 
     /// The records of a batch whose header's format is `format` (checked by the caller:
-    /// the run's), to read transitions of by index ([`Records::get`]).
+    /// the run's), to read transitions of by index ([`Records::get`]); none for a count
+    /// past [`MAX_BATCH_RECORDS`] or a payload short of it, as [`Self::used_words`].
     pub fn records_of(&self, format: &ObsFormat) -> Records<'a> {
-        let w = record_words(format.bytes());
-        let n = (self.header.count as usize).min(MAX_BATCH_RECORDS);
-        let words = self.records.get(..n * w).unwrap_or_default();
-        Records { words, w, format: *format }
+        let words = self.words_of(format).unwrap_or_default();
+        Records { words, w: record_words(format.bytes()), format: *format }
     }
 
     /// Whether the records hold together: each is a step or a start, every start is

@@ -108,32 +108,12 @@ pub fn seed_dirs(dir: &Path, order: &str, expected: &'static str) -> Result<Vec<
     Ok(runs)
 }
 
-/// The columns `names` of every row of the CSV file at `path`, as numbers.
-fn read_columns<const N: usize>(path: &Path, names: [&str; N]) -> Result<Vec<[f64; N]>, ReportError> {
-    let text = std::fs::read_to_string(path).map_err(ReportError::io(path))?;
-    let fmt = |problem: String| ReportError::Format { path: path.to_owned(), problem };
-    let mut lines = text.lines();
-    let header: Vec<&str> =
-        lines.next().ok_or_else(|| fmt("empty file, expected a CSV header".into()))?.split(',').collect();
-    let mut cols = [0; N];
-    for (c, name) in cols.iter_mut().zip(names) {
-        *c = header.iter().position(|h| *h == name).ok_or_else(|| fmt(format!("no {name:?} column in {header:?}")))?;
-    }
-    lines
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty())
-        .map(|(i, l)| {
-            let fields: Vec<&str> = l.split(',').collect();
-            let mut row = [0.0; N];
-            for (v, (&c, name)) in row.iter_mut().zip(cols.iter().zip(names)) {
-                *v = fields
-                    .get(c)
-                    .and_then(|f| f.parse().ok())
-                    .ok_or_else(|| fmt(format!("line {}: no number {name} in {l:?}", i + 2)))?;
-            }
-            Ok(row)
-        })
-        .collect()
+/// The columns `x` and `y` of every row of the CSV file at `path` (through
+/// [`crate::plot::read_columns`]); a row without both is an error.
+fn read_pairs(path: &Path, [x, y]: [&str; 2]) -> Result<Vec<(f64, f64)>, ReportError> {
+    let rows = crate::plot::read_columns(path, &[x, y])?;
+    let missing = || ReportError::Format { path: path.to_owned(), problem: format!("no {x:?} and {y:?} columns") };
+    rows.into_iter().map(|r| r[0].zip(r[1]).ok_or_else(missing)).collect()
 }
 
 /// Reads the run in `dir`: its `summary.json`, `metrics.csv` and `evals.csv` (absent:
@@ -146,17 +126,12 @@ pub fn read_curve_run(dir: &Path, group: &str, seed: u64) -> Result<CurveRun, Re
             .as_f64()
             .ok_or_else(|| ReportError::Format { path: path.clone(), problem: format!("no number {field}") })
     };
-    let mut episodes: Vec<(f64, f64)> =
-        read_columns(&dir.join("metrics.csv"), ["env_steps", "return"])?.into_iter().map(|[s, r]| (s, r)).collect();
+    let mut episodes = read_pairs(&dir.join("metrics.csv"), ["env_steps", "return"])?;
     // Rows are in the order episodes finished; a step count never goes back, but sort
     // anyway so a lookup by env steps holds.
     episodes.sort_by(|a, b| a.0.total_cmp(&b.0));
     let evals_csv = dir.join("evals.csv");
-    let evals = if evals_csv.is_file() {
-        read_columns(&evals_csv, ["env_steps", "mean_return"])?.into_iter().map(|[s, r]| (s, r)).collect()
-    } else {
-        Vec::new()
-    };
+    let evals = if evals_csv.is_file() { read_pairs(&evals_csv, ["env_steps", "mean_return"])? } else { Vec::new() };
     Ok(CurveRun {
         group: group.to_string(),
         seed,
